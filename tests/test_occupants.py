@@ -1,0 +1,82 @@
+"""Occupant apparent masses against their defining equations and the M, C, K form."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hsiloop import PD, PI, PID, Mass, RationalOccupant, SDOFBody, TwoDOFBody
+
+OMEGA = np.linspace(0.5, 150.0, 300)
+S = 1j * OMEGA
+
+
+def test_controllers_match_eq_2_5_to_2_7():
+    kp, td, ti = 35.1, 0.015, 0.025
+    np.testing.assert_allclose(PID(kp=kp, td=td, ti=ti).evaluate(S), kp * (1 + td * S + 1 / (ti * S)), rtol=1e-13)
+    np.testing.assert_allclose(PD(kp=kp, td=td).evaluate(S), kp * (1 + td * S), rtol=1e-13)
+    np.testing.assert_allclose(PI(kp=kp, ti=ti).evaluate(S), kp * (1 + 1 / (ti * S)), rtol=1e-13)
+    np.testing.assert_allclose(Mass(m=72.0).evaluate(S), np.full(S.shape, 72.0), rtol=0)
+
+
+def test_sdof_body_is_the_apparent_mass_of_eq_1_1():
+    m, c, k = 74.2, 3710.0, 96.5e3  # Griffin, Table 1.2
+    h = SDOFBody(m=m, c=c, k=k)
+    # Base displacement x_b, body x: m s^2 x = (c s + k)(x_b - x); force on the
+    # structure F = (c s + k)(x_b - x); apparent mass F / (s^2 x_b).
+    z = c * S + k
+    x_over_xb = z / (m * S**2 + z)
+    expected = z * (1 - x_over_xb) / S**2
+    np.testing.assert_allclose(h.evaluate(S), expected, rtol=1e-10)
+    # A rigid mass at low frequency, nothing at high frequency.
+    assert h.evaluate([1e-4j])[0] == pytest.approx(m, rel=1e-6)
+
+
+def test_sdof_body_from_modal():
+    h = SDOFBody.from_modal(72.0, 5.0, 0.4)
+    m, c, k = h.values
+    assert np.sqrt(k / m) / (2 * np.pi) == pytest.approx(5.0, rel=1e-12)
+    assert c / (2 * np.sqrt(k * m)) == pytest.approx(0.4, rel=1e-12)
+
+
+@pytest.mark.parametrize(
+    "values",
+    [
+        dict(m1=74.4, c1=2850.0, k1=149.2e3, m2=7.3, c2=86.0, k2=15.4e3),  # Farah, Table 1.2
+        dict(m1=62.0, c1=1460.0, k1=62e3, m2=13.0, c2=930.0, k2=80e3),  # ISO 5982
+        dict(m1=41.3, c1=2670.0, k1=316.1e3, m2=28.4, c2=850.0, k2=39.8e3),  # Griffin
+    ],
+)
+def test_two_dof_body_matches_the_mck_form_of_eq_1_2(values):
+    h = TwoDOFBody(**values)
+    M, C, K = h.matrices()
+    # Body on a base moving by x_b: (M s^2 + C s + K) x = [Z1 x_b, 0]; the force
+    # on the base is Z1 (x_b - x1).
+    z1 = values["c1"] * S + values["k1"]
+    dyn = M[None] * S[:, None, None] ** 2 + C[None] * S[:, None, None] + K[None]
+    rhs = np.stack([z1, np.zeros_like(z1)], axis=1)
+    x = np.linalg.solve(dyn, rhs[..., None])[..., 0]
+    expected = z1 * (1 - x[:, 0]) / S**2
+    np.testing.assert_allclose(h.evaluate(S), expected, rtol=1e-9)
+    assert h.evaluate([1e-5j])[0].real == pytest.approx(values["m1"] + values["m2"], rel=1e-6)
+
+
+def test_rational_occupant_reproduces_built_in_models():
+    pi = PI(kp=33.7, ti=0.036)
+    user = RationalOccupant(["a", "b"], ["c", 0.0], values={"a": 33.7 * 0.036, "b": 33.7, "c": 0.036})
+    np.testing.assert_allclose(user.evaluate(S), pi.evaluate(S), rtol=1e-13)
+    # The trailing literal zero is a structural power of s, like PI's 1/s.
+    r = user.rational()
+    assert (r.numerator_s_power, r.denominator_s_power) == (0, 1)
+    fixed = RationalOccupant([75.0], [1.0])
+    assert fixed.parameter_names == ()
+    np.testing.assert_allclose(fixed.evaluate(S), 75.0)
+
+
+def test_batch_rows_equal_single_draw_evaluation(rng):
+    h = PID()
+    theta = np.column_stack([rng.uniform(10, 60, 50), rng.uniform(0, 0.05, 50), rng.uniform(0.01, 0.1, 50)])
+    batch = h.evaluate(S, theta)
+    assert batch.shape == (50, S.size)
+    for i in (0, 17, 49):
+        np.testing.assert_allclose(batch[i], h.evaluate(S, theta[i]), rtol=0)
