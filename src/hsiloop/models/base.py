@@ -10,6 +10,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import HsiloopError
+from ..polynomial import poly_roots
+from ..stability import routh_hurwitz_batch
 from .modal import ModalProperties, modal_properties
 from .rational import RationalBatch
 
@@ -279,12 +281,27 @@ class TransferModel(abc.ABC):
         Returns (n_draws, n_poles) for a batch, (n_poles,) for one vector.
         Draws of lower degree are padded with nan.
         """
-        from ..polynomial import poly_roots
-
         batch, single = self._batch(theta, check)
         r = self._rational(batch).cancel_common_s()
         roots = poly_roots(np.broadcast_to(r.full_denominator(), (r.n_draws, r.full_denominator().shape[1])))
         return roots[0] if single else roots
+
+    def stability(self, theta: ArrayLike | None = None, *, check: bool = True) -> NDArray[np.int8]:
+        """Routh–Hurwitz verdict per draw (:class:`~hsiloop.stability.Stability` codes).
+
+        Uses the denominator after the exact cancellation of the common s
+        factor, as Appendix A does for the closed loop. Returns (n_draws,) for
+        a batch and a 0-d array for one vector.
+        """
+        batch, single = self._batch(theta, check)
+        r = self._rational(batch).cancel_common_s()
+        den = np.broadcast_to(r.full_denominator(), (r.n_draws, r.full_denominator().shape[1]))
+        codes = routh_hurwitz_batch(den)
+        return codes[0] if single else codes
+
+    def is_stable(self, theta: ArrayLike | None = None, *, check: bool = True) -> NDArray[np.bool_]:
+        """True where the model is asymptotically stable (every pole in the left half-plane)."""
+        return self.stability(theta, check=check) == 0
 
     def modes(self, theta: ArrayLike | None = None, *, check: bool = True) -> ModalProperties:
         """Natural frequency [Hz] and damping ratio of every complex pole pair."""

@@ -9,7 +9,6 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..errors import HsiloopError
 from ..polynomial import poly_mul
-from ..stability import routh_hurwitz_batch
 from .base import Occupant, Parameter, Structure, TransferModel
 from .rational import RationalBatch, add_shifted
 
@@ -125,23 +124,6 @@ class ClosedLoop(TransferModel):
             g.numerator_s_power + sum_power,
         )
         return RationalBatch(num, den, num_power, den_power)
-
-    def stability(self, theta: ArrayLike | None = None, *, check: bool = True) -> NDArray[np.int8]:
-        """Routh–Hurwitz verdict per draw (:class:`~hsiloop.stability.Stability` codes).
-
-        Uses the closed-loop denominator after the exact cancellation of the
-        common s factor, as Appendix A does. Returns (n_draws,) for a batch and
-        a 0-d array for one vector.
-        """
-        batch, single = self._batch(theta, check)
-        r = self._rational(batch).cancel_common_s()
-        den = np.broadcast_to(r.full_denominator(), (r.n_draws, r.full_denominator().shape[1]))
-        codes = routh_hurwitz_batch(den)
-        return codes[0] if single else codes
-
-    def is_stable(self, theta: ArrayLike | None = None, *, check: bool = True) -> NDArray[np.bool_]:
-        """True where the closed loop is asymptotically stable."""
-        return self.stability(theta, check=check) == 0
 
     def split(self, theta: ArrayLike) -> dict[str, NDArray[np.float64]]:
         """The columns of ``theta`` that belong to each component, by name."""
