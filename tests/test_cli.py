@@ -18,8 +18,11 @@ def test_demo_writes_tables_and_figures(tmp_path, capsys):
     assert "natural_frequency_hz" in printed and str(out) in printed
     names = sorted(p.name for p in out.iterdir())
     assert names == sorted(
-        ["modal_properties.csv", "frf_configuration_a.csv", "frf_configuration_a.png", "frf_configuration_b.csv", "frf_configuration_b.png"]
+        ["modal_properties.csv", "frf_configuration_a.csv", "frf_configuration_a.png", "frf_configuration_b.csv",
+         "frf_configuration_b.png", "virtual_lab_configuration_a.png", "virtual_lab_frf_configuration_a_empty.csv",
+         "virtual_lab_frf_configuration_a_occupied.csv"]
     )
+    assert "max |H1| error vs model" in printed
     rows = list(csv.DictReader((out / "modal_properties.csv").open()))
     empty = next(r for r in rows if r["configuration"] == "A" and r["condition"] == "empty")
     pi = next(r for r in rows if r["configuration"] == "A" and r["condition"].startswith("PI"))

@@ -1,8 +1,9 @@
 """``hsiloop demo``: the thesis' configurations A and B, empty and occupied.
 
-Until the study workflow lands, the demo shows what the model library can say
-on its own: the natural frequency and damping ratio of each configuration,
-empty and occupied by the thesis' fitted occupants, and their accelerances.
+Until the study workflow lands, the demo shows what the model library and the
+measurements can say on their own: the natural frequency and damping ratio of
+each configuration, empty and occupied by the thesis' fitted occupants, their
+accelerances, and H1 estimates from simulated impact tests against the model.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import numpy as np
 
 from .configurations import configuration_a, configuration_b
 from .io import atomic_write_bytes, atomic_write_text
+from .measurements import estimate_frf, simulate_hits, write_frf_csv
 from .models import PD, PID, ClosedLoop, Mass, SDOFBody
 
 __all__ = ["DemoCase", "demo_cases", "run_demo"]
@@ -102,6 +104,43 @@ def _figure(omega: np.ndarray, cases: list[DemoCase], title: str) -> bytes:
     return buf.getvalue()
 
 
+def _virtual_lab(out: Path) -> tuple[str, list[Path]]:
+    """Simulated impact tests of configuration A, empty and occupied, and their H1 against the model."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    lines = ["Virtual laboratory, configuration A (3 hits each, 1652 Hz -> 150 Hz, 28-38 rad/s):"]
+    files: list[Path] = []
+    fig, ax = plt.subplots(figsize=(7.5, 4.5), dpi=110)
+    for label, model, tau, seed in (("empty", configuration_a(None), 2.0, 1), ("occupied, PI", configuration_a(), None, 2)):
+        frf = estimate_frf(simulate_hits(model, seed=seed, label=f"configuration A {label}"), exponential_tau_s=tau,
+                           force_window_s=0.2)
+        obs = frf.select_band(28.0, 38.0)
+        exact = model.evaluate(obs.s)
+        error = float(np.max(np.abs(np.abs(obs.values) - np.abs(exact)) / np.abs(exact)))
+        window = "no exponential window" if tau is None else (
+            f"exponential window tau = {tau:g} s (adds {100 * frf.added_damping_ratio(5.26):.2f} % damping; model at s = i omega + 1/tau)")
+        lines.append(f"  {label:<13} {obs.values.size} points, max |H1| error vs model {100 * error:.2f} %, {window}")
+        omega = np.linspace(28.0, 38.0, 400)
+        shift = 0.0 if tau is None else 1.0 / tau
+        line, = ax.semilogy(omega, np.abs(model.evaluate(1j * omega + shift)), label=f"{label}: model")
+        ax.semilogy(obs.omega_rad_s, np.abs(obs.values), "o", ms=3.5, color=line.get_color(), label=f"{label}: H1 of simulated hits")
+        files.append(write_frf_csv(frf, out / f"virtual_lab_frf_configuration_a_{label.split(',')[0]}.csv"))
+    ax.set_xlabel("angular frequency ω [rad/s]")
+    ax.set_ylabel("|accelerance| [1/kg]")
+    ax.set_title("Configuration A: virtual-lab H1 against the generating model")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png")
+    plt.close(fig)
+    files.append(atomic_write_bytes(out / "virtual_lab_configuration_a.png", buf.getvalue()))
+    return "\n".join(lines), files
+
+
 def run_demo(out_dir: str | Path) -> tuple[str, list[Path]]:
     """Compute the demo, write its files into ``out_dir`` and return (table text, files)."""
     out = Path(out_dir)
@@ -121,5 +160,7 @@ def run_demo(out_dir: str | Path) -> tuple[str, list[Path]]:
                 _figure(omega, subset, f"Configuration {config}: empty and occupied accelerance"),
             )
         )
+    lab_text, lab_files = _virtual_lab(out)
+    files += lab_files
     logger.info("demo wrote %d files to %s", len(files), out)
-    return text, files
+    return text + "\n\n" + lab_text, files

@@ -1,0 +1,23 @@
+"""Impact-hammer records, checks, FRF estimation and the virtual laboratory (thesis chapter 3)."""
+
+from .checks import HitReport, inspect_hit
+from .delimited import read_delimited, write_frf_csv, write_record_csv
+from .frf import FRF, Observation, estimate_frf
+from .record import Record, resample
+from .virtual_lab import ImpactTest, simulate_hits, simulate_impact
+
+__all__ = [
+    "FRF",
+    "HitReport",
+    "ImpactTest",
+    "Observation",
+    "Record",
+    "estimate_frf",
+    "inspect_hit",
+    "read_delimited",
+    "resample",
+    "simulate_hits",
+    "simulate_impact",
+    "write_frf_csv",
+    "write_record_csv",
+]

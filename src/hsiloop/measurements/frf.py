@@ -1,0 +1,257 @@
+"""FRF estimation from impact hits: H1 (thesis eq. 3.1), H2, coherence, windows."""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import HsiloopError
+from .checks import HitReport, inspect_hit
+from .record import Record
+
+__all__ = ["FRF", "Observation", "estimate_frf"]
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class Observation:
+    """The FRF points chosen for fitting.
+
+    Attributes
+    ----------
+    omega_rad_s : ndarray
+        Angular frequencies of the points [rad/s].
+    s : ndarray, complex
+        Where a model must be evaluated to match the points:
+        ``1j * omega`` or, for an exponentially windowed FRF, ``1j * omega + 1 / tau``.
+    values : ndarray, complex
+        The measured FRF at the points (accelerance [1/kg]).
+    indices : ndarray of int
+        Positions of the points in the FRF's frequency grid.
+    form : str
+    """
+
+    omega_rad_s: NDArray[np.float64]
+    s: NDArray[np.complex128]
+    values: NDArray[np.complex128]
+    indices: NDArray[np.intp]
+    form: str = "accelerance"
+
+    @property
+    def frequency_hz(self) -> NDArray[np.float64]:
+        """Frequencies of the points [Hz]."""
+        return self.omega_rad_s / (2.0 * np.pi)
+
+
+@dataclass(frozen=True)
+class FRF:
+    """A frequency response function estimated from one or more hits.
+
+    Attributes
+    ----------
+    frequency_hz : ndarray
+        One-sided frequency grid [Hz], from 0 to Nyquist.
+    h1, h2 : ndarray, complex
+        H1 = S_fy / S_ff (eq. 3.1) and H2 = S_yy / S_yf, averaged over hits.
+    coherence : ndarray
+        |S_fy|^2 / (S_ff S_yy).
+    form : str
+        "accelerance": acceleration per unit force [(m/s^2)/N = 1/kg].
+    exponential_tau_s : float or None
+        Time constant of the exponential window, if one was applied; a model
+        must then be evaluated at s = i omega + 1 / tau (:attr:`s`).
+    force_window_s : float or None
+    n_hits : int
+    hits : tuple of HitReport
+        Every hit offered, accepted or rejected with its reason.
+    channel : str
+    """
+
+    frequency_hz: NDArray[np.float64]
+    h1: NDArray[np.complex128]
+    h2: NDArray[np.complex128]
+    coherence: NDArray[np.float64]
+    form: str
+    exponential_tau_s: float | None
+    force_window_s: float | None
+    n_hits: int
+    hits: tuple[HitReport, ...]
+    channel: str
+
+    @property
+    def omega_rad_s(self) -> NDArray[np.float64]:
+        """Angular frequency grid [rad/s]."""
+        return 2.0 * np.pi * self.frequency_hz
+
+    @property
+    def s(self) -> NDArray[np.complex128]:
+        """Laplace points matching the estimate: i omega (+ 1/tau if windowed)."""
+        shift = 0.0 if self.exponential_tau_s is None else 1.0 / self.exponential_tau_s
+        return 1j * self.omega_rad_s + shift
+
+    def added_damping_ratio(self, natural_frequency_hz: float) -> float:
+        """Damping ratio the exponential window adds to a mode: 1 / (tau omega_n)."""
+        if self.exponential_tau_s is None:
+            return 0.0
+        return 1.0 / (self.exponential_tau_s * 2.0 * np.pi * natural_frequency_hz)
+
+    def _estimate(self, estimator: str) -> NDArray[np.complex128]:
+        if estimator not in ("H1", "H2"):
+            raise HsiloopError(f"FRF: estimator must be 'H1' or 'H2', received {estimator!r}")
+        return self.h1 if estimator == "H1" else self.h2
+
+    def select_peak(self, n_points: int, *, estimator: str = "H1", band_rad_s: tuple[float, float] | None = None) -> Observation:
+        """The ``n_points`` grid points closest to the largest peak of |FRF|.
+
+        The thesis uses n = 25 for configuration A and n = 100 for B. The
+        peak is searched in ``band_rad_s`` if given, else above 0 Hz.
+        """
+        values = self._estimate(estimator)
+        if not (isinstance(n_points, (int, np.integer)) and 1 <= n_points <= values.size - 1):
+            raise HsiloopError(
+                f"FRF.select_peak: n_points must be an integer in 1..{values.size - 1}, received {n_points!r}"
+            )
+        search = np.arange(1, values.size)
+        if band_rad_s is not None:
+            search = self._band_indices(*band_rad_s, minimum=1)
+        peak = int(search[np.argmax(np.abs(values[search]))])
+        order = np.argsort(np.abs(np.arange(values.size) - peak), kind="stable")
+        indices = np.sort(order[order > 0][:n_points])
+        return self._observation(indices, values)
+
+    def select_band(self, omega_min: float, omega_max: float, *, estimator: str = "H1", min_points: int = 1) -> Observation:
+        """Every grid point with omega_min <= omega <= omega_max [rad/s] (28–38 for configuration A)."""
+        indices = self._band_indices(omega_min, omega_max, minimum=min_points)
+        return self._observation(indices, self._estimate(estimator))
+
+    def _band_indices(self, omega_min: float, omega_max: float, minimum: int) -> NDArray[np.intp]:
+        nyquist = self.omega_rad_s[-1]
+        if not (np.isfinite(omega_min) and np.isfinite(omega_max) and 0 <= omega_min < omega_max):
+            raise HsiloopError(
+                f"FRF: band must satisfy 0 <= omega_min < omega_max [rad/s], received ({omega_min!r}, {omega_max!r})"
+            )
+        if omega_max > nyquist:
+            raise HsiloopError(
+                f"FRF: band ({omega_min:g}, {omega_max:g}) rad/s reaches beyond the Nyquist frequency {nyquist:.4g} rad/s"
+            )
+        indices = np.flatnonzero((self.omega_rad_s >= omega_min) & (self.omega_rad_s <= omega_max))
+        if indices.size < minimum:
+            raise HsiloopError(
+                f"FRF: band ({omega_min:g}, {omega_max:g}) rad/s holds {indices.size} point(s) at a resolution of "
+                f"{self.omega_rad_s[1]:.4g} rad/s, fewer than the {minimum} asked for"
+            )
+        return indices
+
+    def _observation(self, indices: NDArray[np.intp], values: NDArray[np.complex128]) -> Observation:
+        return Observation(self.omega_rad_s[indices], self.s[indices], values[indices], indices, self.form)
+
+
+def estimate_frf(
+    records: Sequence[Record],
+    *,
+    channel: int | str = 0,
+    exponential_tau_s: float | None = None,
+    force_window_s: float | None = None,
+    pretrigger_s: float = 0.1,
+    check: bool = True,
+    **check_options,
+) -> FRF:
+    """Estimate H1, H2 and coherence from repeated hits.
+
+    A rectangular window over the whole record is the default: one segment
+    per hit, no detrending, spectra averaged over the accepted hits. The
+    optional force and exponential windows start ``pretrigger_s`` before each
+    hit's detected impact, not at t = 0; the exponential window multiplies
+    force and response alike, so the windowed estimate equals the model at
+    s = i omega + 1 / tau for a rational model.
+
+    Parameters
+    ----------
+    records : sequence of Record
+        Hits of one condition; same sampling rate and length.
+    channel : int or str
+        Response channel.
+    exponential_tau_s : float, optional
+        Time constant of the exponential window [s].
+    force_window_s : float, optional
+        Length of the rectangular force window after its start [s]; the
+        force is zero outside it.
+    pretrigger_s : float
+        How far before the detected trigger the windows start [s]; the default
+        clears the ringing a resampling filter spreads ahead of the pulse.
+    check : bool
+        Run :func:`~hsiloop.measurements.checks.inspect_hit` and leave out
+        (but report, in ``FRF.hits``) the hits it rejects.
+    **check_options
+        Passed to ``inspect_hit``.
+
+    Raises
+    ------
+    HsiloopError
+        No records, differing rates or lengths, bad window settings, or no
+        accepted hit.
+    """
+    records = list(records)
+    if not records:
+        raise HsiloopError("estimate_frf: expected at least one record, received none")
+    rate, n = records[0].sampling_rate_hz, records[0].n_samples
+    for r in records[1:]:
+        if r.sampling_rate_hz != rate:
+            raise HsiloopError(
+                f"estimate_frf: records of one condition must share a sampling rate; '{records[0].source}' has "
+                f"{rate:g} Hz, '{r.source}' has {r.sampling_rate_hz:g} Hz"
+            )
+        if r.n_samples != n:
+            raise HsiloopError(
+                f"estimate_frf: records of one condition must have equal lengths; '{records[0].source}' has {n} "
+                f"samples, '{r.source}' has {r.n_samples}"
+            )
+    for label, value in (("exponential_tau_s", exponential_tau_s), ("force_window_s", force_window_s)):
+        if value is not None and not (np.isfinite(value) and value > 0):
+            raise HsiloopError(f"estimate_frf: {label} must be a finite number > 0 or None, received {value!r}")
+    if not (np.isfinite(pretrigger_s) and pretrigger_s >= 0):
+        raise HsiloopError(f"estimate_frf: pretrigger_s must be a finite number >= 0, received {pretrigger_s!r}")
+    reports = [inspect_hit(r, **check_options) for r in records]
+    used = [(r, rep) for r, rep in zip(records, reports) if rep.accepted or not check]
+    for rep in reports:
+        if not rep.accepted:
+            logger.warning("hit '%s' %s: %s", rep.source, "rejected" if check else "kept despite", "; ".join(rep.problems))
+    if not used:
+        reasons = "; ".join(f"'{rep.source}': {', '.join(rep.problems)}" for rep in reports)
+        raise HsiloopError(f"estimate_frf: every hit was rejected ({reasons})")
+    t = np.arange(n) / rate
+    s_ff = np.zeros(n // 2 + 1)
+    s_yy = np.zeros(n // 2 + 1)
+    s_fy = np.zeros(n // 2 + 1, dtype=complex)
+    for record, rep in used:
+        force, response = record.force.copy(), record.response(channel).copy()
+        if exponential_tau_s is not None or force_window_s is not None:
+            if rep.trigger_index is None:
+                raise HsiloopError(f"estimate_frf: record '{record.source}' has no detected impact to place the windows at")
+            start = max(0.0, rep.trigger_time_s - pretrigger_s)
+            before = t < start
+            if force_window_s is not None:
+                force[before | (t > start + force_window_s)] = 0.0
+            if exponential_tau_s is not None:
+                decay = np.where(before, 0.0, np.exp(-(t - start) / exponential_tau_s))
+                force *= decay
+                response *= decay
+        f_spec = np.fft.rfft(force)
+        y_spec = np.fft.rfft(response)
+        s_ff += np.abs(f_spec) ** 2
+        s_yy += np.abs(y_spec) ** 2
+        s_fy += np.conj(f_spec) * y_spec
+    with np.errstate(divide="ignore", invalid="ignore"):
+        h1 = s_fy / s_ff
+        h2 = s_yy / np.conj(s_fy)
+        coherence = np.abs(s_fy) ** 2 / (s_ff * s_yy)
+    name = channel if isinstance(channel, str) else records[0].response_names[channel]
+    return FRF(
+        np.fft.rfftfreq(n, 1.0 / rate), h1, h2, coherence, "accelerance", exponential_tau_s, force_window_s,
+        len(used), tuple(reports), name,
+    )

@@ -1,0 +1,177 @@
+"""A virtual laboratory: impact tests simulated exactly on any model of the library.
+
+As chapter 3 describes: a half-sine hammer pulse of a few milliseconds and
+about a kilonewton, sampled at 1652 Hz, 20 s records starting 4 s before the
+impact, sensor noise on both channels, resampled to 150 Hz. The response is
+exact for the sampled force read as piecewise linear (a first-order hold):
+each mode of the model's partial-fraction expansion is integrated in closed
+form over a step and run as a first-order recursive filter; no Euler loop.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+from scipy import signal
+
+from ..errors import HsiloopError
+from ..models import TransferModel
+from .record import Record, resample
+
+__all__ = ["ImpactTest", "simulate_impact", "simulate_hits"]
+
+
+@dataclass(frozen=True)
+class ImpactTest:
+    """Settings of a simulated impact test (defaults: the thesis' chapter 3).
+
+    Attributes
+    ----------
+    sampling_rate_hz : float
+        Acquisition rate (1652 Hz, NI 9234).
+    duration_s, pretrigger_s : float
+        Record length and time before the impact (20 s, 4 s).
+    pulse_duration_s, peak_force_n : float
+        Half-sine hammer pulse (4 ms, 1 kN).
+    force_noise_n, response_noise : float
+        Standard deviations of the white sensor noise on the force [N] and
+        the response [m/s^2] channels.
+    resample_to_hz : float or None
+        Rate of the returned record (150 Hz); None keeps the acquisition rate.
+    double_hit_delay_s, double_hit_fraction : float or None
+        Fault: a second pulse this long after the first, this fraction as strong.
+    clip_response_at : float or None
+        Fault: the response channel saturates at this level [m/s^2].
+    """
+
+    sampling_rate_hz: float = 1652.0
+    duration_s: float = 20.0
+    pretrigger_s: float = 4.0
+    pulse_duration_s: float = 0.004
+    peak_force_n: float = 1000.0
+    force_noise_n: float = 0.5
+    response_noise: float = 5e-4
+    resample_to_hz: float | None = 150.0
+    double_hit_delay_s: float | None = None
+    double_hit_fraction: float = 0.5
+    clip_response_at: float | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("sampling_rate_hz", "duration_s", "pulse_duration_s", "peak_force_n"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value > 0):
+                raise HsiloopError(f"ImpactTest: {name} must be a finite number > 0, received {value!r}")
+        for name in ("pretrigger_s", "force_noise_n", "response_noise"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value >= 0):
+                raise HsiloopError(f"ImpactTest: {name} must be a finite number >= 0, received {value!r}")
+        if self.pretrigger_s + self.pulse_duration_s >= self.duration_s:
+            raise HsiloopError(
+                f"ImpactTest: the pulse ({self.pretrigger_s:g} s + {self.pulse_duration_s:g} s) must end before "
+                f"the record does ({self.duration_s:g} s)"
+            )
+        if self.resample_to_hz is not None and not (0 < self.resample_to_hz <= self.sampling_rate_hz):
+            raise HsiloopError(
+                f"ImpactTest: resample_to_hz must be in (0, {self.sampling_rate_hz:g}] or None, received {self.resample_to_hz!r}"
+            )
+
+
+def _force(test: ImpactTest) -> np.ndarray:
+    t = np.arange(int(round(test.duration_s * test.sampling_rate_hz))) / test.sampling_rate_hz
+    force = np.zeros_like(t)
+    pulses = [(test.pretrigger_s, 1.0)]
+    if test.double_hit_delay_s is not None:
+        pulses.append((test.pretrigger_s + test.double_hit_delay_s, test.double_hit_fraction))
+    for start, scale in pulses:
+        inside = (t >= start) & (t <= start + test.pulse_duration_s)
+        force[inside] += scale * test.peak_force_n * np.sin(np.pi * (t[inside] - start) / test.pulse_duration_s)
+    return force
+
+
+def _foh_response(num: np.ndarray, den: np.ndarray, force: np.ndarray, dt: float) -> np.ndarray:
+    """Exact response to the samples of ``force`` joined by straight lines.
+
+    The transfer function is split into partial fractions r / (s - p) + D;
+    each first-order mode is integrated exactly over a step with a linear
+    input and run as a first-order recursive filter. This stays accurate
+    where the transfer-function form of an oversampled, lightly damped
+    discrete system would not (its poles crowd z = 1).
+    """
+    lead = np.flatnonzero(den)[0]
+    num = np.trim_zeros(num / den[lead], "f") if np.any(num) else np.zeros(1)
+    den = den[lead:] / den[lead]
+    residues, poles, direct = signal.residue(num, den)
+    if np.unique(np.round(poles, 9)).size != poles.size:
+        raise HsiloopError("simulate_impact: the model has repeated poles; partial fractions do not apply")
+    z = poles * dt
+    small = np.abs(z) < 1e-8
+    zs = np.where(small, 1.0, z)
+    i0 = np.where(small, dt, dt * np.expm1(zs) / zs)  # integral of e^{p (h - tau)}
+    i1 = np.where(small, dt / 2, dt * (np.expm1(zs) - zs) / zs**2)  # ... times tau / h
+    response = np.zeros(force.size)
+    for r, e, a0, a1 in zip(residues, np.exp(z), i0, i1):
+        response += signal.lfilter([r * a1, r * (a0 - a1)], [1.0, -e], force.astype(complex)).real
+    if direct.size:
+        response += direct[0] * force
+    return response
+
+
+def simulate_impact(
+    model: TransferModel,
+    seed: int | np.random.Generator,
+    *,
+    theta: ArrayLike | None = None,
+    test: ImpactTest | None = None,
+    source: str = "virtual lab",
+) -> Record:
+    """One simulated hit on ``model`` (its stored values, or ``theta``).
+
+    Parameters
+    ----------
+    model : TransferModel
+        Any structure or closed loop of the model library; it must be stable.
+    seed : int or numpy.random.Generator
+        The only source of randomness (the sensor noise).
+    theta : array_like, optional
+        One parameter vector, instead of the model's stored values.
+    test : ImpactTest, optional
+    source : str
+        Label stored in the record.
+    """
+    test = test or ImpactTest()
+    rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+    num, den = model.polynomials(theta)
+    if int(model.stability(theta)) != 0:
+        raise HsiloopError(f"simulate_impact: the {model.kind} model is not stable; an impact test would diverge")
+    force = _force(test)
+    response = _foh_response(num, den, force, 1.0 / test.sampling_rate_hz)
+    measured_force = force + rng.normal(0.0, test.force_noise_n, force.size)
+    measured_response = response + rng.normal(0.0, test.response_noise, force.size)
+    if test.clip_response_at is not None:  # the acquisition saturates, noise included
+        measured_response = np.clip(measured_response, -test.clip_response_at, test.clip_response_at)
+    record = Record(
+        measured_force, measured_response[None, :], test.sampling_rate_hz, ("acceleration",), "N", "m/s^2", source,
+        {"model": repr(model), "impact_time_s": test.pretrigger_s},
+    )
+    return record if test.resample_to_hz is None else resample(record, test.resample_to_hz)
+
+
+def simulate_hits(
+    model: TransferModel,
+    seed: int,
+    n_hits: int = 3,
+    *,
+    theta: ArrayLike | None = None,
+    test: ImpactTest | None = None,
+    label: str = "virtual lab",
+) -> list[Record]:
+    """``n_hits`` independent hits (the thesis' D1, D2, D3 for ``n_hits=3``), deterministic for a seed."""
+    if not (isinstance(n_hits, int) and n_hits >= 1):
+        raise HsiloopError(f"simulate_hits: n_hits must be an integer >= 1, received {n_hits!r}")
+    streams = np.random.default_rng(seed).spawn(n_hits)
+    return [
+        simulate_impact(model, stream, theta=theta, test=test, source=f"{label} D{i + 1}")
+        for i, stream in enumerate(streams)
+    ]
