@@ -16,6 +16,7 @@ from hsiloop.measurements import (
     resample,
     simulate_hits,
     simulate_impact,
+    thesis_conditions,
 )
 
 BAND = (28.0, 38.0)  # rad/s, the thesis' configuration A band
@@ -213,3 +214,16 @@ def test_unstable_model_cannot_be_tested():
     unstable = ClosedLoop(SDOF(m=350.8, c=28.9, k=383e3), [PD(kp=100.0, td=1.0)])
     with pytest.raises(HsiloopError, match="not stable"):
         simulate_impact(unstable, 0)
+
+
+def test_thesis_conditions():
+    a = thesis_conditions("A", seed=1)
+    assert list(a) == ["empty", "occupied"] and all(len(v) == 3 for v in a.values())
+    b = thesis_conditions("B", seed=1)
+    assert list(b) == ["empty", "P1", "P2", "P3", "P1+P2", "P1+P3", "P2+P3"]
+    assert b["P1+P2"][0].source == "configuration B P1+P2 D1"
+    again = thesis_conditions("B", seed=1)
+    np.testing.assert_array_equal(b["P2"][2].responses, again["P2"][2].responses)
+    assert not np.array_equal(b["P2"][0].responses, b["P3"][0].responses)
+    with pytest.raises(HsiloopError, match="configuration must be 'A' or 'B', received 'C'"):
+        thesis_conditions("C", seed=1)

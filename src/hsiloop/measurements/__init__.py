@@ -4,7 +4,7 @@ from .checks import HitReport, inspect_hit
 from .delimited import read_delimited, write_frf_csv, write_record_csv
 from .frf import FRF, Observation, estimate_frf
 from .record import Record, resample
-from .virtual_lab import ImpactTest, simulate_hits, simulate_impact
+from .virtual_lab import ImpactTest, simulate_hits, simulate_impact, thesis_conditions
 
 __all__ = [
     "FRF",
@@ -18,6 +18,7 @@ __all__ = [
     "resample",
     "simulate_hits",
     "simulate_impact",
+    "thesis_conditions",
     "write_frf_csv",
     "write_record_csv",
 ]

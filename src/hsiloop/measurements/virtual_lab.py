@@ -17,10 +17,10 @@ from numpy.typing import ArrayLike
 from scipy import signal
 
 from ..errors import HsiloopError
-from ..models import TransferModel
+from ..models import Occupant, TransferModel
 from .record import Record, resample
 
-__all__ = ["ImpactTest", "simulate_impact", "simulate_hits"]
+__all__ = ["ImpactTest", "simulate_impact", "simulate_hits", "thesis_conditions"]
 
 
 @dataclass(frozen=True)
@@ -175,3 +175,42 @@ def simulate_hits(
         simulate_impact(model, stream, theta=theta, test=test, source=f"{label} D{i + 1}")
         for i, stream in enumerate(streams)
     ]
+
+
+def thesis_conditions(
+    configuration: str,
+    seed: int,
+    *,
+    occupant: Occupant | None | str = "default",
+    test: ImpactTest | None = None,
+) -> dict[str, list[Record]]:
+    """The thesis' test conditions, three hits (D1, D2, D3) each.
+
+    Parameters
+    ----------
+    configuration : {"A", "B"}
+        "A": the empty structure and one occupant (``occupant``, by default
+        the PI posterior means of Table 4.5). "B": empty, P1, P2, P3 alone
+        and the pairs P1+P2, P1+P3, P2+P3 (Table 4.15's PI means).
+    seed : int
+        Every condition gets its own stream spawned from it.
+
+    Returns
+    -------
+    dict of condition name to list of Record
+        Names "empty", "occupied" (A) or "empty", "P1", ..., "P2+P3" (B).
+    """
+    from ..configurations import configuration_a, configuration_b
+
+    if configuration == "A":
+        models = {"empty": configuration_a(None), "occupied": configuration_a(occupant)}
+    elif configuration == "B":
+        groups = [(), ("P1",), ("P2",), ("P3",), ("P1", "P2"), ("P1", "P3"), ("P2", "P3")]
+        models = {("+".join(g) or "empty"): configuration_b(g) for g in groups}
+    else:
+        raise HsiloopError(f"thesis_conditions: configuration must be 'A' or 'B', received {configuration!r}")
+    seeds = np.random.SeedSequence(seed).spawn(len(models))
+    return {
+        name: simulate_hits(model, int(s.generate_state(1)[0]), test=test, label=f"configuration {configuration} {name}")
+        for (name, model), s in zip(models.items(), seeds)
+    }
