@@ -254,6 +254,8 @@ def routh_hurwitz_batch(coefficients: ArrayLike) -> NDArray[np.int8]:
         return out
     sign = np.where(c[:, 0] < 0, -1.0, 1.0)[:, None]
     cc = c * sign
+    if degree <= 3:
+        return _low_degree(c, cc, regular, finite, out)
     half = degree // 2 + 1
     upper = np.zeros((n, half))
     lower = np.zeros((n, half))
@@ -281,6 +283,27 @@ def routh_hurwitz_batch(coefficients: ArrayLike) -> NDArray[np.int8]:
             upper, lower = lower, new
     decided = regular & ~doubtful
     out[decided] = np.where(changes[decided] > 0, Stability.UNSTABLE, Stability.STABLE)
+    for row in np.flatnonzero(finite & ~decided):
+        out[row] = routh_hurwitz(c[row]).stability
+    return out
+
+
+def _low_degree(c: NDArray, cc: NDArray, regular: NDArray, finite: NDArray, out: NDArray) -> NDArray[np.int8]:
+    """Degrees 1–3 in closed form (the Routh conditions written out); ties go to the exact path."""
+    positive = np.all(cc > 0, axis=1)
+    if c.shape[1] == 4:
+        a3, a2, a1, a0 = cc.T
+        margin = a2 * a1 - a3 * a0
+        scale = np.abs(a2 * a1) + np.abs(a3 * a0)
+        clear = np.abs(margin) > _CANCELLATION_TOL * scale
+        stable = positive & (margin > 0)
+    else:
+        clear = np.ones(c.shape[0], dtype=bool)
+        stable = positive
+    # A sign change among the coefficients decides "unstable" outright.
+    has_negative = np.any(cc < 0, axis=1)
+    decided = regular & ((positive & clear) | has_negative)
+    out[decided] = np.where(stable[decided], Stability.STABLE, Stability.UNSTABLE)
     for row in np.flatnonzero(finite & ~decided):
         out[row] = routh_hurwitz(c[row]).stability
     return out

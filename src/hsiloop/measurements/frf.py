@@ -34,6 +34,13 @@ class Observation:
     indices : ndarray of int
         Positions of the points in the FRF's frequency grid.
     form : str
+    noise_covariance : ndarray, complex, shape (n_points, n_points), or None
+        Covariance of the estimate's errors per unit variance of white
+        response noise: E[e_k conj(e_l)] / sigma_noise**2 (see
+        :meth:`FRF.noise_covariance`). Windows make neighbouring lines
+        strongly correlated (0.94 between adjacent lines for the thesis'
+        empty configuration A with tau = 2 s); a likelihood that knows it stays
+        calibrated.
     """
 
     omega_rad_s: NDArray[np.float64]
@@ -41,6 +48,7 @@ class Observation:
     values: NDArray[np.complex128]
     indices: NDArray[np.intp]
     form: str = "accelerance"
+    noise_covariance: NDArray[np.complex128] | None = None
 
     @property
     def frequency_hz(self) -> NDArray[np.float64]:
@@ -82,6 +90,31 @@ class FRF:
     n_hits: int
     hits: tuple[HitReport, ...]
     channel: str
+    force_spectra: NDArray[np.complex128] | None = None
+    window_power_spectra: NDArray[np.complex128] | None = None
+
+    def noise_covariance(self, indices: NDArray[np.intp], estimator: str = "H1") -> NDArray[np.complex128]:
+        """Covariance of the H1 errors at grid lines ``indices`` per unit white response-noise variance.
+
+        With response noise n(t) of variance s2 and response window w_h(t) on
+        hit h, the noise in line k is N_hk = sum_t n(t) w_h(t) exp(-2 pi i k t / N),
+        so E[N_hk conj(N_hl)] = s2 * P_h(k - l) with P_h the DFT of w_h**2.
+        H1's error is sum_h conj(F_hk) N_hk / S_ff,k; its covariance follows.
+        The force is taken as noise-free (its window keeps its noise small).
+        """
+        if self.force_spectra is None or self.window_power_spectra is None:
+            raise HsiloopError("FRF: this estimate carries no spectra to derive its noise covariance from")
+        if estimator != "H1":
+            raise HsiloopError(f"FRF: the noise covariance is derived for H1, received {estimator!r}")
+        idx = np.asarray(indices)
+        n = self.window_power_spectra.shape[1]
+        lag = (idx[:, None] - idx[None, :]) % n
+        f = self.force_spectra[:, idx]
+        s_ff = np.sum(np.abs(f) ** 2, axis=0)
+        cov = np.zeros((idx.size, idx.size), dtype=complex)
+        for fh, ph in zip(f, self.window_power_spectra):
+            cov += np.conj(fh)[:, None] * fh[None, :] * ph[lag]
+        return cov / (s_ff[:, None] * s_ff[None, :])
 
     @property
     def omega_rad_s(self) -> NDArray[np.float64]:
@@ -148,7 +181,8 @@ class FRF:
         return indices
 
     def _observation(self, indices: NDArray[np.intp], values: NDArray[np.complex128]) -> Observation:
-        return Observation(self.omega_rad_s[indices], self.s[indices], values[indices], indices, self.form)
+        cov = None if self.force_spectra is None or values is not self.h1 else self.noise_covariance(indices)
+        return Observation(self.omega_rad_s[indices], self.s[indices], values[indices], indices, self.form, cov)
 
 
 def estimate_frf(
@@ -228,8 +262,10 @@ def estimate_frf(
     s_ff = np.zeros(n // 2 + 1)
     s_yy = np.zeros(n // 2 + 1)
     s_fy = np.zeros(n // 2 + 1, dtype=complex)
+    force_spectra, window_power = [], []
     for record, rep in used:
         force, response = record.force.copy(), record.response(channel).copy()
+        response_window = np.ones(n)
         if exponential_tau_s is not None or force_window_s is not None:
             if rep.trigger_index is None:
                 raise HsiloopError(f"estimate_frf: record '{record.source}' has no detected impact to place the windows at")
@@ -241,8 +277,11 @@ def estimate_frf(
                 decay = np.where(before, 0.0, np.exp(-(t - start) / exponential_tau_s))
                 force *= decay
                 response *= decay
+                response_window = decay
         f_spec = np.fft.rfft(force)
         y_spec = np.fft.rfft(response)
+        force_spectra.append(f_spec)
+        window_power.append(np.fft.fft(response_window**2))
         s_ff += np.abs(f_spec) ** 2
         s_yy += np.abs(y_spec) ** 2
         s_fy += np.conj(f_spec) * y_spec
@@ -253,5 +292,5 @@ def estimate_frf(
     name = channel if isinstance(channel, str) else records[0].response_names[channel]
     return FRF(
         np.fft.rfftfreq(n, 1.0 / rate), h1, h2, coherence, "accelerance", exponential_tau_s, force_window_s,
-        len(used), tuple(reports), name,
+        len(used), tuple(reports), name, np.array(force_spectra), np.array(window_power),
     )

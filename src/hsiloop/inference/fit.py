@@ -1,0 +1,201 @@
+"""The preliminary fit on D1 (thesis chapter 3.3): Nelder–Mead on the mean squared error."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.optimize import minimize
+
+from ..errors import HsiloopError
+from .likelihood import FRFLikelihood
+
+__all__ = ["PreliminaryFit", "preliminary_fit", "sigma_prior_scale"]
+
+
+@dataclass(frozen=True)
+class PreliminaryFit:
+    """Best model parameters on D1 and the error level they leave.
+
+    Attributes
+    ----------
+    names : tuple of str
+        The model's parameters (sigma excluded).
+    theta : ndarray
+        The minimiser.
+    mse : float
+        Mean squared residual at the minimiser.
+    rmse : float
+    n_function_evaluations : int
+    success : bool
+    """
+
+    names: tuple[str, ...]
+    theta: NDArray[np.float64]
+    mse: float
+    rmse: float
+    n_function_evaluations: int
+    success: bool
+
+    def sigma_beta(self, alpha: float = 10.0) -> float:
+        """Scale of sigma's Inverse-Gamma(alpha, beta) prior; see :func:`sigma_prior_scale`."""
+        return sigma_prior_scale(self.rmse, alpha)
+
+
+def sigma_prior_scale(rmse: float, alpha: float = 10.0) -> float:
+    """beta of sigma's Inverse-Gamma prior from the preliminary fit's root-mean-square error.
+
+    The prior mean beta / (alpha - 1) is set to the RMSE left by the fit on
+    D1, so beta = (alpha - 1) * RMSE; with the thesis' alpha = 10 the prior
+    then has a coefficient of variation of 1 / sqrt(alpha - 2) = 35 %.
+    """
+    if not alpha > 1:
+        raise HsiloopError(f"sigma_prior_scale: alpha must be > 1 for a finite prior mean, received {alpha!r}")
+    if not (np.isfinite(rmse) and rmse > 0):
+        raise HsiloopError(f"sigma_prior_scale: rmse must be a finite number > 0, received {rmse!r}")
+    return (alpha - 1.0) * rmse
+
+
+def preliminary_fit(
+    likelihood: FRFLikelihood,
+    start: NDArray,
+    scale: NDArray | None = None,
+    *,
+    log_prior=None,
+    max_evaluations: int = 20_000,
+) -> PreliminaryFit:
+    """Minimise the mean squared residual on the likelihood's data (D1) by Nelder–Mead.
+
+    With ``log_prior`` the objective is the negative log posterior with sigma
+    profiled out, ``n / 2 * log(MSE) - log prior(theta)``: a MAP-like point.
+    It reduces to the plain MSE fit for flat priors and is needed when the
+    data alone cannot separate parameters (an occupied FRF fixes the total
+    damping; only the structure's prior from the empty test splits it between
+    structure and occupant).
+
+    Parameters
+    ----------
+    likelihood : FRFLikelihood
+        Built on D1's observations; its error form defines the residual.
+    start : ndarray
+        Model parameters to start from (e.g. the prior means); inside the
+        model's domain and stable.
+    scale : ndarray, optional
+        Typical size of each parameter (e.g. the prior standard deviations):
+        the search runs in ``(theta - start) / scale``, so parameters of very
+        different magnitudes (k ~ 4e5 N/m, ti ~ 0.04 s) move alike. Default:
+        10 % of |start|, or 1 where start is 0.
+    """
+    names = likelihood.model.parameter_names
+    x0 = np.asarray(start, dtype=float).reshape(-1)
+    if x0.size != len(names):
+        raise HsiloopError(f"preliminary_fit: start must have {len(names)} values ({', '.join(names)}), received {x0.size}")
+    if not likelihood.valid(x0[None, :])[0]:
+        raise HsiloopError(
+            f"preliminary_fit: the start {dict(zip(names, x0.tolist()))} is outside the model's domain or unstable"
+        )
+    s = np.where(x0 != 0, 0.1 * np.abs(x0), 1.0) if scale is None else np.asarray(scale, dtype=float).reshape(-1)
+    if s.size != x0.size or not np.all(np.isfinite(s) & (s > 0)):
+        raise HsiloopError(f"preliminary_fit: scale must hold {x0.size} finite positive values, received {s!r}")
+
+    n = likelihood.n_points
+
+    def mse_of(theta: NDArray) -> float:
+        r = likelihood.residuals(theta[None, :])[0]
+        return float(np.mean(r * r)) if np.all(np.isfinite(r)) else np.inf
+
+    def mse(z: NDArray) -> float:
+        theta = x0 + z * s
+        value = mse_of(theta)
+        if log_prior is None or not np.isfinite(value):
+            return value
+        lp = float(log_prior(theta[None, :])[0])
+        return 0.5 * n * np.log(max(value, 1e-300)) - lp if np.isfinite(lp) else np.inf
+
+    best = minimize(mse, np.zeros_like(x0), method="Nelder-Mead",
+                    options={"maxfev": max_evaluations, "xatol": 1e-8, "fatol": 1e-14, "adaptive": True})
+    # A restart from the first optimum guards against a collapsed simplex.
+    again = minimize(mse, best.x, method="Nelder-Mead",
+                     options={"maxfev": max_evaluations, "xatol": 1e-10, "fatol": 1e-16, "adaptive": True})
+    if again.fun <= best.fun:
+        best = again
+    theta = x0 + best.x * s
+    value = mse_of(theta)
+    if not np.isfinite(value):
+        raise HsiloopError("preliminary_fit: no finite mean squared error found from the start")
+    return PreliminaryFit(tuple(names), theta, value, float(np.sqrt(value)), int(best.nfev), bool(best.success))
+
+
+def gauss_newton_covariance(likelihood: FRFLikelihood, theta: NDArray, sigma: float, prior_scale: NDArray) -> NDArray:
+    """Laplace-style covariance of the model parameters at a fit: (J^T J / sigma^2 + diag(1 / s^2))^-1.
+
+    J is the Jacobian of the predicted values (central differences, all
+    perturbed points in one batch); the diagonal term is a Gaussian prior of
+    the given scales, which keeps directions the data do not inform (an
+    integral time that only matters through kp / ti, say) at the prior's width
+    instead of infinity.
+    """
+    theta = np.asarray(theta, dtype=float).reshape(-1)
+    s = np.asarray(prior_scale, dtype=float).reshape(-1)
+    d = theta.size
+    step = 1e-5 * np.where(theta != 0, np.abs(theta), s)
+    points = np.concatenate([theta + np.diag(step), theta - np.diag(step)])
+    pred = likelihood.predict(points)
+    jac = (pred[:d] - pred[d:]).T / (2 * step)
+    if not np.all(np.isfinite(jac)):
+        return np.diag(s**2)
+    info = jac.T @ jac / sigma**2 + np.diag(1.0 / s**2)
+    cov = np.linalg.inv(info)
+    return 0.5 * (cov + cov.T)
+
+
+def occupant_start(
+    loop,
+    observation,
+    structure_theta: NDArray,
+    candidates: NDArray,
+    *,
+    max_evaluations: int = 4000,
+) -> NDArray:
+    """A start for the occupants' parameters that reproduces the measured apparent mass.
+
+    From eq. 2.8, sum_i H_i(s) = 1 / TF(s) - 1 / G(s): with the measured FRF
+    for TF and the (empty) structure's parameters in G this is the apparent
+    mass the occupants must supply at the observed points. The candidate
+    occupant parameters (prior means and draws) are ranked by their relative
+    misfit to it and the best few polished by Nelder–Mead.
+    """
+    s_points = observation.s
+    g = loop.structure.evaluate(s_points, structure_theta)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        wanted = 1.0 / observation.values - 1.0 / g
+    n_struct = loop.structure.n_params
+
+    def misfit(occ: NDArray) -> NDArray:
+        occ = np.atleast_2d(occ)
+        theta = np.column_stack([np.broadcast_to(structure_theta, (occ.shape[0], n_struct)), occ])
+        ok = loop.in_domain(theta)
+        out = np.full(occ.shape[0], np.inf)
+        if np.any(ok):
+            total = np.zeros((int(ok.sum()), s_points.size), dtype=complex)
+            for name, h in loop.occupants.items():
+                cols = loop.split(theta[ok])[name]
+                total += h.evaluate(s_points, cols, check=False)
+            out[ok] = np.mean(np.abs(total - wanted) ** 2, axis=1) / np.mean(np.abs(wanted) ** 2)
+        return np.where(np.isfinite(out), out, np.inf)
+
+    candidates = np.atleast_2d(candidates)
+    values = misfit(candidates)
+    order = np.argsort(values)
+    best, best_value = candidates[order[0]], values[order[0]]
+    for c in candidates[order[:3]]:
+        scale = np.where(c != 0, np.abs(c), 1.0)
+        res = minimize(lambda z: float(misfit(c + z * scale)[0]), np.zeros_like(c), method="Nelder-Mead",
+                       options={"maxfev": max_evaluations, "xatol": 1e-9, "fatol": 1e-14, "adaptive": True})
+        if res.fun < best_value:
+            best, best_value = c + res.x * scale, float(res.fun)
+    return best
+
+
+__all__ += ["gauss_newton_covariance", "occupant_start"]

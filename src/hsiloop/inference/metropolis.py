@@ -1,0 +1,185 @@
+"""Many parallel random-walk Metropolis chains, vectorised over the chains (the thesis' path).
+
+Every iteration proposes a move for all chains at once and evaluates the
+likelihood on the whole batch. During burn-in the proposal covariance is
+adapted from the pooled chains (2.38**2 / d times their covariance, Haario
+et al.) and its scale steered to an acceptance rate near 0.234; after
+burn-in it is fixed, so the kept draws come from a proper Markov chain.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import HsiloopError
+from .target import Target
+
+__all__ = ["MCMCResult", "metropolis"]
+
+
+@dataclass(frozen=True)
+class MCMCResult:
+    """Kept draws of parallel Metropolis chains.
+
+    Attributes
+    ----------
+    names : tuple of str
+    samples : ndarray, shape (n_chains, n_kept, dim)
+    log_likelihood, log_prior : ndarray, shape (n_chains, n_kept)
+    acceptance_rate : ndarray, shape (n_chains,)
+        After burn-in.
+    n_iterations, burn_in, thin : int
+        Per chain.
+    n_evaluations : int
+        Likelihood evaluations (draws) in total.
+    wall_time_s : float
+    proposal_covariance : ndarray
+    """
+
+    names: tuple[str, ...]
+    samples: NDArray[np.float64]
+    log_likelihood: NDArray[np.float64]
+    log_prior: NDArray[np.float64]
+    acceptance_rate: NDArray[np.float64]
+    n_iterations: int
+    burn_in: int
+    thin: int
+    n_evaluations: int
+    wall_time_s: float
+    proposal_covariance: NDArray[np.float64]
+
+    @property
+    def n_chains(self) -> int:
+        """Number of chains."""
+        return self.samples.shape[0]
+
+    def as_dict(self) -> dict[str, NDArray[np.float64]]:
+        """Kept draws by parameter name, each (n_chains, n_kept)."""
+        return {n: self.samples[:, :, i] for i, n in enumerate(self.names)}
+
+    def flat(self) -> NDArray[np.float64]:
+        """All kept draws as (n_chains * n_kept, dim)."""
+        return self.samples.reshape(-1, self.samples.shape[-1])
+
+
+def metropolis(
+    target: Target,
+    start: NDArray,
+    seed: int | np.random.Generator,
+    *,
+    n_iterations: int,
+    burn_in: int,
+    thin: int = 1,
+    proposal_covariance: NDArray | None = None,
+    adapt: bool = True,
+    adapt_every: int = 100,
+    progress: bool = False,
+) -> MCMCResult:
+    """Run parallel random-walk Metropolis chains.
+
+    Parameters
+    ----------
+    target : Target
+    start : ndarray, shape (n_chains, dim)
+        One starting point per chain, each inside the prior's support (and
+        stable); e.g. TMCMC draws, or a preliminary fit plus a small spread.
+    seed : int or numpy.random.Generator
+    n_iterations : int
+        Iterations per chain, burn-in included. The thesis' 1,000,000 draws
+        with 500,000 burn-in are e.g. 100 chains x 10,000 iterations with
+        burn_in=5,000.
+    burn_in : int
+        Iterations per chain discarded (and used for adaptation).
+    thin : int
+        Keep every ``thin``-th draw after burn-in.
+    proposal_covariance : ndarray, optional
+        Starting proposal covariance (default: from the starting points'
+        spread, or 1e-4 of their squared magnitude).
+    adapt : bool
+        Adapt the proposal during burn-in.
+    progress : bool
+        Show a progress bar (tqdm).
+    """
+    start = np.atleast_2d(np.asarray(start, dtype=float))
+    n_chains, dim = start.shape
+    if dim != len(target.names):
+        raise HsiloopError(f"metropolis: start must have {len(target.names)} columns ({', '.join(target.names)}), received {dim}")
+    for label, value, low in (("n_iterations", n_iterations, 1), ("thin", thin, 1), ("burn_in", burn_in, 0), ("adapt_every", adapt_every, 1)):
+        if not (isinstance(value, (int, np.integer)) and value >= low):
+            raise HsiloopError(f"metropolis: {label} must be an integer >= {low}, received {value!r}")
+    if burn_in >= n_iterations:
+        raise HsiloopError(f"metropolis: burn_in ({burn_in}) must be smaller than n_iterations ({n_iterations})")
+    rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+    t0 = time.perf_counter()
+    evaluations0 = target.n_evaluations
+    theta = start.copy()
+    log_prior, log_like = target.evaluate(theta)
+    bad = ~(np.isfinite(log_prior) & np.isfinite(log_like))
+    if np.any(bad):
+        row = int(np.flatnonzero(bad)[0])
+        target.prior.check_point(theta[row], label=f"start of chain {row}")
+        raise HsiloopError(f"metropolis: the likelihood is -inf at the start of chain {row}: {theta[row].tolist()}")
+    if proposal_covariance is None:
+        if n_chains > dim:
+            proposal_covariance = np.cov(theta, rowvar=False) * 2.38**2 / dim
+        else:
+            proposal_covariance = np.diag((1e-2 * np.abs(theta).mean(axis=0) + 1e-12) ** 2)
+    cov = np.array(proposal_covariance, dtype=float).reshape(dim, dim)
+    chol = _cholesky(cov)
+    scale = 1.0
+    n_kept = (n_iterations - burn_in) // thin
+    kept = np.empty((n_chains, n_kept, dim))
+    kept_ll = np.empty((n_chains, n_kept))
+    kept_lp = np.empty((n_chains, n_kept))
+    accepted_after = np.zeros(n_chains)
+    window: list[NDArray] = []
+    window_accept = 0
+    iterator = range(n_iterations)
+    if progress:
+        from tqdm.auto import tqdm
+
+        iterator = tqdm(iterator, desc="metropolis", unit="it", leave=False, mininterval=0.5)
+    for it in iterator:
+        proposal = theta + scale * rng.standard_normal((n_chains, dim)) @ chol.T
+        lp, ll = target.evaluate(proposal)
+        with np.errstate(invalid="ignore"):
+            accept = np.log(rng.uniform(size=n_chains)) < (lp + ll) - (log_prior + log_like)
+        accept &= np.isfinite(lp) & np.isfinite(ll)
+        theta[accept], log_prior[accept], log_like[accept] = proposal[accept], lp[accept], ll[accept]
+        if it < burn_in:
+            if adapt:
+                window.append(theta.copy())
+                window_accept += int(accept.sum())
+                if (it + 1) % adapt_every == 0:
+                    rate = window_accept / (adapt_every * n_chains)
+                    scale *= float(np.exp(np.clip(rate - 0.234, -0.3, 0.3) * 3.0))
+                    pooled = np.concatenate(window)
+                    if pooled.shape[0] > 2 * dim:
+                        new = np.cov(pooled, rowvar=False).reshape(dim, dim) * 2.38**2 / dim
+                        if np.all(np.isfinite(new)) and np.all(np.diag(new) > 0):
+                            cov = new
+                            chol = _cholesky(cov)
+                    window, window_accept = [], 0
+        else:
+            accepted_after += accept
+            j = it - burn_in
+            if j % thin == 0 and j // thin < n_kept:
+                kept[:, j // thin] = theta
+                kept_ll[:, j // thin] = log_like
+                kept_lp[:, j // thin] = log_prior
+    return MCMCResult(
+        target.names, kept, kept_ll, kept_lp, accepted_after / (n_iterations - burn_in), int(n_iterations),
+        int(burn_in), int(thin), target.n_evaluations - evaluations0, time.perf_counter() - t0, cov * scale**2,
+    )
+
+
+def _cholesky(cov: NDArray) -> NDArray:
+    cov = 0.5 * (cov + cov.T)
+    try:
+        return np.linalg.cholesky(cov + 1e-12 * np.diag(np.diag(cov)))
+    except np.linalg.LinAlgError:
+        return np.diag(np.sqrt(np.clip(np.diag(cov), 1e-300, None)))

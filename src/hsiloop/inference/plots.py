@@ -1,0 +1,99 @@
+"""Figures: pair plots with marginal histograms, Geweke plots, predictive checks (PNG bytes)."""
+
+from __future__ import annotations
+
+import io
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .diagnostics import geweke_curve
+from .predictive import PredictiveCheck
+
+__all__ = ["pair_plot", "geweke_plot", "predictive_plot"]
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _png(fig) -> bytes:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png")
+    _pyplot().close(fig)
+    return buf.getvalue()
+
+
+def pair_plot(samples: NDArray, names: Sequence[str], *, max_points: int = 3000, seed: int = 0, title: str = "") -> bytes:
+    """Marginal histograms on the diagonal, scatter of pairs below it (Figures 3.6, 4.2–4.7)."""
+    plt = _pyplot()
+    samples = np.asarray(samples).reshape(-1, len(names))
+    rng = np.random.default_rng(seed)
+    shown = samples[rng.choice(samples.shape[0], min(max_points, samples.shape[0]), replace=False)]
+    d = len(names)
+    fig, axes = plt.subplots(d, d, figsize=(2.0 * d + 1, 2.0 * d + 1), dpi=90, squeeze=False)
+    for i in range(d):
+        for j in range(d):
+            ax = axes[i, j]
+            if i == j:
+                ax.hist(samples[:, i], bins=40, color="C0", alpha=0.8)
+            elif i > j:
+                ax.plot(shown[:, j], shown[:, i], ".", ms=1.5, alpha=0.4, color="C0")
+            else:
+                ax.axis("off")
+            if i == d - 1:
+                ax.set_xlabel(names[j], fontsize=8)
+            if j == 0 and i > 0:
+                ax.set_ylabel(names[i], fontsize=8)
+            ax.tick_params(labelsize=6)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    return _png(fig)
+
+
+def geweke_plot(chains: NDArray, names: Sequence[str], *, title: str = "") -> bytes:
+    """Geweke z-scores of the chain-averaged trace against the first iteration kept, with the +-2 band (Appendix B)."""
+    plt = _pyplot()
+    chains = np.asarray(chains)
+    d = len(names)
+    fig, axes = plt.subplots(d, 1, figsize=(6.5, 1.6 * d + 0.8), dpi=90, squeeze=False, sharex=True)
+    for i, name in enumerate(names):
+        starts, z = geweke_curve(chains[:, :, i].mean(axis=0))
+        ax = axes[i, 0]
+        ax.plot(starts, z, "o", ms=3)
+        ax.axhspan(-2, 2, color="C2", alpha=0.15)
+        ax.axhline(0, color="k", lw=0.5)
+        ax.set_ylabel(f"z: {name}", fontsize=8)
+        ax.set_ylim(min(-3, np.nanmin(z) - 0.5), max(3, np.nanmax(z) + 0.5))
+    axes[-1, 0].set_xlabel("first iteration kept (after burn-in)")
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    return _png(fig)
+
+
+def predictive_plot(check: PredictiveCheck, *, ylabel: str = "|accelerance| [1/kg]", title: str = "") -> bytes:
+    """The 95 % predictive band, its median and the held-out points (Figure 3.7)."""
+    plt = _pyplot()
+    order = np.argsort(check.omega_rad_s)
+    fig, ax = plt.subplots(figsize=(6.5, 4.0), dpi=100)
+    w = check.omega_rad_s[order]
+    ax.fill_between(w, check.lower[order], check.upper[order], color="C0", alpha=0.25, label=f"{100 * check.prob:.0f} % band")
+    ax.plot(w, check.median[order], color="C0", lw=1, label="median prediction")
+    ax.plot(w[check.inside[order]], check.observed[order][check.inside[order]], "o", ms=3.5, color="k", label="held-out data (inside)")
+    if np.any(~check.inside):
+        ax.plot(w[~check.inside[order]], check.observed[order][~check.inside[order]], "x", ms=5, color="C3", label="outside")
+    ax.set_xlabel("angular frequency ω [rad/s]")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title or f"Posterior predictive check: {100 * check.coverage:.0f} % of points inside")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return _png(fig)

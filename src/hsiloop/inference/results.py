@@ -1,0 +1,102 @@
+"""Posterior storage as ArviZ InferenceData (netCDF), written atomically."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+import warnings
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .likelihood import FRFLikelihood
+from .metropolis import MCMCResult
+
+__all__ = ["to_inference_data", "save_netcdf", "load_netcdf"]
+
+
+def _arviz():
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FutureWarning)
+        import arviz
+
+    return arviz
+
+
+def to_inference_data(
+    result: MCMCResult,
+    likelihood: FRFLikelihood | None = None,
+    prior_samples: NDArray | None = None,
+    attrs: dict | None = None,
+):
+    """An ``arviz.InferenceData`` with posterior, sample stats, log-likelihood, prior and observed data.
+
+    Parameters
+    ----------
+    result : MCMCResult
+    likelihood : FRFLikelihood, optional
+        For the pointwise log-likelihood of every kept draw and the observed data.
+    prior_samples : ndarray, shape (n, dim), optional
+    attrs : dict, optional
+        Extra attributes (e.g. the prior's description and the seed).
+    """
+    az = _arviz()
+    names = list(result.names)
+    posterior = {n: result.samples[:, :, i] for i, n in enumerate(names)}
+    sample_stats = {
+        "lp": result.log_prior + result.log_likelihood,
+        "log_likelihood_total": result.log_likelihood,
+        "log_prior": result.log_prior,
+    }
+    kwargs: dict = {"posterior": posterior, "sample_stats": sample_stats}
+    if prior_samples is not None:
+        kwargs["prior"] = {n: np.asarray(prior_samples)[None, :, i] for i, n in enumerate(names)}
+    if likelihood is not None:
+        flat = result.flat()
+        pointwise = likelihood.pointwise(flat).reshape(result.n_chains, -1, likelihood.n_points)
+        kwargs["log_likelihood"] = {"frf": pointwise}
+        omega = np.concatenate([o.omega_rad_s for o in likelihood.observations])
+        if likelihood.error == "complex":
+            omega = np.concatenate([omega, omega])
+        kwargs["observed_data"] = {"frf": likelihood._observed}
+        kwargs["coords"] = {"point": np.arange(likelihood.n_points)}
+        kwargs["dims"] = {"frf": ["point"]}
+        kwargs["constant_data"] = {"omega_rad_s": omega}
+        kwargs["dims"]["omega_rad_s"] = ["point"]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        idata = az.from_dict(**kwargs)
+    base_attrs = {
+        "n_iterations": result.n_iterations,
+        "burn_in": result.burn_in,
+        "thin": result.thin,
+        "n_evaluations": result.n_evaluations,
+        "wall_time_s": result.wall_time_s,
+        "sampler": "hsiloop.inference.metropolis (parallel random-walk Metropolis)",
+    }
+    if likelihood is not None:
+        base_attrs["error_form"] = likelihood.error
+    idata.posterior.attrs.update({**base_attrs, **(attrs or {})})
+    return idata
+
+
+def save_netcdf(idata, path: str | os.PathLike) -> Path:
+    """Write InferenceData to netCDF through a temporary file and a rename."""
+    target = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+    os.close(fd)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            idata.to_netcdf(tmp)
+        os.replace(tmp, target)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return target
+
+
+def load_netcdf(path: str | os.PathLike):
+    """Read InferenceData written by :func:`save_netcdf`."""
+    return _arviz().from_netcdf(os.fspath(path))
