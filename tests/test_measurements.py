@@ -107,7 +107,7 @@ def test_virtual_lab_is_deterministic_and_thesis_shaped():
 def test_virtual_lab_response_is_exact_for_the_piecewise_linear_force(model):
     # scipy's lsim integrates a linearly interpolated input with matrix
     # exponentials: an independent exact solution of the same problem.
-    test = ImpactTest(resample_to_hz=None, force_noise_n=0.0, response_noise=0.0, duration_s=8.0)
+    test = ImpactTest(resample_to_hz=None, force_noise_n=0.0, response_noise=0.0, duration_s=8.0, oversampling=1)
     record = simulate_impact(model, 0, test=test)
     num, den = model.polynomials()
     _, expected, _ = scipy.signal.lsim((num, den), record.force, record.time_s)

@@ -122,7 +122,7 @@ class FRFLikelihood:
         out = np.empty_like(r)
         logdet = 0.0
         for block, chol in self._blocks:
-            out[:, block] = solve_triangular(chol, r[:, block].T, lower=True).T
+            out[:, block] = solve_triangular(chol, r[:, block].T, lower=True, check_finite=False).T
             logdet += float(np.sum(np.log(np.diag(chol))))
         return out, logdet
 

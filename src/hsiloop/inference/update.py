@@ -43,9 +43,9 @@ class UpdateSettings:
 
     n_tmcmc: int = 2000
     n_chains: int = 32
-    n_iterations: int = 6000
-    burn_in: int = 3000
-    thin: int = 2
+    n_iterations: int = 8000
+    burn_in: int = 4000
+    thin: int = 1
     sigma_alpha: float = 10.0
     n_start_candidates: int = 200
     n_predictive: int = 4000

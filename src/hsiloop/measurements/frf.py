@@ -8,10 +8,11 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.signal import resample_poly
 
 from ..errors import HsiloopError
 from .checks import HitReport, inspect_hit
-from .record import Record
+from .record import ANTI_ALIAS_WINDOW, Record
 
 __all__ = ["FRF", "Observation", "estimate_frf"]
 
@@ -92,28 +93,33 @@ class FRF:
     channel: str
     force_spectra: NDArray[np.complex128] | None = None
     window_power_spectra: NDArray[np.complex128] | None = None
+    noise_variances: NDArray[np.float64] | None = None
 
     def noise_covariance(self, indices: NDArray[np.intp], estimator: str = "H1") -> NDArray[np.complex128]:
-        """Covariance of the H1 errors at grid lines ``indices`` per unit white response-noise variance.
+        """Covariance of the H1 errors at grid lines ``indices``, up to one overall scale.
 
-        With response noise n(t) of variance s2 and response window w_h(t) on
-        hit h, the noise in line k is N_hk = sum_t n(t) w_h(t) exp(-2 pi i k t / N),
-        so E[N_hk conj(N_hl)] = s2 * P_h(k - l) with P_h the DFT of w_h**2.
-        H1's error is sum_h conj(F_hk) N_hk / S_ff,k; its covariance follows.
-        The force is taken as noise-free (its window keeps its noise small).
+        With white noise of variances s_y (response) and s_f (force) on hit h,
+        windowed by w_y and w_f, the noise in line k is N_k = sum_t n(t) w(t)
+        exp(-2 pi i k t / N), so E[N_k conj(N_l)] = s * P(k - l) with P the DFT
+        of w**2. To first order H1's error is
+        sum_h conj(F_hk) (N_y,hk - H_k N_f,hk) / S_ff,k, whose covariance this
+        returns. The variances are measured on each record's pre-trigger part
+        (noise only), so only their overall scale is left to the likelihood.
         """
         if self.force_spectra is None or self.window_power_spectra is None:
             raise HsiloopError("FRF: this estimate carries no spectra to derive its noise covariance from")
         if estimator != "H1":
             raise HsiloopError(f"FRF: the noise covariance is derived for H1, received {estimator!r}")
         idx = np.asarray(indices)
-        n = self.window_power_spectra.shape[1]
+        n = self.window_power_spectra.shape[-1]
         lag = (idx[:, None] - idx[None, :]) % n
         f = self.force_spectra[:, idx]
+        h = self.h1[idx]
         s_ff = np.sum(np.abs(f) ** 2, axis=0)
         cov = np.zeros((idx.size, idx.size), dtype=complex)
-        for fh, ph in zip(f, self.window_power_spectra):
-            cov += np.conj(fh)[:, None] * fh[None, :] * ph[lag]
+        for fh, (p_y, p_f), (var_y, var_f) in zip(f, self.window_power_spectra, self.noise_variances):
+            outer = np.conj(fh)[:, None] * fh[None, :]
+            cov += outer * (var_y * p_y[lag] + var_f * (h[:, None] * np.conj(h)[None, :]) * p_f[lag])
         return cov / (s_ff[:, None] * s_ff[None, :])
 
     @property
@@ -192,6 +198,7 @@ def estimate_frf(
     exponential_tau_s: float | None = None,
     force_window_s: float | None = None,
     pretrigger_s: float = 0.1,
+    resample_to_hz: float | None = None,
     check: bool = True,
     **check_options,
 ) -> FRF:
@@ -218,6 +225,13 @@ def estimate_frf(
     pretrigger_s : float
         How far before the detected trigger the windows start [s]; the default
         clears the ringing a resampling filter spreads ahead of the pulse.
+    resample_to_hz : float, optional
+        Check and window the records at their own rate, then resample the
+        windowed signals (``resample_poly``) before the transform, e.g. 1652 Hz
+        raw records analysed at 150 Hz as the thesis did. Windowing before
+        resampling keeps the exponential window's shift exact: windowing at
+        the low rate lets the window's spectral tails alias and biases H1 by
+        ~1e-4 near resonance.
     check : bool
         Run :func:`~hsiloop.measurements.checks.inspect_hit` and leave out
         (but report, in ``FRF.hits``) the hits it rejects.
@@ -259,29 +273,50 @@ def estimate_frf(
         reasons = "; ".join(f"'{rep.source}': {', '.join(rep.problems)}" for rep in reports)
         raise HsiloopError(f"estimate_frf: every hit was rejected ({reasons})")
     t = np.arange(n) / rate
-    s_ff = np.zeros(n // 2 + 1)
-    s_yy = np.zeros(n // 2 + 1)
-    s_fy = np.zeros(n // 2 + 1, dtype=complex)
-    force_spectra, window_power = [], []
+    up = down = 1
+    if resample_to_hz is not None:
+        from .record import _ratio
+
+        if not (np.isfinite(resample_to_hz) and 0 < resample_to_hz <= rate):
+            raise HsiloopError(f"estimate_frf: resample_to_hz must be in (0, {rate:g}], received {resample_to_hz!r}")
+        up, down = _ratio(resample_to_hz, rate)
+        if (n * up) % down:
+            raise HsiloopError(
+                f"estimate_frf: {n} samples at {rate:g} Hz do not resample to a whole number of samples at {resample_to_hz:g} Hz"
+            )
+    n_out = n * up // down
+    out_rate = rate * up / down
+    s_ff = np.zeros(n_out // 2 + 1)
+    s_yy = np.zeros(n_out // 2 + 1)
+    s_fy = np.zeros(n_out // 2 + 1, dtype=complex)
+    force_spectra, window_power, noise_variances = [], [], []
     for record, rep in used:
         force, response = record.force.copy(), record.response(channel).copy()
         response_window = np.ones(n)
+        force_window = np.ones(n)
+        noise_variances.append(_pretrigger_noise(record, rep, channel, pretrigger_s))
         if exponential_tau_s is not None or force_window_s is not None:
             if rep.trigger_index is None:
                 raise HsiloopError(f"estimate_frf: record '{record.source}' has no detected impact to place the windows at")
             start = max(0.0, rep.trigger_time_s - pretrigger_s)
             before = t < start
             if force_window_s is not None:
-                force[before | (t > start + force_window_s)] = 0.0
+                force_window[before | (t > start + force_window_s)] = 0.0
+                force *= force_window
             if exponential_tau_s is not None:
                 decay = np.where(before, 0.0, np.exp(-(t - start) / exponential_tau_s))
                 force *= decay
                 response *= decay
                 response_window = decay
+                force_window = force_window * decay
+        # The error covariance is set where the noise is white: at the record's own rate.
+        force_spectra.append(np.fft.rfft(force)[: n_out // 2 + 1])
+        window_power.append([np.fft.fft(response_window**2), np.fft.fft(force_window**2)])
+        if up != down:
+            force = resample_poly(force, up, down, window=ANTI_ALIAS_WINDOW)
+            response = resample_poly(response, up, down, window=ANTI_ALIAS_WINDOW)
         f_spec = np.fft.rfft(force)
         y_spec = np.fft.rfft(response)
-        force_spectra.append(f_spec)
-        window_power.append(np.fft.fft(response_window**2))
         s_ff += np.abs(f_spec) ** 2
         s_yy += np.abs(y_spec) ** 2
         s_fy += np.conj(f_spec) * y_spec
@@ -291,6 +326,26 @@ def estimate_frf(
         coherence = np.abs(s_fy) ** 2 / (s_ff * s_yy)
     name = channel if isinstance(channel, str) else records[0].response_names[channel]
     return FRF(
-        np.fft.rfftfreq(n, 1.0 / rate), h1, h2, coherence, "accelerance", exponential_tau_s, force_window_s,
-        len(used), tuple(reports), name, np.array(force_spectra), np.array(window_power),
+        np.fft.rfftfreq(n_out, 1.0 / out_rate), h1, h2, coherence, "accelerance", exponential_tau_s, force_window_s,
+        len(used), tuple(reports), name, np.array(force_spectra), np.array(window_power), np.array(noise_variances),
     )
+
+
+def _pretrigger_noise(record: Record, report: HitReport, channel: int | str, pretrigger_s: float) -> tuple[float, float]:
+    """Variances of the response and force noise, from the samples before the impact.
+
+    Left out: the last ``pretrigger_s`` before the trigger (where an
+    acquisition filter's ringing already shows the pulse). Without at least
+    50 such samples the force noise is taken as zero and the response noise
+    as one: the covariance is then the response-noise shape alone.
+    """
+    if report.trigger_index is None:
+        return 1.0, 0.0
+    stop = int((report.trigger_time_s - 2 * pretrigger_s) * record.sampling_rate_hz)
+    if stop < 50:
+        return 1.0, 0.0
+    var_y = float(np.var(record.response(channel)[:stop]))
+    var_f = float(np.var(record.force[:stop]))
+    if var_y <= 0:
+        return 1.0, 0.0
+    return var_y, var_f

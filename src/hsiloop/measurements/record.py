@@ -11,7 +11,12 @@ from scipy.signal import resample_poly
 
 from ..errors import HsiloopError
 
-__all__ = ["Record", "resample"]
+__all__ = ["Record", "resample", "ANTI_ALIAS_WINDOW"]
+
+#: FIR design window of every resampling. scipy's default (Kaiser, beta 5)
+#: stops ~-80 dB; the hammer pulse's flat spectrum aliases through that and
+#: biases H1 by ~1e-4 near resonance. beta = 10 stops ~-140 dB (bias ~1e-7).
+ANTI_ALIAS_WINDOW = ("kaiser", 10.0)
 
 
 @dataclass(frozen=True)
@@ -121,8 +126,8 @@ def resample(record: Record, target_rate_hz: float) -> Record:
     if not (np.isfinite(target_rate_hz) and target_rate_hz > 0):
         raise HsiloopError(f"resample: target_rate_hz must be a finite number > 0, received {target_rate_hz!r}")
     up, down = _ratio(target_rate_hz, record.sampling_rate_hz)
-    force = resample_poly(record.force, up, down)
-    responses = resample_poly(record.responses, up, down, axis=1)
+    force = resample_poly(record.force, up, down, window=ANTI_ALIAS_WINDOW)
+    responses = resample_poly(record.responses, up, down, axis=1, window=ANTI_ALIAS_WINDOW)
     return Record(
         force, responses, record.sampling_rate_hz * up / down, record.response_names, record.force_unit,
         record.response_unit, record.source, {**record.metadata, "resampled_from_hz": record.sampling_rate_hz},

@@ -18,7 +18,7 @@ from scipy import signal
 
 from ..errors import HsiloopError
 from ..models import Occupant, TransferModel
-from .record import Record, resample
+from .record import ANTI_ALIAS_WINDOW, Record, resample
 
 __all__ = ["ImpactTest", "simulate_impact", "simulate_hits", "thesis_conditions"]
 
@@ -36,14 +36,22 @@ class ImpactTest:
     pulse_duration_s, peak_force_n : float
         Half-sine hammer pulse (4 ms, 1 kN).
     force_noise_n, response_noise : float
-        Standard deviations of the white sensor noise on the force [N] and
-        the response [m/s^2] channels.
+        Standard deviations of the white noise on the force [N] and the
+        response [m/s^2] channels at the acquisition rate: 0.1 N is an
+        0.23 mV/N hammer on an NI 9234; 0.002 m/s^2 (0.2 mg) is accelerometer
+        noise plus a laboratory floor's ambient vibration.
     resample_to_hz : float or None
         Rate of the returned record (150 Hz); None keeps the acquisition rate.
     double_hit_delay_s, double_hit_fraction : float or None
         Fault: a second pulse this long after the first, this fraction as strong.
     clip_response_at : float or None
         Fault: the response channel saturates at this level [m/s^2].
+    oversampling : int
+        The signals are computed at this multiple of the acquisition rate and
+        brought down to it through an anti-aliasing filter, as a delta-sigma
+        acquisition module (NI 9234) does; 1 samples the exact response
+        directly (and then aliasing of the hammer pulse's wide spectrum biases
+        H1 by ~1e-4 near resonance).
     """
 
     sampling_rate_hz: float = 1652.0
@@ -51,14 +59,17 @@ class ImpactTest:
     pretrigger_s: float = 4.0
     pulse_duration_s: float = 0.004
     peak_force_n: float = 1000.0
-    force_noise_n: float = 0.5
-    response_noise: float = 5e-4
+    force_noise_n: float = 0.1
+    response_noise: float = 2e-3
     resample_to_hz: float | None = 150.0
     double_hit_delay_s: float | None = None
     double_hit_fraction: float = 0.5
     clip_response_at: float | None = None
+    oversampling: int = 8
 
     def __post_init__(self) -> None:
+        if not (isinstance(self.oversampling, int) and self.oversampling >= 1):
+            raise HsiloopError(f"ImpactTest: oversampling must be an integer >= 1, received {self.oversampling!r}")
         for name in ("sampling_rate_hz", "duration_s", "pulse_duration_s", "peak_force_n"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0):
@@ -78,8 +89,8 @@ class ImpactTest:
             )
 
 
-def _force(test: ImpactTest) -> np.ndarray:
-    t = np.arange(int(round(test.duration_s * test.sampling_rate_hz))) / test.sampling_rate_hz
+def _force(test: ImpactTest, rate_hz: float) -> np.ndarray:
+    t = np.arange(int(round(test.duration_s * test.sampling_rate_hz)) * int(round(rate_hz / test.sampling_rate_hz))) / rate_hz
     force = np.zeros_like(t)
     pulses = [(test.pretrigger_s, 1.0)]
     if test.double_hit_delay_s is not None:
@@ -145,8 +156,12 @@ def simulate_impact(
     num, den = model.polynomials(theta)
     if int(model.stability(theta)) != 0:
         raise HsiloopError(f"simulate_impact: the {model.kind} model is not stable; an impact test would diverge")
-    force = _force(test)
-    response = _foh_response(num, den, force, 1.0 / test.sampling_rate_hz)
+    internal_rate = test.sampling_rate_hz * test.oversampling
+    force = _force(test, internal_rate)
+    response = _foh_response(num, den, force, 1.0 / internal_rate)
+    if test.oversampling > 1:  # the acquisition's anti-aliasing filter and decimation
+        force = signal.resample_poly(force, 1, test.oversampling, window=ANTI_ALIAS_WINDOW)
+        response = signal.resample_poly(response, 1, test.oversampling, window=ANTI_ALIAS_WINDOW)
     measured_force = force + rng.normal(0.0, test.force_noise_n, force.size)
     measured_response = response + rng.normal(0.0, test.response_noise, force.size)
     if test.clip_response_at is not None:  # the acquisition saturates, noise included

@@ -1,0 +1,73 @@
+"""Parameter recovery and interval coverage on the virtual laboratory (issue #4's acceptance)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hsiloop import PI, SDOF, ClosedLoop
+from hsiloop.configurations import configuration_a
+from hsiloop.inference import UpdateSettings, calibrate, structure_prior_from, thesis_priors
+from hsiloop.measurements import estimate_frf, simulate_hits
+
+# tau = 1 s: the empty structure (0.12 % damping) must have decayed to ~e-16 by
+# the record's end, or truncation leakage biases the windowed H1.
+TAU_EMPTY_S = 1.0
+FORCE_WINDOW_S = 0.2
+
+
+def _datasets(model, seed, tau):
+    hits = simulate_hits(model, seed=seed)
+    return [estimate_frf([h], exponential_tau_s=tau, force_window_s=FORCE_WINDOW_S).select_peak(25) for h in hits]
+
+
+@pytest.fixture(scope="module")
+def empty_result():
+    # One dataset is one draw: a parameter outside its 95 % interval happens in
+    # 1 of 20 correct runs. The statistical check is the coverage test below.
+    d1, d2, d3 = _datasets(configuration_a(None), 0, TAU_EMPTY_S)
+    return calibrate(ClosedLoop(SDOF()), thesis_priors("table_3_1", "structure"), d1, d2, d3, seed=0)
+
+
+def test_empty_structure_is_recovered(empty_result):
+    truth = dict(zip(("structure.m", "structure.c", "structure.k"), configuration_a(None).values))
+    for name, value in truth.items():
+        lo, hi = empty_result.summary(name).hdi_95
+        assert lo <= value <= hi, (name, value, (lo, hi))
+    assert empty_result.convergence.converged, empty_result.convergence.reasons
+    assert empty_result.predictive.coverage >= 0.9
+    # The structure's posterior is informative: k and m strongly correlated (Figure 3.6).
+    names = list(empty_result.names)
+    assert empty_result.correlation[names.index("structure.m"), names.index("structure.k")] > 0.9
+    idata = empty_result.idata
+    assert set(idata.groups()) >= {"posterior", "sample_stats", "log_likelihood", "prior", "observed_data"}
+
+
+def test_occupied_pi_is_recovered_with_the_structure_posterior_as_prior(empty_result):
+    prior = structure_prior_from(empty_result).merged(thesis_priors("table_4_3", "occupant1", ["kp", "ti"]))
+    d1, d2, d3 = _datasets(configuration_a(), 1, None)
+    result = calibrate(ClosedLoop(SDOF(), [PI()]), prior, d1, d2, d3, seed=1)
+    truth = dict(zip(result.names, configuration_a().values))
+    for name in ("occupant1.kp", "occupant1.ti", "structure.m", "structure.c", "structure.k"):
+        lo, hi = result.summary(name).hdi_95
+        assert lo <= truth[name] <= hi, (name, truth[name], (lo, hi))
+    assert result.convergence.converged, result.convergence.reasons
+    assert result.predictive.coverage >= 0.9
+    # The controller priors are +-1e4 wide; the posterior is ~1e4 times narrower.
+    assert result.summary("occupant1.kp").sd < 1.0 and result.summary("occupant1.ti").sd < 1e-3
+
+
+@pytest.mark.slow
+def test_interval_coverage_over_replicate_datasets():
+    """Each generating parameter inside its 95 % HPD interval in 88–100 % of 50 datasets."""
+    model = configuration_a(None)
+    truth = model.values
+    settings = UpdateSettings(n_tmcmc=1000, n_chains=16, n_iterations=3000, burn_in=1500)
+    inside = []
+    for replicate in range(50):
+        d1, d2, d3 = _datasets(model, 5000 + replicate, TAU_EMPTY_S)
+        result = calibrate(ClosedLoop(SDOF()), thesis_priors("table_3_1", "structure"), d1, d2, d3, seed=replicate, settings=settings)
+        inside.append([s.hdi_95[0] <= v <= s.hdi_95[1] for s, v in zip(result.summaries[:3], truth)])
+    fraction = np.mean(inside, axis=0)
+    print("coverage of the 95 % HPD intervals (m, c, k):", fraction)
+    assert np.all(fraction >= 0.88), fraction
