@@ -71,3 +71,21 @@ def test_interval_coverage_over_replicate_datasets():
     fraction = np.mean(inside, axis=0)
     print("coverage of the 95 % HPD intervals (m, c, k):", fraction)
     assert np.all(fraction >= 0.88), fraction
+
+
+def test_figures_render(empty_result, tmp_path):
+    import matplotlib.image as mpimg
+
+    from hsiloop.inference.plots import geweke_plot, pair_plot, predictive_plot
+
+    names = list(empty_result.names)
+    for label, png in (
+        ("pair", pair_plot(empty_result.samples(), names)),
+        ("geweke", geweke_plot(empty_result.mcmc.samples, names)),
+        ("ppc", predictive_plot(empty_result.predictive)),
+    ):
+        path = tmp_path / f"{label}.png"
+        path.write_bytes(png)
+        image = mpimg.imread(path)
+        assert image.ndim == 3 and image.shape[0] > 200 and image.shape[1] > 200
+        assert image[..., :3].std() > 0.05  # not a blank canvas
