@@ -1,0 +1,19 @@
+"""Model evidence and model selection (thesis chapters 2.3 and 4.2)."""
+
+from .estimate import EvidenceEstimate, agreement
+from .selection import KASS_RAFTERY, BayesFactorTable, bayes_factor_table, kass_raftery
+from .tmcmc_evidence import tmcmc_evidence
+from .vegas_integration import GaussianMap, convergence_study, vegas_evidence
+
+__all__ = [
+    "BayesFactorTable",
+    "EvidenceEstimate",
+    "GaussianMap",
+    "KASS_RAFTERY",
+    "agreement",
+    "bayes_factor_table",
+    "convergence_study",
+    "kass_raftery",
+    "tmcmc_evidence",
+    "vegas_evidence",
+]

@@ -1,0 +1,70 @@
+"""An evidence estimate, and the check that two methods agree."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["EvidenceEstimate", "agreement"]
+
+
+@dataclass(frozen=True)
+class EvidenceEstimate:
+    """log Z of one model by one method.
+
+    Attributes
+    ----------
+    method : str
+        "vegas" or "tmcmc".
+    log_evidence : float
+        Natural log of P(D | M).
+    error : float
+        Standard error of ``log_evidence``.
+    normalisation : str
+        "renormalised" (the prior divided by its mass inside the stable and
+        constrained region, a proper prior) or "thesis" (density zero where
+        unstable, not renormalised).
+    log_prior_mass : float
+        log of the prior's mass inside that region (0 when unconstrained);
+        "renormalised" subtracts it.
+    log_prior_mass_error : float
+    n_evaluations : int
+        Likelihood evaluations spent.
+    details : dict
+        Method-specific figures (Vegas' Q and coefficient of variation, the
+        TMCMC runs, ...).
+    """
+
+    method: str
+    log_evidence: float
+    error: float
+    normalisation: str
+    log_prior_mass: float = 0.0
+    log_prior_mass_error: float = 0.0
+    n_evaluations: int = 0
+    details: dict = field(default_factory=dict)
+
+    @property
+    def evidence(self) -> float:
+        """P(D | M) itself (may underflow to 0 for very small values; use log_evidence)."""
+        return float(np.exp(self.log_evidence))
+
+    def as_dict(self) -> dict:
+        """JSON-ready summary."""
+        return {
+            "value": self.log_evidence,
+            "error": self.error,
+            "normalisation": self.normalisation,
+            "log_prior_mass": self.log_prior_mass,
+            "n_evaluations": self.n_evaluations,
+            **{k: v for k, v in self.details.items() if isinstance(v, (int, float, str, bool))},
+        }
+
+
+def agreement(a: EvidenceEstimate, b: EvidenceEstimate, n_sigma: float = 3.0) -> tuple[bool, float]:
+    """Whether two estimates agree within ``n_sigma`` combined errors, and the difference in those units."""
+    combined = float(np.hypot(a.error, b.error))
+    diff = abs(a.log_evidence - b.log_evidence)
+    z = diff / combined if combined > 0 else (0.0 if diff == 0 else np.inf)
+    return bool(z <= n_sigma), float(z)

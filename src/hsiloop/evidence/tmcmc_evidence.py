@@ -1,0 +1,57 @@
+"""Model evidence by transitional MCMC, the second, independent method.
+
+Each run starts its tempering path from a heavy-tailed fit to the posterior
+(see :func:`hsiloop.inference.tmcmc`); the error is taken from the spread of
+``n_runs`` independent runs, because the per-run formula ignores the
+dependence the MCMC moves create and underestimates it several times (both
+are reported).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import HsiloopError
+from ..inference.target import Target
+from ..inference.tmcmc import tmcmc
+from .estimate import EvidenceEstimate
+from .vegas_integration import GaussianMap, _log_prior_mass
+
+__all__ = ["tmcmc_evidence"]
+
+
+def tmcmc_evidence(
+    target: Target,
+    posterior_samples: NDArray,
+    seed: int,
+    *,
+    n_runs: int = 5,
+    n_samples: int = 2000,
+    normalisation: str = "renormalised",
+    inflate: float = 2.0,
+    dof: float = 4.0,
+    n_prior_mass: int = 200_000,
+) -> EvidenceEstimate:
+    """log Z as the mean of ``n_runs`` transitional-MCMC runs, with the error of that mean."""
+    if not (isinstance(n_runs, (int, np.integer)) and n_runs >= 2):
+        raise HsiloopError(f"tmcmc_evidence: n_runs must be an integer >= 2, received {n_runs!r}")
+    rng = np.random.default_rng(seed)
+    reference = GaussianMap.from_samples(posterior_samples, inflate=inflate, dof=dof)
+    evaluations0 = target.n_evaluations
+    runs = [tmcmc(target, rng, n_samples=n_samples, reference=reference) for _ in range(n_runs)]
+    values = np.array([r.log_evidence for r in runs])
+    formula = float(np.mean([r.log_evidence_error for r in runs]))
+    spread = float(values.std(ddof=1))
+    log_mass, log_mass_error = _log_prior_mass(target, normalisation, rng, n_prior_mass)
+    log_z = float(values.mean())
+    error = spread / np.sqrt(n_runs)
+    if normalisation == "renormalised":
+        log_z -= log_mass
+        error = float(np.hypot(error, log_mass_error))
+    return EvidenceEstimate(
+        "tmcmc", log_z, float(error), normalisation, float(log_mass), float(log_mass_error),
+        target.n_evaluations - evaluations0,
+        {"n_runs": int(n_runs), "run_sd": spread, "per_run_formula_error": formula,
+         "runs": values.tolist(), "n_stages_mean": float(np.mean([len(r.betas) - 1 for r in runs]))},
+    )

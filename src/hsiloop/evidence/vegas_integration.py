@@ -1,0 +1,208 @@
+"""Model evidence by Vegas Monte Carlo integration (thesis chapter 2.3, 4.2), in log space.
+
+The evidence Z = ∫ L(theta) p(theta) dtheta of an FRF model is tiny (1e-17 to
+1e-40 in Table 4.11) and its integrand is a narrow peak in a prior box up to
+1e4 times wider (Table 4.3). Both are handled by a change of variables: the
+unit cube is mapped onto the parameter space through a heavy-tailed
+(Student-t) approximation q of the posterior, fitted to posterior samples,
+
+    Z = ∫_[0,1]^d  L(theta(u)) p(theta(u)) / q(theta(u)) du,
+
+and Vegas adapts its grid to what is left. The integrand is scaled by
+exp(-c), c near the maximum of log(L p / q), and c is added back to log Z.
+Points outside the prior's support or unstable give 0, never nan. The
+adaptation iterations are discarded; the estimate is the mean of
+``n_repeats`` independent iterations on the frozen grid (the thesis' "mean of
+20 independent iterations"), with their coefficient of variation, and a
+result whose chi-square Q is below 0.05 is refused.
+"""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import special
+
+from ..errors import HsiloopError
+from ..inference.target import Target
+from .estimate import EvidenceEstimate
+
+__all__ = ["GaussianMap", "vegas_evidence", "convergence_study"]
+
+logger = logging.getLogger(__name__)
+
+
+class GaussianMap:
+    """Unit cube -> parameters through a product of Student-t quantiles in whitened coordinates.
+
+    theta = mean + L z, z_i = t_nu^-1(u_i), with L L^T = inflate**2 * covariance.
+    """
+
+    def __init__(self, mean: NDArray, covariance: NDArray, *, inflate: float = 1.5, dof: float = 4.0) -> None:
+        self.mean = np.asarray(mean, dtype=float)
+        cov = np.asarray(covariance, dtype=float) * inflate**2
+        try:
+            self.chol = np.linalg.cholesky(0.5 * (cov + cov.T))
+        except np.linalg.LinAlgError as exc:
+            raise HsiloopError("vegas_evidence: the posterior covariance is not positive definite") from exc
+        self.dof = float(dof)
+        self.dim = self.mean.size
+        self._log_det = float(np.sum(np.log(np.diag(self.chol))))
+
+    def __call__(self, u: NDArray) -> tuple[NDArray, NDArray]:
+        """Points and log q at them for u in the open unit cube, (n, d) -> (n, d), (n,)."""
+        u = np.clip(u, 1e-15, 1 - 1e-15)
+        z = special.stdtrit(self.dof, u)
+        theta = self.mean + z @ self.chol.T
+        nu = self.dof
+        log_t = (special.gammaln((nu + 1) / 2) - special.gammaln(nu / 2) - 0.5 * np.log(nu * np.pi)
+                 - (nu + 1) / 2 * np.log1p(z * z / nu))
+        return theta, np.sum(log_t, axis=1) - self._log_det
+
+    def log_density(self, theta: NDArray) -> NDArray:
+        """log q at parameter points (n, d)."""
+        from scipy.linalg import solve_triangular
+
+        z = solve_triangular(self.chol, (np.atleast_2d(theta) - self.mean).T, lower=True).T
+        nu = self.dof
+        log_t = (special.gammaln((nu + 1) / 2) - special.gammaln(nu / 2) - 0.5 * np.log(nu * np.pi)
+                 - (nu + 1) / 2 * np.log1p(z * z / nu))
+        return np.sum(log_t, axis=1) - self._log_det
+
+    def sample(self, rng: np.random.Generator, n: int) -> NDArray:
+        """n draws of q."""
+        return self(rng.uniform(size=(n, self.dim)))[0]
+
+    @classmethod
+    def from_samples(cls, samples: NDArray, **kwargs) -> "GaussianMap":
+        """Fitted to posterior samples (their mean and covariance)."""
+        samples = np.atleast_2d(samples)
+        return cls(samples.mean(axis=0), np.cov(samples, rowvar=False).reshape(samples.shape[1], samples.shape[1]), **kwargs)
+
+
+def _integrand(target: Target, mapping: GaussianMap, shift: list[float]):
+    import vegas
+
+    @vegas.lbatchintegrand
+    def f(u):
+        theta, log_q = mapping(np.asarray(u))
+        log_prior, log_like = target.evaluate(theta)
+        value = log_prior + log_like - log_q - shift[0]
+        out = np.zeros(theta.shape[0])
+        ok = np.isfinite(value)
+        out[ok] = np.exp(np.minimum(value[ok], 700.0))
+        return out
+
+    return f
+
+
+def _log_prior_mass(target: Target, normalisation: str, rng: np.random.Generator, n: int) -> tuple[float, float]:
+    if normalisation not in ("renormalised", "thesis"):
+        raise HsiloopError(f"evidence: normalisation must be 'renormalised' or 'thesis', received {normalisation!r}")
+    return target.prior.log_normaliser(rng, n)
+
+
+def vegas_evidence(
+    target: Target,
+    posterior_samples: NDArray,
+    seed: int,
+    *,
+    neval: int = 20_000,
+    n_adapt: int = 10,
+    n_repeats: int = 20,
+    normalisation: str = "renormalised",
+    inflate: float = 1.5,
+    dof: float = 4.0,
+    n_prior_mass: int = 200_000,
+    min_q: float = 0.05,
+) -> EvidenceEstimate:
+    """log Z by Vegas on the cube mapped through a Student-t fit to the posterior.
+
+    Parameters
+    ----------
+    target : Target
+        The prior (its blocks must be proper) and the likelihood.
+    posterior_samples : ndarray, shape (n, dim)
+        Draws from the posterior (TMCMC or MCMC) that fix the map.
+    neval : int
+        Integrand evaluations per Vegas iteration.
+    n_adapt : int
+        Adaptation iterations, discarded.
+    n_repeats : int
+        Independent iterations on the frozen grid that make the estimate.
+    normalisation : {"renormalised", "thesis"}
+        Renormalise the prior over its stable / constrained region (its mass
+        estimated by sampling the prior blocks, with its error, and
+        reported), or the thesis' reading (density zero there, not renormalised).
+
+    Raises
+    ------
+    HsiloopError
+        On zero evaluations, an improper prior block, a non-finite integrand
+        at the posterior's centre, or a chi-square Q below ``min_q``.
+    """
+    import vegas
+
+    if not (isinstance(neval, (int, np.integer)) and neval > 0) or not (isinstance(n_repeats, (int, np.integer)) and n_repeats >= 2):
+        raise HsiloopError(f"vegas_evidence: neval must be > 0 and n_repeats >= 2, received neval={neval!r}, n_repeats={n_repeats!r}")
+    for cols, dist in target.prior._columns:
+        if not np.all(np.isfinite(dist.log_pdf(dist.mean[None, :]))):
+            raise HsiloopError(f"vegas_evidence: the prior {dist!r} of {[target.names[c] for c in cols]} is improper or degenerate")
+    rng = np.random.default_rng(seed)
+    mapping = GaussianMap.from_samples(posterior_samples, inflate=inflate, dof=dof)
+    log_prior, log_like = target.evaluate(mapping.mean[None, :])
+    if not np.isfinite(log_prior[0] + log_like[0]):
+        raise HsiloopError(
+            "vegas_evidence: the likelihood or prior is not finite at the posterior samples' mean; "
+            "check the samples (a multimodal posterior?) and the model"
+        )
+    theta, log_q = mapping(rng.uniform(size=(4000, mapping.dim)))
+    lp, ll = target.evaluate(theta)
+    values = lp + ll - log_q
+    shift = [float(np.max(values[np.isfinite(values)]))]
+    evaluations0 = target.n_evaluations
+    integrator = vegas.Integrator(mapping.dim * [[0.0, 1.0]], ran_array_generator=_generator(rng))
+    f = _integrand(target, mapping, shift)
+    integrator(f, nitn=n_adapt, neval=neval)  # adaptation, discarded
+    result = integrator(f, nitn=n_repeats, neval=neval, adapt=False)
+    estimates = np.array([r.mean for r in result.itn_results])
+    mean = float(estimates.mean())
+    if not mean > 0:
+        raise HsiloopError("vegas_evidence: the integral is zero; the map misses the posterior")
+    cv = float(estimates.std(ddof=1) / mean)
+    q = float(result.Q)
+    if q < min_q:
+        raise HsiloopError(
+            f"vegas_evidence: the {n_repeats} iterations disagree (chi-square Q = {q:.3g} < {min_q}); "
+            "raise neval or check that the posterior samples cover the posterior"
+        )
+    log_mass, log_mass_error = _log_prior_mass(target, normalisation, rng, n_prior_mass)
+    log_z = shift[0] + np.log(mean)
+    error = cv / np.sqrt(n_repeats)
+    if normalisation == "renormalised":
+        log_z -= log_mass
+        error = float(np.hypot(error, log_mass_error))
+    return EvidenceEstimate(
+        "vegas", float(log_z), float(error), normalisation, float(log_mass), float(log_mass_error),
+        target.n_evaluations - evaluations0,
+        {"q": q, "coefficient_of_variation": cv, "neval": int(neval), "n_repeats": int(n_repeats),
+         "n_adapt": int(n_adapt), "log_scale": shift[0]},
+    )
+
+
+def _generator(rng: np.random.Generator):
+    """vegas' random numbers from our generator (reproducible from the seed)."""
+
+    def draw(size):
+        return rng.uniform(size=size)
+
+    return draw
+
+
+def convergence_study(
+    target: Target, posterior_samples: NDArray, seed: int, nevals=(1000, 3000, 10_000, 30_000, 100_000), **kwargs
+) -> list[EvidenceEstimate]:
+    """Vegas estimates over a range of evaluations per iteration (the data of Figure 4.20)."""
+    return [vegas_evidence(target, posterior_samples, seed + i, neval=int(n), **kwargs) for i, n in enumerate(nevals)]

@@ -1,0 +1,212 @@
+"""Evidence against analytic values, Bayes factors against the thesis' Tables 4.11–4.13."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.stats as st
+from scipy.special import gammaln
+
+from hsiloop import HsiloopError
+from hsiloop.evidence import agreement, bayes_factor_table, kass_raftery, tmcmc_evidence, vegas_evidence
+from hsiloop.inference import Constraint, InverseGamma, JointPrior, Normal, Target, Uniform
+
+DIMENSIONS = (3, 6, 10)
+
+
+def _correlation(d, rho=0.95):
+    return np.array([[rho ** abs(i - j) for j in range(d)] for i in range(d)])
+
+
+def correlated_gaussian_in_a_box(d, rng):
+    """Normalised Gaussian likelihood (correlation up to 0.95, widths 0.01–1) in a uniform box: log Z = -d ln(2W)."""
+    widths = np.geomspace(0.01, 1.0, d)
+    cov = _correlation(d) * np.outer(widths, widths)
+    mvn = st.multivariate_normal(np.zeros(d), cov)
+    width = 5.0
+    names = [f"x{i}" for i in range(d)]
+    target = Target(JointPrior(names, {n: Uniform(-width, width) for n in names}), lambda th: np.atleast_1d(mvn.logpdf(th)))
+    return target, rng.multivariate_normal(np.zeros(d), cov, 4000), -d * np.log(2 * width)
+
+
+def linear_model_unknown_variance(d, rng):
+    """y = X b + e, e ~ N(0, s2), b | s2 ~ N(0, s2 V0), s2 ~ IG(a0, b0): y is multivariate Student-t.
+
+    The conditional prior of b enters the integrand (times the flat box's
+    volume), so that the integrators see b under a flat box prior and s2
+    under its Inverse-Gamma prior.
+    """
+    p = d - 1
+    n = 30
+    x = rng.normal(size=(n, p))
+    y = x @ rng.normal(size=p) + 0.3 * rng.normal(size=n)
+    v0, a0, b0 = 4.0 * np.eye(p), 3.0, 0.5
+    box = 20.0
+    true = st.multivariate_t(np.zeros(n), (b0 / a0) * (np.eye(n) + x @ v0 @ x.T), df=2 * a0).logpdf(y)
+
+    def log_like(theta):
+        b, s2 = theta[:, :p], theta[:, p]
+        r = y[None, :] - b @ x.T
+        ll = -0.5 * np.sum(r * r, axis=1) / s2 - 0.5 * n * np.log(2 * np.pi * s2)
+        lb = -0.5 * np.sum(b * b, axis=1) / (4.0 * s2) - 0.5 * p * np.log(2 * np.pi * 4.0 * s2)
+        return ll + lb + p * np.log(2 * box)
+
+    names = [f"b{i}" for i in range(p)] + ["s2"]
+    prior = JointPrior(names, {**{f"b{i}": Uniform(-box, box) for i in range(p)}, "s2": InverseGamma(a0, b0)})
+    # Exact posterior: s2 | y ~ IG(a_n, b_n), b | s2, y ~ N(m_n, s2 V_n).
+    vn = np.linalg.inv(np.linalg.inv(v0) + x.T @ x)
+    mn = vn @ x.T @ y
+    an, bn = a0 + n / 2, b0 + 0.5 * (y @ y - mn @ np.linalg.solve(vn, mn))
+    s2 = bn / rng.gamma(an, size=4000)
+    b = mn + np.sqrt(s2)[:, None] * rng.multivariate_normal(np.zeros(p), vn, 4000)
+    return Target(prior, log_like), np.column_stack([b, s2]), true
+
+
+def wide_normal_prior(d, rng):
+    """Linear-Gaussian model whose Normal prior is 10,000 times wider than the posterior."""
+    n, noise = 50, 0.1
+    x = rng.normal(size=(n, d))
+    y = x @ rng.normal(size=d) + noise * rng.normal(size=n)
+    post_cov = np.linalg.inv(x.T @ x / noise**2)
+    prior_sd = 1e4 * np.sqrt(np.diag(post_cov)).max()
+    true = st.multivariate_normal(np.zeros(n), prior_sd**2 * x @ x.T + noise**2 * np.eye(n)).logpdf(y)
+
+    def log_like(theta):
+        r = y[None, :] - theta @ x.T
+        return -0.5 * np.sum(r * r, axis=1) / noise**2 - n * np.log(noise * np.sqrt(2 * np.pi))
+
+    names = [f"t{i}" for i in range(d)]
+    prior = JointPrior(names, {nm: Normal(0.0, prior_sd) for nm in names})
+    cov = np.linalg.inv(x.T @ x / noise**2 + np.eye(d) / prior_sd**2)
+    mean = cov @ x.T @ y / noise**2
+    return Target(prior, log_like), rng.multivariate_normal(mean, cov, 4000), true
+
+
+def half_space(d, rng):
+    """Gaussian likelihood at the origin, N(0, I) prior cut by t0 > 0 (a constraint through the mode).
+
+    The renormalised prior has mass 1/2 in the half-space and Z equals the
+    unconstrained Z; the thesis' reading gives half of it.
+    """
+    widths = np.full(d, 0.1)
+    like_cov = np.diag(widths**2)
+    mvn = st.multivariate_normal(np.zeros(d), like_cov)
+    names = [f"t{i}" for i in range(d)]
+    prior = JointPrior(names, {nm: Normal(0.0, 1.0) for nm in names},
+                       constraints=[Constraint("t0 > 0", ("t0",), lambda p: p["t0"] > 0)])
+    full = st.multivariate_normal(np.zeros(d), np.eye(d) + like_cov).logpdf(np.zeros(d))
+    post_cov = np.linalg.inv(np.eye(d) + np.linalg.inv(like_cov))
+    draws = rng.multivariate_normal(np.zeros(d), post_cov, 8000)
+    draws = draws[draws[:, 0] > 0][:4000]
+    return Target(prior, lambda th: np.atleast_1d(mvn.logpdf(th))), draws, full
+
+
+PROBLEMS = {
+    "correlated Gaussian in a box": correlated_gaussian_in_a_box,
+    "linear model, unknown variance (Normal-Inverse-Gamma)": linear_model_unknown_variance,
+    "Normal prior 1e4 x wider": wide_normal_prior,
+    "half-space through the mode": half_space,
+}
+
+
+@pytest.mark.parametrize("d", DIMENSIONS)
+@pytest.mark.parametrize("problem", PROBLEMS)
+def test_vegas_and_tmcmc_recover_analytic_evidence(problem, d):
+    rng = np.random.default_rng(d)
+    target, samples, true = PROBLEMS[problem](d, rng)
+    vegas = vegas_evidence(target, samples, seed=1, neval=20_000)
+    assert abs(vegas.log_evidence - true) < 0.02
+    assert abs(vegas.log_evidence - true) < 3 * vegas.error + 1e-12 or abs(vegas.log_evidence - true) < 0.002
+    tm = tmcmc_evidence(target, samples, seed=2)
+    assert abs(tm.log_evidence - true) < 0.1
+    assert abs(tm.log_evidence - true) < 3 * tm.error
+    ok, _ = agreement(vegas, tm)
+    assert ok
+    # The simple per-run formula is not the error that is reported.
+    assert tm.details["per_run_formula_error"] > 0 and tm.details["run_sd"] > 0
+
+
+def test_half_space_normalisation_options():
+    rng = np.random.default_rng(0)
+    target, samples, full = half_space(3, rng)
+    renormalised = vegas_evidence(target, samples, seed=1)
+    thesis = vegas_evidence(target, samples, seed=1, normalisation="thesis")
+    assert renormalised.log_prior_mass == pytest.approx(np.log(0.5), abs=0.01)
+    assert thesis.log_evidence == pytest.approx(full + np.log(0.5), abs=0.02)
+    assert renormalised.normalisation == "renormalised" and thesis.normalisation == "thesis"
+
+
+# ----------------------------------------------------------------- the thesis' numbers
+TABLE_4_11 = {"1 (PID)": 8.68e-18, "2 (PI)": 1.39e-17, "3 (PD)": 3.76e-40, "4 (SDOF)": 4.54e-19, "5 (TDOF)": 6.74e-20}
+TABLE_4_12 = {
+    ("2 (PI)", "1 (PID)"): 0.94, ("2 (PI)", "4 (SDOF)"): 6.84, ("2 (PI)", "5 (TDOF)"): 10.68, ("2 (PI)", "3 (PD)"): 103.93,
+    ("1 (PID)", "4 (SDOF)"): 5.90, ("1 (PID)", "5 (TDOF)"): 9.716, ("1 (PID)", "3 (PD)"): 102.99,
+    ("4 (SDOF)", "5 (TDOF)"): 3.82, ("4 (SDOF)", "3 (PD)"): 97.09, ("5 (TDOF)", "3 (PD)"): 93.27,
+}
+# Table 4.13 in the words of Table 2.4 ("negligible" is the thesis' shorthand for the first class).
+TABLE_4_13 = {
+    ("2 (PI)", "1 (PID)"): "not worth more than a bare mention", ("2 (PI)", "4 (SDOF)"): "strong",
+    ("2 (PI)", "5 (TDOF)"): "very strong", ("2 (PI)", "3 (PD)"): "very strong", ("1 (PID)", "4 (SDOF)"): "positive",
+    ("1 (PID)", "5 (TDOF)"): "strong", ("1 (PID)", "3 (PD)"): "very strong", ("4 (SDOF)", "5 (TDOF)"): "positive",
+    ("4 (SDOF)", "3 (PD)"): "very strong", ("5 (TDOF)", "3 (PD)"): "very strong",
+}
+
+
+def test_table_4_11_gives_tables_4_12_and_4_13():
+    table = bayes_factor_table({k: np.log(v) for k, v in TABLE_4_11.items()})
+    assert table.models == ("2 (PI)", "1 (PID)", "4 (SDOF)", "5 (TDOF)", "3 (PD)")
+    for (row, column), printed in TABLE_4_12.items():
+        # Table 4.11 prints three significant digits: each 2 ln K is known to
+        # +-2 (0.005/1.39 + 0.005/3.76) < 0.01, and Table 4.12 rounds to 0.005.
+        tolerance = 0.015
+        if (row, column) == ("2 (PI)", "5 (TDOF)"):
+            # The thesis prints 10.68; its own Table 4.11 gives 2 ln(1.39e-17 / 6.74e-20) = 10.66,
+            # beyond that rounding (it was presumably computed from unrounded evidences).
+            assert table.two_ln_k[row][column] == pytest.approx(10.658, abs=0.001)
+        else:
+            assert table.two_ln_k[row][column] == pytest.approx(printed, abs=tolerance), (row, column)
+        assert table.label(row, column) == TABLE_4_13[(row, column)], (row, column)
+    assert sum(table.posterior_probability.values()) == pytest.approx(1.0)
+    assert table.posterior_probability["2 (PI)"] == pytest.approx(1.39e-17 / sum(TABLE_4_11.values()), rel=1e-9)
+    assert "| 2 (PI) |" in table.markdown()
+
+
+def test_kass_raftery_scale():
+    assert kass_raftery(1.0) == "not worth more than a bare mention"
+    assert kass_raftery(3.0) == "positive" and kass_raftery(8.0) == "strong" and kass_raftery(12.0) == "very strong"
+    assert kass_raftery(-8.0) == "strong (against)"
+
+
+def test_bad_evidence_input():
+    rng = np.random.default_rng(0)
+    target, samples, _ = wide_normal_prior(3, rng)
+    with pytest.raises(HsiloopError, match="neval must be > 0"):
+        vegas_evidence(target, samples, seed=1, neval=0)
+    half_space_target, half_samples, _ = half_space(3, rng)
+    with pytest.raises(HsiloopError, match="not finite at the posterior samples' mean"):
+        vegas_evidence(half_space_target, half_samples * np.array([-1.0, 1.0, 1.0]), seed=1)
+    with pytest.raises(HsiloopError, match="at least two models"):
+        bayes_factor_table({"PI": -3.0})
+    with pytest.raises(HsiloopError, match="log evidence of 'PD' must be finite"):
+        bayes_factor_table({"PI": -3.0, "PD": -np.inf})
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("problem", ["correlated Gaussian in a box", "Normal prior 1e4 x wider"])
+def test_dynesty_agrees_on_the_analytic_problems(problem):
+    dynesty = pytest.importorskip("dynesty")
+    rng = np.random.default_rng(3)
+    target, samples, true = PROBLEMS[problem](3, rng)
+    blocks = [dist for _, dist in target.prior._columns]
+
+    def transform(u):
+        return np.concatenate([b.from_unit(u[None, [i]])[0] for i, b in enumerate(blocks)])
+
+    sampler = dynesty.NestedSampler(lambda th: float(target.log_likelihood(th[None, :])[0]), transform, 3,
+                                    nlive=500, rstate=np.random.default_rng(4))
+    sampler.run_nested(dlogz=0.01, print_progress=False)
+    result = sampler.results
+    log_z, err = result.logz[-1], result.logzerr[-1]
+    assert abs(log_z - true) < 4 * err + 0.05
+    vegas = vegas_evidence(target, samples, seed=1)
+    assert abs(vegas.log_evidence - log_z) < 4 * err + 0.05
