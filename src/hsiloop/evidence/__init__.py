@@ -1,11 +1,13 @@
 """Model evidence and model selection (thesis chapters 2.3 and 4.2)."""
 
 from .estimate import EvidenceEstimate, agreement
+from .models import CONTROLLER_PARAMETERS, model_evidence, prior_sensitivity
 from .selection import KASS_RAFTERY, BayesFactorTable, bayes_factor_table, kass_raftery
 from .tmcmc_evidence import tmcmc_evidence
 from .vegas_integration import GaussianMap, convergence_study, vegas_evidence
 
 __all__ = [
+    "CONTROLLER_PARAMETERS",
     "BayesFactorTable",
     "EvidenceEstimate",
     "GaussianMap",
@@ -14,6 +16,8 @@ __all__ = [
     "bayes_factor_table",
     "convergence_study",
     "kass_raftery",
+    "model_evidence",
+    "prior_sensitivity",
     "tmcmc_evidence",
     "vegas_evidence",
 ]

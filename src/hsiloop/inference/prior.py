@@ -269,12 +269,26 @@ class JointPrior:
         """
         if not self.derived and not self.constraints and self.stability_model is None:
             return 0.0, 0.0
-        batch = self.sample_blocks(rng, n)
-        values = np.exp(self._extra_log_density(batch, np.zeros(n)))
-        mean = float(values.mean())
-        if mean == 0.0:
-            return -np.inf, np.inf
-        return float(np.log(mean)), float(values.std(ddof=1) / np.sqrt(n) / mean)
+        # Draw in chunks until 400 draws count (a relative error near 5 %) or
+        # 20 n draws are spent: a stable region of 1e-5 of a +-1e4 box needs millions.
+        total, total_sq, drawn, hits = 0.0, 0.0, 0, 0
+        while drawn < 20 * n:
+            batch = self.sample_blocks(rng, n)
+            values = np.exp(self._extra_log_density(batch, np.zeros(n)))
+            total += float(values.sum())
+            total_sq += float((values * values).sum())
+            hits += int(np.count_nonzero(values))
+            drawn += n
+            if hits >= 400:
+                break
+        if total == 0.0:
+            raise HsiloopError(
+                f"JointPrior: no prior draw in {drawn} satisfies the constraints and stability; the renormalised "
+                "prior's mass cannot be estimated (use the thesis' normalisation or narrower priors)"
+            )
+        mean = total / drawn
+        var = max(total_sq / drawn - mean * mean, 0.0)
+        return float(np.log(mean)), float(np.sqrt(var / drawn) / mean)
 
     def check_point(self, theta: NDArray, label: str = "starting point") -> None:
         """Raise a clear error if a point lies outside the prior's support or is unstable."""

@@ -69,6 +69,7 @@ class UpdateResult:
     correlation: NDArray[np.float64]
     predictive: PredictiveCheck
     idata: object
+    likelihood: FRFLikelihood | None = None
 
     def summary(self, name: str) -> ParameterSummary:
         """The summary of one parameter."""
@@ -89,6 +90,16 @@ def _prior_means(spec: PriorSpec, names: Sequence[str]) -> NDArray:
         for k, m in zip(keys, np.atleast_1d(dist.mean)):
             means[k] = float(m)
     return np.array([means[n] for n in names])
+
+
+def _support(spec: PriorSpec, name: str) -> tuple[float, float]:
+    for key, dist in spec.blocks.items():
+        keys = (key,) if isinstance(key, str) else key
+        if name in keys:
+            lo, hi = dist.support
+            i = keys.index(name)
+            return float(lo[i]), float(hi[i])
+    raise HsiloopError(f"calibrate: no prior for {name}")
 
 
 def _prior_scales(spec: PriorSpec, names: Sequence[str]) -> NDArray:
@@ -145,18 +156,24 @@ def calibrate(
     base = JointPrior(names, prior.blocks, prior.derived, prior.constraints, model if stability else None)
     if start is None:
         means = _prior_means(prior, names)
-        candidates = [means]
-        try:
-            candidates += list(base.sample(rng, settings.n_start_candidates))
-        except HsiloopError:
-            pass
-        candidates = np.array(candidates)
+        # Draws of the block priors alone: the stability constraint of a +-1e4
+        # controller box can leave too little mass for rejection sampling.
+        candidates = np.vstack([means, base.sample_blocks(rng, settings.n_start_candidates)])
         occupants = getattr(model, "occupants", None)
         if occupants:
             # Structure at its prior means; occupants matched to the measured apparent mass.
             n_struct = model.structure.n_params
             first = d1[0] if isinstance(d1, (list, tuple)) else d1
-            occ = occupant_start(model, first, means[:n_struct], candidates[:, n_struct:])
+            # Magnitudes spread log-uniformly over 1e-3..1e4 with both signs, inside the
+            # block supports: a +-1e4 box drawn uniformly never proposes ti ~ 0.04 s.
+            n_occ = len(names) - n_struct
+            magnitude = 10.0 ** rng.uniform(-3, 4, size=(4 * settings.n_start_candidates, n_occ))
+            spread = np.vstack([candidates[:, n_struct:], magnitude * rng.choice([-1.0, 1.0], size=magnitude.shape),
+                                magnitude])
+            lo = np.array([_support(prior, n)[0] for n in names[n_struct:]])
+            hi = np.array([_support(prior, n)[1] for n in names[n_struct:]])
+            spread = spread[np.all((spread >= lo) & (spread <= hi), axis=1)]
+            occ = occupant_start(model, first, means[:n_struct], spread)
             candidates = np.vstack([np.concatenate([means[:n_struct], occ]), candidates])
         ok = np.isfinite(base.log_density(candidates)) & l1.valid(candidates)
         if not np.any(ok):
@@ -195,13 +212,18 @@ def calibrate(
     if not convergence.converged:
         logger.warning("NOT CONVERGED (%s): %s", model.kind, "; ".join(convergence.reasons))
     check = posterior_predictive(l3, chains.flat(), rng, n_draws=settings.n_predictive)
+    try:
+        prior_draws, prior_note = joint.sample(rng, 2000, max_rounds=50), "joint prior"
+    except HsiloopError:
+        prior_draws = joint.sample_blocks(rng, 2000)
+        prior_note = "block priors only: the constraints leave too little mass for rejection sampling"
     idata = to_inference_data(
-        chains, l2, joint.sample(rng, 2000),
+        chains, l2, prior_draws,
         attrs={"seed": int(seed), "tmcmc_log_evidence": pilot.log_evidence, "converged": int(convergence.converged),
                "sigma_prior": f"InverseGamma(alpha={settings.sigma_alpha:g}, beta={beta:.6g})",
-               "stability_constraint": int(stability)},
+               "stability_constraint": int(stability), "prior_group": prior_note},
     )
-    return UpdateResult(model, joint.names, fit, joint, pilot, chains, summaries, convergence, corr, check, idata)
+    return UpdateResult(model, joint.names, fit, joint, pilot, chains, summaries, convergence, corr, check, idata, l2)
 
 
 def structure_prior_from(result: UpdateResult, *, correlated: bool = True) -> PriorSpec:

@@ -1,0 +1,118 @@
+"""Evidence of calibrated models by both methods, and its sensitivity to the controller priors."""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+
+from ..errors import HsiloopError
+from ..inference.distributions import Uniform
+from ..inference.prior import JointPrior
+from ..inference.target import Target
+from ..inference.update import UpdateResult
+from .estimate import EvidenceEstimate, agreement
+from .selection import bayes_factor_table
+from .tmcmc_evidence import tmcmc_evidence
+from .vegas_integration import vegas_evidence
+
+__all__ = ["model_evidence", "prior_sensitivity", "CONTROLLER_PARAMETERS"]
+
+logger = logging.getLogger(__name__)
+
+#: Parameter names whose uniform priors (Table 4.3) the sensitivity study scales.
+CONTROLLER_PARAMETERS = ("kp", "td", "ti")
+
+
+def _target(result: UpdateResult, prior: JointPrior | None = None) -> Target:
+    if result.likelihood is None:
+        raise HsiloopError("model_evidence: the calibration result carries no likelihood")
+    return Target(prior or result.prior, result.likelihood)
+
+
+def _samples(result: UpdateResult, rng: np.random.Generator, n: int = 4000) -> np.ndarray:
+    flat = result.samples()
+    return flat[rng.choice(flat.shape[0], min(n, flat.shape[0]), replace=False)]
+
+
+def model_evidence(
+    result: UpdateResult,
+    seed: int,
+    *,
+    normalisation: str = "renormalised",
+    neval: int = 20_000,
+    n_repeats: int = 20,
+    tmcmc_runs: int = 5,
+    tmcmc_samples: int = 2000,
+) -> dict[str, EvidenceEstimate]:
+    """log Z of a calibrated model by Vegas and by transitional MCMC (D2, the calibration data).
+
+    A disagreement larger than three combined errors is logged as a warning
+    and flagged in both estimates' details (``"agree": False``).
+    """
+    rng = np.random.default_rng(seed)
+    samples = _samples(result, rng)
+    target = _target(result)
+    vegas = vegas_evidence(target, samples, int(rng.integers(2**31)), neval=neval, n_repeats=n_repeats, normalisation=normalisation)
+    tm = tmcmc_evidence(target, samples, int(rng.integers(2**31)), n_runs=tmcmc_runs, n_samples=tmcmc_samples, normalisation=normalisation)
+    ok, z = agreement(vegas, tm)
+    if not ok:
+        logger.warning("%s: Vegas and TMCMC log Z disagree by %.1f combined errors (%.3f vs %.3f)",
+                       result.model.kind, z, vegas.log_evidence, tm.log_evidence)
+    for estimate in (vegas, tm):
+        estimate.details.update({"agree": ok, "disagreement_in_errors": z})
+    return {"vegas": vegas, "tmcmc": tm}
+
+
+def _scaled(prior: JointPrior, factor: float) -> tuple[JointPrior, list[str]]:
+    blocks, scaled = {}, []
+    for key, dist in prior.blocks.items():
+        leaf = key.split(".")[-1] if isinstance(key, str) else ""
+        if isinstance(dist, Uniform) and leaf in CONTROLLER_PARAMETERS:
+            centre, half = 0.5 * (dist.lower + dist.upper), 0.5 * (dist.upper - dist.lower) * factor
+            blocks[key] = Uniform(centre - half, centre + half)
+            scaled.append(key)
+        else:
+            blocks[key] = dist
+    return JointPrior(prior.names, blocks, prior.derived, prior.constraints, prior.stability_model), scaled
+
+
+def prior_sensitivity(
+    results: Mapping[str, UpdateResult],
+    seed: int,
+    *,
+    factors: Sequence[float] = (0.1, 10.0),
+    normalisation: str = "renormalised",
+    neval: int = 20_000,
+) -> dict:
+    """How each 2 ln K moves when the controllers' uniform prior widths are scaled.
+
+    The posterior is unchanged while the box still contains it, so the same
+    samples fix the Vegas map; each model's evidence is recomputed under the
+    scaled prior. Returns ``{"base": table, factor: {"table": ..., "change": ...,
+    "scaled": {...}}}`` with the Bayes-factor tables and the change of every
+    2 ln K from the base.
+    """
+    rng = np.random.default_rng(seed)
+    base = {name: vegas_evidence(_target(r), _samples(r, rng), int(rng.integers(2**31)), neval=neval,
+                                 normalisation=normalisation).log_evidence for name, r in results.items()}
+    base_table = bayes_factor_table(base)
+    out: dict = {"base": base_table}
+    for factor in factors:
+        if not factor > 0:
+            raise HsiloopError(f"prior_sensitivity: factors must be > 0, received {factor!r}")
+        values, scaled = {}, {}
+        for name, r in results.items():
+            prior, keys = _scaled(r.prior, factor)
+            scaled[name] = keys
+            samples = _samples(r, rng)
+            inside = np.isfinite(prior.block_log_density(samples))
+            if not np.all(inside):
+                raise HsiloopError(f"prior_sensitivity: scaling by {factor:g} cuts into the posterior of {name}")
+            values[name] = vegas_evidence(_target(r, prior), samples, int(rng.integers(2**31)), neval=neval,
+                                          normalisation=normalisation).log_evidence
+        table = bayes_factor_table(values)
+        change = {a: {b: table.two_ln_k[a][b] - base_table.two_ln_k[a][b] for b in base_table.models} for a in base_table.models}
+        out[factor] = {"table": table, "change": change, "scaled": scaled}
+    return out
