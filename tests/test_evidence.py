@@ -210,3 +210,47 @@ def test_dynesty_agrees_on_the_analytic_problems(problem):
     assert abs(log_z - true) < 4 * err + 0.05
     vegas = vegas_evidence(target, samples, seed=1)
     assert abs(vegas.log_evidence - log_z) < 4 * err + 0.05
+
+
+# ----------------------------------------------------------------- model selection on the virtual laboratory
+def _selection(generating_occupant, seed):
+    from hsiloop import PD, PI, PID, SDOF, ClosedLoop, SDOFBody
+    from hsiloop.configurations import configuration_a
+    from hsiloop.evidence import model_evidence
+    from hsiloop.inference import calibrate, structure_prior_from, thesis_priors
+    from hsiloop.measurements import estimate_frf, simulate_hits
+
+    hits = simulate_hits(configuration_a(None), seed=seed)
+    data = [estimate_frf([h], exponential_tau_s=1.0, force_window_s=0.2).select_peak(25) for h in hits]
+    structure = structure_prior_from(calibrate(ClosedLoop(SDOF()), thesis_priors("table_3_1", "structure"), *data, seed=seed))
+    hits = simulate_hits(configuration_a(generating_occupant), seed=seed + 1)
+    data = [estimate_frf([h], force_window_s=0.2).select_peak(25) for h in hits]
+    candidates = {
+        "PID": (PID(), thesis_priors("table_4_3", "occupant1", ["kp", "td", "ti"])),
+        "PI": (PI(), thesis_priors("table_4_3", "occupant1", ["kp", "ti"])),
+        "PD": (PD(), thesis_priors("table_4_3", "occupant1", ["kp", "td"])),
+        "SDOF": (SDOFBody(), thesis_priors("table_4_6", "occupant1")),
+    }
+    log_z = {}
+    for name, (occupant, prior) in candidates.items():
+        result = calibrate(ClosedLoop(SDOF(), [occupant]), structure.merged(prior), *data, seed=seed + 2)
+        log_z[name] = model_evidence(result, seed + 3)["vegas"].log_evidence
+    return bayes_factor_table(log_z)
+
+
+@pytest.mark.slow
+def test_model_selection_recovers_an_sdof_body():
+    from hsiloop import SDOFBody
+
+    table = _selection(SDOFBody.from_modal(72.0, 5.0, 0.4), seed=0)  # UK grandstand guidance's passive person
+    assert table.models[0] == "SDOF"
+    assert table.two_ln_k["SDOF"]["PD"] > 10
+
+
+@pytest.mark.slow
+def test_model_selection_recovers_a_pi_occupant():
+    from hsiloop import PI
+
+    table = _selection(PI(kp=33.7, ti=0.036), seed=0)
+    assert table.models[0] in ("PI", "PID")
+    assert table.two_ln_k[table.models[0]]["PD"] > 10

@@ -92,6 +92,13 @@ def _figure(omega: np.ndarray, cases: list[DemoCase], title: str) -> bytes:
     for case in cases:
         ax.semilogy(omega, np.abs(case.model.frequency_response(omega)), label=case.condition,
                     lw=2.0 if case.condition == "empty" else 1.3)
+    return _finish_accelerance_figure(fig, ax, title)
+
+
+def _finish_accelerance_figure(fig, ax, title: str) -> bytes:
+    """Axis labels, grid, legend; the figure as PNG bytes (and closed)."""
+    import matplotlib.pyplot as plt
+
     ax.set_xlabel("angular frequency ω [rad/s]")
     ax.set_ylabel("|accelerance| [1/kg]")
     ax.set_title(title)
@@ -128,16 +135,8 @@ def _virtual_lab(out: Path) -> tuple[str, list[Path]]:
         line, = ax.semilogy(omega, np.abs(model.evaluate(1j * omega + shift)), label=f"{label}: model")
         ax.semilogy(obs.omega_rad_s, np.abs(obs.values), "o", ms=3.5, color=line.get_color(), label=f"{label}: H1 of simulated hits")
         files.append(write_frf_csv(frf, out / f"virtual_lab_frf_configuration_a_{label.split(',')[0]}.csv"))
-    ax.set_xlabel("angular frequency ω [rad/s]")
-    ax.set_ylabel("|accelerance| [1/kg]")
-    ax.set_title("Configuration A: virtual-lab H1 against the generating model")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png")
-    plt.close(fig)
-    files.append(atomic_write_bytes(out / "virtual_lab_configuration_a.png", buf.getvalue()))
+    png = _finish_accelerance_figure(fig, ax, "Configuration A: virtual-lab H1 against the generating model")
+    files.append(atomic_write_bytes(out / "virtual_lab_configuration_a.png", png))
     return "\n".join(lines), files
 
 

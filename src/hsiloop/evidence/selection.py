@@ -84,7 +84,7 @@ def bayes_factor_table(log_evidence: Mapping[str, float]) -> BayesFactorTable:
         if not np.isfinite(value):
             raise HsiloopError(f"bayes_factor_table: log evidence of '{name}' must be finite, received {value!r}")
     order = tuple(sorted(log_evidence, key=lambda m: -log_evidence[m]))
-    table = {r: {c: 2.0 * (log_evidence[r] - log_evidence[c]) for c in order} for r in order}
+    table = {r: {c: float(2.0 * (log_evidence[r] - log_evidence[c])) for c in order} for r in order}
     values = np.array([log_evidence[m] for m in order])
     probs = np.exp(values - logsumexp(values))
-    return BayesFactorTable(order, dict(log_evidence), table, dict(zip(order, probs.tolist())))
+    return BayesFactorTable(order, {k: float(v) for k, v in log_evidence.items()}, table, dict(zip(order, probs.tolist())))

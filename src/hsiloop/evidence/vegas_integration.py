@@ -53,23 +53,21 @@ class GaussianMap:
 
     def __call__(self, u: NDArray) -> tuple[NDArray, NDArray]:
         """Points and log q at them for u in the open unit cube, (n, d) -> (n, d), (n,)."""
-        u = np.clip(u, 1e-15, 1 - 1e-15)
-        z = special.stdtrit(self.dof, u)
-        theta = self.mean + z @ self.chol.T
+        z = special.stdtrit(self.dof, np.clip(u, 1e-15, 1 - 1e-15))
+        return self.mean + z @ self.chol.T, self._log_density_whitened(z)
+
+    def _log_density_whitened(self, z: NDArray) -> NDArray:
         nu = self.dof
         log_t = (special.gammaln((nu + 1) / 2) - special.gammaln(nu / 2) - 0.5 * np.log(nu * np.pi)
                  - (nu + 1) / 2 * np.log1p(z * z / nu))
-        return theta, np.sum(log_t, axis=1) - self._log_det
+        return np.sum(log_t, axis=1) - self._log_det
 
     def log_density(self, theta: NDArray) -> NDArray:
         """log q at parameter points (n, d)."""
         from scipy.linalg import solve_triangular
 
         z = solve_triangular(self.chol, (np.atleast_2d(theta) - self.mean).T, lower=True).T
-        nu = self.dof
-        log_t = (special.gammaln((nu + 1) / 2) - special.gammaln(nu / 2) - 0.5 * np.log(nu * np.pi)
-                 - (nu + 1) / 2 * np.log1p(z * z / nu))
-        return np.sum(log_t, axis=1) - self._log_det
+        return self._log_density_whitened(z)
 
     def sample(self, rng: np.random.Generator, n: int) -> NDArray:
         """n draws of q."""

@@ -164,7 +164,8 @@ def occupant_start(
     for TF and the (empty) structure's parameters in G this is the apparent
     mass the occupants must supply at the observed points. The candidate
     occupant parameters (prior means and draws) are ranked by their relative
-    misfit to it and the best few polished by Nelder–Mead.
+    misfit to it, unstable loops excluded, and the best few polished by
+    Nelder–Mead.
     """
     s_points = observation.s
     g = loop.structure.evaluate(s_points, structure_theta)
@@ -176,6 +177,8 @@ def occupant_start(
         occ = np.atleast_2d(occ)
         theta = np.column_stack([np.broadcast_to(structure_theta, (occ.shape[0], n_struct)), occ])
         ok = loop.in_domain(theta)
+        if np.any(ok):  # an unstable loop is no start, however well it matches
+            ok[ok] = loop.stability(theta[ok], check=False) == 0
         out = np.full(occ.shape[0], np.inf)
         if np.any(ok):
             total = np.zeros((int(ok.sum()), s_points.size), dtype=complex)

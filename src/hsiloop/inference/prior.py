@@ -263,32 +263,51 @@ class JointPrior:
     def log_normaliser(self, rng: np.random.Generator, n: int = 200_000) -> tuple[float, float]:
         """log of the integral of the unnormalised density, and its standard error.
 
-        Zero (exactly) without derived priors, constraints or stability;
-        otherwise a Monte Carlo estimate over draws from the blocks. The
-        stable fraction of the prior is the special case with only stability.
+        Zero (exactly) without derived priors, constraints or stability.
+        Otherwise the integral of prod_d p_d(g_d) * 1[constraints] * 1[stable]
+        over the product of the blocks, computed by Vegas on the blocks' unit
+        cube (through their inverse CDFs): its grid adapts to a thin stable
+        region, such as a PD controller's 1e-5 of a +-1e4 box, that plain
+        Monte Carlo over ``n`` draws would miss. The stable fraction of the
+        prior is the case with only the stability constraint.
         """
         if not self.derived and not self.constraints and self.stability_model is None:
             return 0.0, 0.0
-        # Draw in chunks until 400 draws count (a relative error near 5 %) or
-        # 20 n draws are spent: a stable region of 1e-5 of a +-1e4 box needs millions.
-        total, total_sq, drawn, hits = 0.0, 0.0, 0, 0
-        while drawn < 20 * n:
-            batch = self.sample_blocks(rng, n)
-            values = np.exp(self._extra_log_density(batch, np.zeros(n)))
-            total += float(values.sum())
-            total_sq += float((values * values).sum())
-            hits += int(np.count_nonzero(values))
-            drawn += n
-            if hits >= 400:
-                break
-        if total == 0.0:
+        import vegas
+
+        def theta_of(u: NDArray) -> NDArray:
+            theta = np.empty((u.shape[0], self.dim))
+            start = 0
+            for cols, dist in self._columns:
+                theta[:, cols] = dist.from_unit(np.clip(u[:, start : start + dist.dim], 1e-15, 1 - 1e-15))
+                start += dist.dim
+            return theta
+
+        @vegas.lbatchintegrand
+        def f(u):
+            u = np.asarray(u)
+            value = self._extra_log_density(theta_of(u), np.zeros(u.shape[0]))
+            return np.where(np.isfinite(value), np.exp(np.minimum(value, 700.0)), 0.0)
+
+        integrator = vegas.Integrator(self.dim * [[0.0, 1.0]], ran_array_generator=lambda size: rng.uniform(size=size))
+        neval = max(1000, n // 20)
+        integrator(f, nitn=10, neval=neval)  # adaptation, discarded
+        result = integrator(f, nitn=10, neval=neval, adapt=False)
+        mean, sdev = float(result.mean), float(result.sdev)
+        if not (mean > 0 and sdev < 0.2 * mean) and self.stability_model is not None and not self.derived and not self.constraints:
+            # A stable region too thin for Vegas' grid to find: subset simulation,
+            # repeated, its error taken from the repeats' spread (the per-run
+            # formula understates it several times for a strip-shaped region).
+            from .rare_mass import stable_probability
+
+            runs = np.array([stable_probability(self, self.stability_model, rng)[0] for _ in range(8)])
+            return float(np.log(np.mean(np.exp(runs - runs.max()))) + runs.max()), float(runs.std(ddof=1) / np.sqrt(runs.size))
+        if not mean > 0:
             raise HsiloopError(
-                f"JointPrior: no prior draw in {drawn} satisfies the constraints and stability; the renormalised "
-                "prior's mass cannot be estimated (use the thesis' normalisation or narrower priors)"
+                "JointPrior: no prior draw satisfies the constraints and stability; the renormalised prior's mass "
+                "cannot be estimated (use the thesis' normalisation or narrower priors)"
             )
-        mean = total / drawn
-        var = max(total_sq / drawn - mean * mean, 0.0)
-        return float(np.log(mean)), float(np.sqrt(var / drawn) / mean)
+        return float(np.log(mean)), sdev / mean
 
     def check_point(self, theta: NDArray, label: str = "starting point") -> None:
         """Raise a clear error if a point lies outside the prior's support or is unstable."""

@@ -10,18 +10,11 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from .diagnostics import _arviz
 from .likelihood import FRFLikelihood
 from .metropolis import MCMCResult
 
 __all__ = ["to_inference_data", "save_netcdf", "load_netcdf"]
-
-
-def _arviz():
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", FutureWarning)
-        import arviz
-
-    return arviz
 
 
 def to_inference_data(

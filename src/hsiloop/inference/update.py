@@ -194,13 +194,23 @@ def calibrate(
         prior.constraints, model if stability else None,
     )
     target = Target(joint, l2)
-    reference = None
     if settings.reference == "fit":
-        # Start the tempering from a broad Gaussian around the fit (see tmcmc).
-        cov = gauss_newton_covariance(l2, fit.theta, fit.rmse, scale) * settings.reference_inflation**2
-        reference = JointPrior((*names, "sigma"), {tuple(names): MultivariateNormal(fit.theta, cov),
-                                                    "sigma": InverseGamma(settings.sigma_alpha, beta)})
-    pilot = tmcmc(target, rng, n_samples=settings.n_tmcmc, reference=reference, progress=settings.progress)
+        # Start the tempering from a broad Gaussian around the fit (see tmcmc). A fit
+        # on the edge of a thin stable region (a PD controller's) may need it narrower.
+        base_cov = gauss_newton_covariance(l2, fit.theta, fit.rmse, scale)
+        for shrink in 10.0 ** -np.arange(0, 11, 0.5):
+            cov = base_cov * (settings.reference_inflation * shrink) ** 2
+            reference = JointPrior((*names, "sigma"), {tuple(names): MultivariateNormal(fit.theta, cov),
+                                                        "sigma": InverseGamma(settings.sigma_alpha, beta)})
+            try:
+                pilot = tmcmc(target, rng, n_samples=settings.n_tmcmc, reference=reference, progress=settings.progress)
+                break
+            except HsiloopError:
+                logger.info("tmcmc: no valid draw from the reference at %g x its width; narrowing", shrink)
+        else:
+            raise HsiloopError("calibrate: no valid draw near the preliminary fit; the model may be unstable there")
+    else:
+        pilot = tmcmc(target, rng, n_samples=settings.n_tmcmc, progress=settings.progress)
     picks = rng.choice(pilot.samples.shape[0], settings.n_chains, replace=pilot.samples.shape[0] < settings.n_chains)
     dim = len(joint.names)
     cov = np.cov(pilot.samples, rowvar=False).reshape(dim, dim) * 2.38**2 / dim
