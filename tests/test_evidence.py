@@ -254,3 +254,30 @@ def test_model_selection_recovers_a_pi_occupant():
     table = _selection(PI(kp=33.7, ti=0.036), seed=0)
     assert table.models[0] in ("PI", "PID")
     assert table.two_ln_k[table.models[0]]["PD"] > 10
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason=(
+    "known defect (issue #5): Vegas under-reports its error on PID's posterior, which the stability "
+    "boundary truncates along ti-td; at 20,000 evaluations per iteration its log Z is up to ~0.2-0.7 low "
+    "and this 2 ln K change comes out 6.1 instead of 4.6"))
+def test_prior_width_sensitivity_matches_the_box_volume():
+    """Under the thesis' normalisation a uniform box scaled by s changes log Z by -n ln s (posterior inside)."""
+    from hsiloop import PI, PID, SDOF, ClosedLoop
+    from hsiloop.configurations import configuration_a
+    from hsiloop.evidence import prior_sensitivity
+    from hsiloop.inference import calibrate, thesis_priors
+    from hsiloop.measurements import estimate_frf, simulate_hits
+
+    hits = simulate_hits(configuration_a(), seed=4)
+    data = [estimate_frf([h], force_window_s=0.2).select_peak(25) for h in hits]
+    structure = thesis_priors("table_4_2", "structure")
+    results = {
+        "PI": calibrate(ClosedLoop(SDOF(), [PI()]), structure.merged(thesis_priors("table_4_3", "occupant1", ["kp", "ti"])), *data, seed=4),
+        "PID": calibrate(ClosedLoop(SDOF(), [PID()]), structure.merged(thesis_priors("table_4_3", "occupant1", ["kp", "td", "ti"])), *data, seed=4),
+    }
+    study = prior_sensitivity(results, seed=5, factors=(10.0,), normalisation="thesis")
+    change = study[10.0]["change"]
+    # PI has two controller parameters, PID three: 2 ln K(PI / PID) grows by 2 ln 10.
+    assert change["PI"]["PID"] == pytest.approx(2 * np.log(10.0), abs=0.3)
+    assert study[10.0]["scaled"]["PID"] == ["occupant1.kp", "occupant1.td", "occupant1.ti"]

@@ -43,7 +43,7 @@ def tmcmc_evidence(
     values = np.array([r.log_evidence for r in runs])
     formula = float(np.mean([r.log_evidence_error for r in runs]))
     spread = float(values.std(ddof=1))
-    log_mass, log_mass_error = _log_prior_mass(target, normalisation, rng, n_prior_mass)
+    log_mass, log_mass_error = _log_prior_mass(target, normalisation, rng, n_prior_mass)  # 0, 0 for "thesis"
     log_z = float(values.mean())
     error = spread / np.sqrt(n_runs)
     if normalisation == "renormalised":

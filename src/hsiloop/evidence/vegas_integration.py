@@ -99,6 +99,8 @@ def _integrand(target: Target, mapping: GaussianMap, shift: list[float]):
 def _log_prior_mass(target: Target, normalisation: str, rng: np.random.Generator, n: int) -> tuple[float, float]:
     if normalisation not in ("renormalised", "thesis"):
         raise HsiloopError(f"evidence: normalisation must be 'renormalised' or 'thesis', received {normalisation!r}")
+    if normalisation == "thesis":  # density zero where unstable, nothing to divide by
+        return 0.0, 0.0
     return target.prior.log_normaliser(rng, n)
 
 
@@ -176,7 +178,7 @@ def vegas_evidence(
             f"vegas_evidence: the {n_repeats} iterations disagree (chi-square Q = {q:.3g} < {min_q}); "
             "raise neval or check that the posterior samples cover the posterior"
         )
-    log_mass, log_mass_error = _log_prior_mass(target, normalisation, rng, n_prior_mass)
+    log_mass, log_mass_error = _log_prior_mass(target, normalisation, rng, n_prior_mass)  # 0, 0 for "thesis"
     log_z = shift[0] + np.log(mean)
     error = cv / np.sqrt(n_repeats)
     if normalisation == "renormalised":
