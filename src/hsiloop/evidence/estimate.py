@@ -6,7 +6,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["EvidenceEstimate", "agreement"]
+__all__ = ["EvidenceEstimate", "agreement", "normalised_estimate", "NORMALISATIONS"]
+
+#: "renormalised": the prior divided by its mass in the stable / constrained region;
+#: "thesis": density zero there, not renormalised.
+NORMALISATIONS = ("renormalised", "thesis")
 
 
 @dataclass(frozen=True)
@@ -68,3 +72,29 @@ def agreement(a: EvidenceEstimate, b: EvidenceEstimate, n_sigma: float = 3.0) ->
     diff = abs(a.log_evidence - b.log_evidence)
     z = diff / combined if combined > 0 else (0.0 if diff == 0 else np.inf)
     return bool(z <= n_sigma), float(z)
+
+
+def check_normalisation(normalisation: str) -> None:
+    """Raise HsiloopError unless ``normalisation`` is one of :data:`NORMALISATIONS`."""
+    from ..errors import HsiloopError
+
+    if normalisation not in NORMALISATIONS:
+        raise HsiloopError(f"evidence: normalisation must be 'renormalised' or 'thesis', received {normalisation!r}")
+
+
+def normalised_estimate(
+    method: str, log_z_raw: float, error: float, prior, normalisation: str, rng: np.random.Generator,
+    n_prior_mass: int, n_evaluations: int, details: dict,
+) -> EvidenceEstimate:
+    """An estimate of ∫ L * (unnormalised prior), turned into the chosen normalisation.
+
+    "renormalised" subtracts log of the prior's mass in its stable and
+    constrained region (``JointPrior.log_normaliser``) and adds its error in
+    quadrature; "thesis" leaves the value as it is.
+    """
+    check_normalisation(normalisation)
+    log_mass, log_mass_error = (0.0, 0.0) if normalisation == "thesis" else prior.log_normaliser(rng, n_prior_mass)
+    log_z = log_z_raw - log_mass
+    total_error = float(np.hypot(error, log_mass_error))
+    return EvidenceEstimate(method, float(log_z), total_error, normalisation, float(log_mass), float(log_mass_error),
+                            int(n_evaluations), details)

@@ -15,8 +15,8 @@ from numpy.typing import NDArray
 from ..errors import HsiloopError
 from ..inference.target import Target
 from ..inference.tmcmc import tmcmc
-from .estimate import EvidenceEstimate
-from .vegas_integration import GaussianMap, _log_prior_mass
+from .estimate import EvidenceEstimate, check_normalisation, normalised_estimate
+from .vegas_integration import GaussianMap
 
 __all__ = ["tmcmc_evidence"]
 
@@ -36,6 +36,7 @@ def tmcmc_evidence(
     """log Z as the mean of ``n_runs`` transitional-MCMC runs, with the error of that mean."""
     if not (isinstance(n_runs, (int, np.integer)) and n_runs >= 2):
         raise HsiloopError(f"tmcmc_evidence: n_runs must be an integer >= 2, received {n_runs!r}")
+    check_normalisation(normalisation)
     rng = np.random.default_rng(seed)
     reference = GaussianMap.from_samples(posterior_samples, inflate=inflate, dof=dof)
     evaluations0 = target.n_evaluations
@@ -43,14 +44,8 @@ def tmcmc_evidence(
     values = np.array([r.log_evidence for r in runs])
     formula = float(np.mean([r.log_evidence_error for r in runs]))
     spread = float(values.std(ddof=1))
-    log_mass, log_mass_error = _log_prior_mass(target, normalisation, rng, n_prior_mass)  # 0, 0 for "thesis"
-    log_z = float(values.mean())
-    error = spread / np.sqrt(n_runs)
-    if normalisation == "renormalised":
-        log_z -= log_mass
-        error = float(np.hypot(error, log_mass_error))
-    return EvidenceEstimate(
-        "tmcmc", log_z, float(error), normalisation, float(log_mass), float(log_mass_error),
+    return normalised_estimate(
+        "tmcmc", float(values.mean()), spread / np.sqrt(n_runs), target.prior, normalisation, rng, n_prior_mass,
         target.n_evaluations - evaluations0,
         {"n_runs": int(n_runs), "run_sd": spread, "per_run_formula_error": formula,
          "runs": values.tolist(), "n_stages_mean": float(np.mean([len(r.betas) - 1 for r in runs]))},

@@ -27,7 +27,7 @@ from scipy import special
 
 from ..errors import HsiloopError
 from ..inference.target import Target
-from .estimate import EvidenceEstimate
+from .estimate import EvidenceEstimate, check_normalisation, normalised_estimate
 
 __all__ = ["GaussianMap", "vegas_evidence", "convergence_study"]
 
@@ -96,14 +96,6 @@ def _integrand(target: Target, mapping: GaussianMap, shift: list[float]):
     return f
 
 
-def _log_prior_mass(target: Target, normalisation: str, rng: np.random.Generator, n: int) -> tuple[float, float]:
-    if normalisation not in ("renormalised", "thesis"):
-        raise HsiloopError(f"evidence: normalisation must be 'renormalised' or 'thesis', received {normalisation!r}")
-    if normalisation == "thesis":  # density zero where unstable, nothing to divide by
-        return 0.0, 0.0
-    return target.prior.log_normaliser(rng, n)
-
-
 def vegas_evidence(
     target: Target,
     posterior_samples: NDArray,
@@ -145,6 +137,7 @@ def vegas_evidence(
     """
     import vegas
 
+    check_normalisation(normalisation)
     if not (isinstance(neval, (int, np.integer)) and neval > 0) or not (isinstance(n_repeats, (int, np.integer)) and n_repeats >= 2):
         raise HsiloopError(f"vegas_evidence: neval must be > 0 and n_repeats >= 2, received neval={neval!r}, n_repeats={n_repeats!r}")
     for cols, dist in target.prior._columns:
@@ -178,15 +171,10 @@ def vegas_evidence(
             f"vegas_evidence: the {n_repeats} iterations disagree (chi-square Q = {q:.3g} < {min_q}); "
             "raise neval or check that the posterior samples cover the posterior"
         )
-    log_mass, log_mass_error = _log_prior_mass(target, normalisation, rng, n_prior_mass)  # 0, 0 for "thesis"
-    log_z = shift[0] + np.log(mean)
-    error = cv / np.sqrt(n_repeats)
-    if normalisation == "renormalised":
-        log_z -= log_mass
-        error = float(np.hypot(error, log_mass_error))
-    return EvidenceEstimate(
-        "vegas", float(log_z), float(error), normalisation, float(log_mass), float(log_mass_error),
-        target.n_evaluations - evaluations0,
+    n_evaluations = target.n_evaluations - evaluations0
+    return normalised_estimate(
+        "vegas", shift[0] + float(np.log(mean)), cv / np.sqrt(n_repeats), target.prior, normalisation, rng, n_prior_mass,
+        n_evaluations,
         {"q": q, "coefficient_of_variation": cv, "neval": int(neval), "n_repeats": int(n_repeats),
          "n_adapt": int(n_adapt), "log_scale": shift[0]},
     )
