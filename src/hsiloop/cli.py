@@ -1,9 +1,15 @@
-"""The ``hsiloop`` command line."""
+"""The ``hsiloop`` command line: ``demo``, ``run``, ``check``, ``simulate``, ``frf``.
+
+Bad input of any kind ends with one line on stderr and exit status 2, and
+leaves the output folder untouched: every input is checked before the first
+file is written.
+"""
 
 from __future__ import annotations
 
 import logging
 import sys
+from pathlib import Path
 
 import click
 
@@ -12,43 +18,121 @@ from .errors import HsiloopError
 
 __all__ = ["cli", "main"]
 
+_OUT_HELP = "Output folder: new, empty, or holding an earlier hsiloop run (which is replaced, or continued with --resume)."
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100})
 @click.version_option(__version__, prog_name="hsiloop")
-@click.option("-v", "--verbose", is_flag=True, help="Log what the library does.")
+@click.option("-v", "--verbose", is_flag=True, help="Log what the library does (stderr).")
 def cli(verbose: bool) -> None:
     """hsiloop: people standing on a structure, modelled as feedback controllers.
 
-    Start with `hsiloop demo`, which needs no input files.
+    \b
+    Start here:
+      hsiloop demo                          the thesis end to end on simulated records (~3 min)
+      hsiloop run examples/configuration_a.toml --out results
+    A study file (TOML) describes the records, the models, their priors and the
+    settings; examples/configuration_a.toml documents every key.
     """
     logging.basicConfig(level=logging.INFO if verbose else logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    if not verbose:
+        logging.getLogger("hsiloop").setLevel(logging.ERROR)  # warnings are in the report; keep the progress bar clean
+
+
+def _finish(summary: dict, out: str) -> None:
+    from .demo import demo_text
+
+    click.echo(demo_text(summary))
+    report = Path(out) / "report.html"
+    click.echo(f"\nReport: {report.resolve()}\nNumbers: {(Path(out) / 'summary.json').resolve()}")
 
 
 @cli.command()
-@click.option(
-    "--out",
-    "out_dir",
-    default="hsiloop-demo",
-    show_default=True,
-    type=click.Path(file_okay=False),
-    help="Folder for the demo's CSV tables and PNG figures.",
-)
-def demo(out_dir: str) -> None:
-    """Show the thesis' configurations A and B, empty and occupied.
+@click.option("--out", "out_dir", default="hsiloop-demo", show_default=True, type=click.Path(file_okay=False), help=_OUT_HELP)
+@click.option("--resume", is_flag=True, help="Continue an interrupted demo from its last completed stage.")
+@click.option("--quiet", is_flag=True, help="No progress bar.")
+def demo(out_dir: str, resume: bool, quiet: bool) -> None:
+    """Run the thesis end to end on the virtual laboratory: configurations A and B.
 
-    Prints each configuration's natural frequencies and damping ratios, empty
-    and with the occupants fitted in the thesis (PI, PID, PD controllers, an
-    SDOF body, a plain mass; persons P1-P3 alone and in pairs), and writes
-    their accelerances as CSV and PNG.
+    Simulates impact tests of configuration A (empty, one person) and B (empty,
+    P1-P3, the pairs), then runs the two example studies: calibration of the
+    structure and of every candidate occupant model (PID, PI, PD, SDOF body,
+    2DOF body; a PI per person on B), evidence by Vegas and by transitional
+    MCMC, Bayes factors, the pairs predicted from the individuals, and the
+    occupied natural frequencies and damping ratios. Writes report.html,
+    summary.json, tables, figures and posteriors into --out.
     """
     from .demo import run_demo
 
-    text, files = run_demo(out_dir)
-    click.echo(text)
-    click.echo("")
-    click.echo(f"Wrote {len(files)} files to {out_dir}/:")
-    for f in files:
-        click.echo(f"  {f}")
+    summary = run_demo(out_dir, resume=resume, progress=not quiet)
+    _finish(summary, out_dir)
+
+
+@cli.command()
+@click.argument("study", type=click.Path(dir_okay=False))
+@click.option("--out", "out_dir", default=None, type=click.Path(file_okay=False),
+              help=_OUT_HELP + "  [default: results-<study file name>]")
+@click.option("--resume", is_flag=True, help="Continue an interrupted run from its last completed stage.")
+@click.option("--quiet", is_flag=True, help="No progress bar.")
+def run(study: str, out_dir: str | None, resume: bool, quiet: bool) -> None:
+    """Run the study described by the file STUDY (TOML).
+
+    Stages: empty structure (fit on D1, calibration on D2, check on D3); each
+    candidate occupant model with the structure's posterior as prior; the
+    evidence of each candidate by both methods; groups; outputs and report.
+    """
+    from .study import run_studies
+
+    out = out_dir or f"results-{Path(study).stem}"
+    summary = run_studies([study], out, resume=resume, progress=not quiet)
+    _finish(summary, out)
+
+
+@cli.command()
+@click.argument("study", type=click.Path(dir_okay=False))
+def check(study: str) -> None:
+    """Check the study file STUDY and its records without running anything."""
+    from .study import load_study, prepare
+
+    prepared = prepare(load_study(study))
+    s = prepared.study
+    click.echo(f"{study}: study '{s.name}' is valid")
+    for name, cond in prepared.conditions.items():
+        click.echo(f"  condition {name}: {len(cond.records)} records, {cond.observations[0].values.size} points each")
+    click.echo(f"  structure: {s.structure.kind}; candidates: {', '.join(m.name for m in s.models)}"
+               + (f"; groups: {', '.join(g.name for g in s.groups)}" if s.groups else ""))
+
+
+@cli.command()
+@click.argument("study", type=click.Path(dir_okay=False))
+@click.option("--out", "out_dir", required=True, type=click.Path(file_okay=False), help="A new or empty folder.")
+@click.option("--format", "fmt", type=click.Choice(["csv", "uff58"]), default="csv", show_default=True,
+              help="File format of the records.")
+def simulate(study: str, out_dir: str, fmt: str) -> None:
+    """Write the virtual-lab records of STUDY as files, with a study file that reads them.
+
+    Then `hsiloop run OUT/study.toml` runs the same study from the files.
+    """
+    from .study import load_study
+    from .study.files import write_simulated_study
+
+    parsed = load_study(study)
+    files = write_simulated_study(parsed, Path(study).read_text(encoding="utf-8"), out_dir, fmt)
+    click.echo(f"Wrote {len(files) - 1} records and {files[-1]} (run it with: hsiloop run {files[-1]})")
+
+
+@cli.command()
+@click.argument("study", type=click.Path(dir_okay=False))
+@click.option("--out", "out_dir", required=True, type=click.Path(file_okay=False), help="A new or empty folder.")
+@click.option("--format", "fmt", type=click.Choice(["csv", "uff58"]), default="csv", show_default=True,
+              help="File format of the FRFs.")
+def frf(study: str, out_dir: str, fmt: str) -> None:
+    """Write the FRF (H1, H2, coherence) of every record of STUDY, windowed as the study says."""
+    from .study import load_study, prepare
+    from .study.files import write_frfs
+
+    files = write_frfs(prepare(load_study(study)), out_dir, fmt)
+    click.echo(f"Wrote {len(files)} FRF files to {out_dir}/")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -56,15 +140,22 @@ def main(argv: list[str] | None = None) -> int:
     try:
         cli.main(args=argv, prog_name="hsiloop", standalone_mode=False)
     except HsiloopError as exc:
-        click.echo(f"hsiloop: error: {exc}", err=True)
+        click.echo(f"hsiloop: error: {_one_line(str(exc))}", err=True)
         return 2
     except click.exceptions.Abort:
         click.echo("hsiloop: aborted", err=True)
         return 130
     except click.ClickException as exc:
-        click.echo(f"hsiloop: error: {exc.format_message()}", err=True)
+        click.echo(f"hsiloop: error: {_one_line(exc.format_message())}", err=True)
         return 2
+    except KeyboardInterrupt:
+        click.echo("hsiloop: interrupted; completed stages are checkpointed, continue with --resume", err=True)
+        return 130
     return 0
+
+
+def _one_line(text: str) -> str:
+    return " ".join(text.split())
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -45,17 +45,40 @@ def model_evidence(
     n_repeats: int = 20,
     tmcmc_runs: int = 5,
     tmcmc_samples: int = 2000,
+    methods: Sequence[str] = ("vegas", "tmcmc"),
 ) -> dict[str, EvidenceEstimate]:
     """log Z of a calibrated model by Vegas and by transitional MCMC (D2, the calibration data).
 
     A disagreement larger than three combined errors is logged as a warning
-    and flagged in both estimates' details (``"agree": False``).
+    and flagged in both estimates' details (``"agree": False``). ``methods``
+    may name just one of the two; no agreement is then checked.
     """
+    unknown = [m for m in methods if m not in ("vegas", "tmcmc")]
+    if unknown or not methods:
+        raise HsiloopError(f"model_evidence: methods must be some of 'vegas', 'tmcmc', received {list(methods)!r}")
     rng = np.random.default_rng(seed)
     samples = _samples(result, rng)
     target = _target(result)
-    vegas = vegas_evidence(target, samples, int(rng.integers(2**31)), neval=neval, n_repeats=n_repeats, normalisation=normalisation)
-    tm = tmcmc_evidence(target, samples, int(rng.integers(2**31)), n_runs=tmcmc_runs, n_samples=tmcmc_samples, normalisation=normalisation)
+    vegas_seed, tmcmc_seed = (int(x) for x in rng.integers(2**31, size=2))
+    out = {}
+    if "vegas" in methods:
+        # Q < 0.05 also happens to 5 % of sound runs: retry with twice the evaluations
+        # (and new random numbers) before giving up.
+        for attempt in range(3):
+            try:
+                out["vegas"] = vegas_evidence(target, samples, vegas_seed + attempt, neval=neval * 2**attempt,
+                                              n_repeats=n_repeats, normalisation=normalisation)
+                break
+            except HsiloopError as exc:
+                if "chi-square" not in str(exc) or attempt == 2:
+                    raise
+                logger.info("%s: %s; retrying with %d evaluations per iteration", result.model.kind, exc, neval * 2 ** (attempt + 1))
+    if "tmcmc" in methods:
+        out["tmcmc"] = tmcmc_evidence(target, samples, tmcmc_seed, n_runs=tmcmc_runs, n_samples=tmcmc_samples,
+                                      normalisation=normalisation)
+    if len(out) < 2:
+        return out
+    vegas, tm = out["vegas"], out["tmcmc"]
     ok, z = agreement(vegas, tm)
     if not ok:
         logger.warning("%s: Vegas and TMCMC log Z disagree by %.1f combined errors (%.3f vs %.3f)",

@@ -1,4 +1,4 @@
-"""The preliminary fit on D1 (thesis chapter 3.3): Nelder–Mead on the mean squared error."""
+"""The preliminary fit on D1 (thesis chapter 3.3): least squares, then Nelder–Mead on the MAP objective."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import minimize
+from scipy.optimize import least_squares, minimize
 
 from ..errors import HsiloopError
 from .likelihood import FRFLikelihood
@@ -65,7 +65,7 @@ def preliminary_fit(
     log_prior=None,
     max_evaluations: int = 20_000,
 ) -> PreliminaryFit:
-    """Minimise the mean squared residual on the likelihood's data (D1) by Nelder–Mead.
+    """Minimise the mean squared residual on the likelihood's data (D1): least squares, then Nelder–Mead.
 
     With ``log_prior`` the objective is the negative log posterior with sigma
     profiled out, ``n / 2 * log(MSE) - log prior(theta)``: a MAP-like point.
@@ -113,18 +113,66 @@ def preliminary_fit(
         lp = float(log_prior(theta[None, :])[0])
         return 0.5 * n * np.log(max(value, 1e-300)) - lp if np.isfinite(lp) else np.inf
 
-    best = minimize(mse, np.zeros_like(x0), method="Nelder-Mead",
-                    options={"maxfev": max_evaluations, "xatol": 1e-8, "fatol": 1e-14, "adaptive": True})
-    # A restart from the first optimum guards against a collapsed simplex.
-    again = minimize(mse, best.x, method="Nelder-Mead",
-                     options={"maxfev": max_evaluations, "xatol": 1e-10, "fatol": 1e-16, "adaptive": True})
-    if again.fun <= best.fun:
-        best = again
+    # Levenberg-Marquardt-like steps first (trust-region least squares on the
+    # residuals, with a weak pull to the start at the prior scales), then a short
+    # Nelder-Mead polish of the MAP objective: Nelder-Mead alone needs tens of
+    # thousands of evaluations in 7+ dimensions.
+    z0 = np.zeros_like(x0)
+    evaluations = 0
+    for _ in range(2):
+        z0, used = _least_squares(likelihood, x0, s, z0, log_prior)
+        evaluations += used
+    with np.errstate(invalid="ignore"):  # inf - inf in the simplex test where it touches zero prior density
+        best = minimize(mse, z0, method="Nelder-Mead",
+                        options={"maxfev": min(max_evaluations, 150 * x0.size), "xatol": 1e-9, "fatol": 1e-14, "adaptive": True,
+                                 "initial_simplex": z0 + np.vstack([np.zeros(x0.size), 1e-3 * np.eye(x0.size)])})
+    evaluations += int(best.nfev)
+    if not best.fun <= mse(z0):  # keep the least-squares point if the polish found nothing better
+        best.x = z0
     theta = x0 + best.x * s
     value = mse_of(theta)
     if not np.isfinite(value):
         raise HsiloopError("preliminary_fit: no finite mean squared error found from the start")
-    return PreliminaryFit(tuple(names), theta, value, float(np.sqrt(value)), int(best.nfev), bool(best.success))
+    return PreliminaryFit(tuple(names), theta, value, float(np.sqrt(value)), evaluations, bool(best.success))
+
+
+def _least_squares(likelihood: FRFLikelihood, x0: NDArray, scale: NDArray, z0: NDArray, log_prior=None) -> tuple[NDArray, int]:
+    """Trust-region least squares in z = (theta - x0) / scale; batched central-difference Jacobian.
+
+    Points of zero prior density (outside a support, a derived prior or a
+    constraint) count as infinitely bad, so the step never leaves the prior.
+    """
+    d = x0.size
+    start = likelihood.residuals((x0 + z0 * scale)[None, :])[0]
+    if not np.all(np.isfinite(start)):
+        return z0, 1
+    # Data residuals in units of their current RMS; the pull keeps directions the
+    # data do not inform near the start, as a Gaussian prior of the given scales.
+    weight = 1.0 / max(float(np.sqrt(np.mean(start * start))), 1e-300)
+    penalty = np.full(start.size + d, 1e6)
+
+    def admissible(theta: NDArray) -> bool:
+        return log_prior is None or bool(np.isfinite(log_prior(theta[None, :])[0]))
+
+    def residuals(z: NDArray) -> NDArray:
+        theta = x0 + z * scale
+        r = likelihood.residuals(theta[None, :])[0]
+        return np.concatenate([weight * r, z]) if np.all(np.isfinite(r)) and admissible(theta) else penalty
+
+    def jacobian(z: NDArray) -> NDArray:
+        h = 1e-6 * np.maximum(1.0, np.abs(z))
+        points = x0 + (z + np.concatenate([np.diag(h), -np.diag(h)])) * scale
+        r = likelihood.residuals(points)
+        jac = (r[:d] - r[d:]).T * weight / (2 * h)
+        if not np.all(np.isfinite(jac)):  # a perturbed point left the stable region
+            jac = np.nan_to_num(jac, nan=0.0, posinf=0.0, neginf=0.0)
+        return np.vstack([jac, np.eye(d)])
+
+    if residuals(z0) is penalty:
+        return z0, 1
+    result = least_squares(residuals, z0, jac=jacobian, method="trf", x_scale=1.0, max_nfev=200)
+    ok = residuals(result.x) is not penalty
+    return (result.x if ok else z0), int(result.nfev) + int(result.njev or 0) * 2 * d
 
 
 def gauss_newton_covariance(likelihood: FRFLikelihood, theta: NDArray, sigma: float, prior_scale: NDArray) -> NDArray:

@@ -7,6 +7,7 @@ from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.linalg import solve_triangular
 
 from ..errors import HsiloopError
 from ..measurements.frf import Observation
@@ -83,11 +84,11 @@ class FRFLikelihood:
         if correlated and not have:
             raise HsiloopError("FRFLikelihood: correlated=True needs observations that carry a noise covariance")
         self.correlated = bool(have if correlated is None else correlated)
-        self._blocks: list[tuple[slice, NDArray]] = []
+        self._blocks: list[tuple[slice, NDArray, NDArray]] = []
         if self.correlated:
             self._blocks = self._whitening_blocks()
 
-    def _whitening_blocks(self) -> list[tuple[slice, NDArray]]:
+    def _whitening_blocks(self) -> list[tuple[slice, NDArray, NDArray]]:
         """Cholesky factors of each record's error correlation, in the error form's residuals."""
         blocks = []
         start = 0
@@ -108,7 +109,10 @@ class FRFLikelihood:
             m = r.shape[0]
             r = 0.5 * (r + r.T) / scale
             chol = np.linalg.cholesky(r + 1e-10 * np.eye(m))
-            blocks.append((slice(start, start + m), chol))
+            # The inverse factor once, so that whitening a batch is one matmul
+            # (a triangular solve per call costs ~100x more for these sizes).
+            inverse = solve_triangular(chol, np.eye(m), lower=True)
+            blocks.append((slice(start, start + m), chol, np.ascontiguousarray(inverse.T)))
             start += m
         return blocks
 
@@ -116,13 +120,11 @@ class FRFLikelihood:
         """Residuals (n, n_points) -> whitened residuals and the log-determinant term sum(log diag L)."""
         if not self.correlated:
             return r, 0.0
-        from scipy.linalg import solve_triangular
-
         r = self._layout(r)
         out = np.empty_like(r)
         logdet = 0.0
-        for block, chol in self._blocks:
-            out[:, block] = solve_triangular(chol, r[:, block].T, lower=True, check_finite=False).T
+        for block, chol, inverse_t in self._blocks:
+            out[:, block] = r[:, block] @ inverse_t
             logdet += float(np.sum(np.log(np.diag(chol))))
         return out, logdet
 
@@ -144,7 +146,7 @@ class FRFLikelihood:
         if not self.correlated:
             return sigma[:, None] * z
         out = np.empty_like(z)
-        for block, chol in self._blocks:
+        for block, chol, _ in self._blocks:
             out[:, block] = z[:, block] @ chol.T
         if self.error == "complex":  # back from per-record blocks to [re..., im...]
             half, start, res, ims = self.n_points // 2, 0, [], []

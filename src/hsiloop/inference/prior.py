@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 
 from ..errors import HsiloopError
 from ..models import TransferModel
-from .distributions import Distribution, MultivariateNormal, Normal
+from .distributions import Distribution, MultivariateNormal, Normal, Uniform
 
 __all__ = [
     "DerivedPrior",
@@ -70,15 +70,54 @@ def natural_frequency_prior(stiffness: str, mass: str, distribution: Distributio
     return DerivedPrior(
         f"sqrt({stiffness} / {mass})",
         (stiffness, mass),
-        lambda p: np.sqrt(np.clip(p[stiffness], 0, None) / p[mass]),
+        _SquareRootRatio(stiffness, mass),
         distribution,
     )
+
+
+# Module-level callables rather than closures, so that priors (and the
+# calibration results that hold them) pickle into the study's checkpoints.
+@dataclass(frozen=True)
+class _SquareRootRatio:
+    numerator: str
+    denominator: str
+
+    def __call__(self, p: dict[str, NDArray]) -> NDArray:
+        return np.sqrt(np.clip(p[self.numerator], 0, None) / p[self.denominator])
+
+
+@dataclass(frozen=True)
+class _Sum:
+    names: tuple[str, ...]
+
+    def __call__(self, p: dict[str, NDArray]) -> NDArray:
+        return sum(p[n] for n in self.names)
+
+
+@dataclass(frozen=True)
+class _BodyDampingWithin:
+    names: tuple[str, ...]
+    lower: float
+    upper: float
+
+    def __call__(self, p: dict[str, NDArray]) -> NDArray:
+        from ..polynomial import poly_roots
+
+        m1, c1, k1, m2, c2, k2 = (p[n] for n in self.names)
+        # det(M s^2 + C s + K) of eq. 1.2 on a fixed base.
+        a = np.stack([m1 * m2, m1 * c2 + m2 * (c1 + c2), m1 * k2 + m2 * (k1 + k2) + c1 * c2, c1 * k2 + c2 * k1, k1 * k2], axis=1)
+        roots = poly_roots(a)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            zeta = -roots.real / np.abs(roots)
+        complex_pair = roots.imag > 0
+        ok = np.all(~complex_pair | ((zeta >= self.lower) & (zeta <= self.upper)), axis=1)
+        return ok & (complex_pair.sum(axis=1) == 2)  # two underdamped modes
 
 
 def total_mass_prior(masses: Sequence[str], distribution: Distribution) -> DerivedPrior:
     """Prior on the sum of masses (thesis eq. 4.1, m_t = m_h1 + m_h2)."""
     names = tuple(masses)
-    return DerivedPrior(" + ".join(names), names, lambda p: sum(p[n] for n in names), distribution)
+    return DerivedPrior(" + ".join(names), names, _Sum(names), distribution)
 
 
 def body_damping_constraint(prefix: str, lower: float = 0.1, upper: float = 0.6) -> Constraint:
@@ -90,20 +129,7 @@ def body_damping_constraint(prefix: str, lower: float = 0.1, upper: float = 0.6)
         raise HsiloopError(f"body_damping_constraint: need 0 <= lower < upper, received {lower!r}, {upper!r}")
     names = tuple(f"{prefix}.{n}" for n in ("m1", "c1", "k1", "m2", "c2", "k2"))
 
-    def inside(p: dict[str, NDArray]) -> NDArray:
-        from ..polynomial import poly_roots
-
-        m1, c1, k1, m2, c2, k2 = (p[n] for n in names)
-        # det(M s^2 + C s + K) of eq. 1.2 on a fixed base.
-        a = np.stack([m1 * m2, m1 * c2 + m2 * (c1 + c2), m1 * k2 + m2 * (k1 + k2) + c1 * c2, c1 * k2 + c2 * k1, k1 * k2], axis=1)
-        roots = poly_roots(a)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            zeta = -roots.real / np.abs(roots)
-        complex_pair = roots.imag > 0
-        ok = np.all(~complex_pair | ((zeta >= lower) & (zeta <= upper)), axis=1)
-        return ok & (complex_pair.sum(axis=1) == 2)  # two underdamped modes
-
-    return Constraint(f"modal damping ratios of {prefix} in [{lower:g}, {upper:g}]", names, inside)
+    return Constraint(f"modal damping ratios of {prefix} in [{lower:g}, {upper:g}]", names, _BodyDampingWithin(names, lower, upper))
 
 
 @dataclass
@@ -273,6 +299,11 @@ class JointPrior:
         """
         if not self.derived and not self.constraints and self.stability_model is None:
             return 0.0, 0.0
+        wide = self._wide_uniform_columns()
+        if wide:
+            estimate = self._log_normaliser_wide(rng, wide, max(n, 400_000))
+            if estimate is not None:
+                return estimate
         import vegas
 
         def theta_of(u: NDArray) -> NDArray:
@@ -298,16 +329,88 @@ class JointPrior:
             # A stable region too thin for Vegas' grid to find: subset simulation,
             # repeated, its error taken from the repeats' spread (the per-run
             # formula understates it several times for a strip-shaped region).
+            # The median of log P: a run whose chains miss part of the region
+            # (a PD's td band widens as 1/kp near kp = 0) lands nats too low,
+            # and the mean of P would let the luckiest run decide instead.
             from .rare_mass import stable_probability
 
-            runs = np.array([stable_probability(self, self.stability_model, rng)[0] for _ in range(8)])
-            return float(np.log(np.mean(np.exp(runs - runs.max()))) + runs.max()), float(runs.std(ddof=1) / np.sqrt(runs.size))
+            runs = []
+            for _ in range(12):
+                try:
+                    runs.append(stable_probability(self, self.stability_model, rng)[0])
+                except HsiloopError:
+                    continue
+            if len(runs) < 6:
+                raise HsiloopError(
+                    f"JointPrior: subset simulation found the stable region in only {len(runs)} of 12 runs; the "
+                    "renormalised prior's mass cannot be estimated (use the thesis' normalisation or narrower priors)"
+                )
+            runs = np.array(runs)
+            spread = 1.4826 * np.median(np.abs(runs - np.median(runs)))  # a standard deviation, robust to failed runs
+            return float(np.median(runs)), float(1.2533 * spread / np.sqrt(runs.size))
         if not mean > 0:
             raise HsiloopError(
                 "JointPrior: no prior draw satisfies the constraints and stability; the renormalised prior's mass "
                 "cannot be estimated (use the thesis' normalisation or narrower priors)"
             )
         return float(np.log(mean)), sdev / mean
+
+    def _wide_uniform_columns(self) -> list[int]:
+        """Columns of Uniform blocks that straddle zero over many decades (Table 4.3's +-1e4 gains)."""
+        out = []
+        for cols, dist in self._columns:
+            if isinstance(dist, Uniform) and dist.lower < 0 < dist.upper and min(-dist.lower, dist.upper) >= 1.0:
+                out += cols
+        return out
+
+    def _log_normaliser_wide(self, rng: np.random.Generator, wide: list[int], n: int) -> tuple[float, float] | None:
+        """Importance sampling with a defensive log-uniform proposal on the wide uniform columns.
+
+        A controller's stable region in a +-1e4 box is a thin strip around the
+        axes (a PD's td band widens as 1/kp near kp = 0): uniform draws, Vegas'
+        grid and subset simulation's chains all miss parts of it. Half the
+        proposal is the uniform prior itself, half puts |x| log-uniform on
+        [1e-15 W, W] with either sign, so every decade near zero gets draws and
+        the weights p/q stay below 2. Other blocks are drawn from themselves.
+        Returns None if the estimate is too uncertain (relative error > 20 %).
+        """
+        bounds = np.array([[float(self._columns_dist(c).lower), float(self._columns_dist(c).upper)] for c in wide])
+        total, total_sq, count = 0.0, 0.0, 0
+        chunk = 50_000
+        for start in range(0, n, chunk):
+            m = min(chunk, n - start)
+            theta = self.sample_blocks(rng, m)
+            lo, hi = bounds[:, 0], bounds[:, 1]
+            width = np.minimum(-lo, hi)
+            tiny = 1e-15 * width
+            use_log = rng.uniform(size=(m, len(wide))) < 0.5
+            magnitude = np.exp(rng.uniform(np.log(tiny), np.log(width), size=(m, len(wide))))
+            signed = np.where(rng.uniform(size=(m, len(wide))) < 0.5, -magnitude, magnitude)
+            x = np.where(use_log, signed, theta[:, wide])
+            theta[:, wide] = x
+            # q(x) = 0.5 U(lo, hi) + 0.5 * (1 / (2 |x| ln(width / tiny))) on tiny < |x| < width.
+            ax = np.abs(x)
+            log_part = np.where((ax > tiny) & (ax < width), 1.0 / (2.0 * ax * np.log(width / tiny)), 0.0)
+            uniform = 1.0 / (hi - lo)
+            weight = np.prod(uniform / (0.5 * uniform + 0.5 * log_part), axis=1)
+            extra = self._extra_log_density(theta, np.zeros(m))
+            value = np.where(np.isfinite(extra), np.exp(np.minimum(extra, 700.0)), 0.0) * weight
+            total += float(value.sum())
+            total_sq += float((value * value).sum())
+            count += m
+        mean = total / count
+        if not mean > 0:
+            return None
+        sdev = np.sqrt(max(total_sq / count - mean * mean, 0.0) / count)
+        if sdev > 0.2 * mean:
+            return None
+        return float(np.log(mean)), float(sdev / mean)
+
+    def _columns_dist(self, column: int) -> Distribution:
+        for cols, dist in self._columns:
+            if column in cols:
+                return dist
+        raise HsiloopError(f"JointPrior: no block holds column {column}")
 
     def check_point(self, theta: NDArray, label: str = "starting point") -> None:
         """Raise a clear error if a point lies outside the prior's support or is unstable."""

@@ -1,0 +1,461 @@
+"""The study file: one TOML file describing data, models, priors and settings of a study.
+
+See ``examples/configuration_a.toml`` for every key with a comment. Loading
+validates everything it can without the data: unknown keys (with the closest
+valid key), types, ranges, choices, distributions. :func:`~hsiloop.study.prepare`
+then checks what needs the data (files, columns, bands, starts).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from ..errors import HsiloopError
+from ..inference.tables import distribution_from_spec, thesis_table_names
+from ..inference.update import UpdateSettings
+from .schema import LineIndex, Where
+
+__all__ = [
+    "OCCUPANT_KINDS",
+    "STRUCTURE_KINDS",
+    "DataSpec",
+    "EvidenceSpec",
+    "FRFSpec",
+    "GroupSpec",
+    "ModelSpec",
+    "PriorSource",
+    "RecordSpec",
+    "StructureSpec",
+    "Study",
+    "load_study",
+    "parse_study",
+]
+
+STRUCTURE_KINDS = ("SDOF", "PolesZeros")
+OCCUPANT_KINDS = ("PD", "PI", "PID", "Mass", "SDOFBody", "TwoDOFBody")
+ROLES = ("D1", "D2", "D3")
+FORMATS = ("delimited", "tdms", "uff58")
+ERRORS = ("magnitude", "log_magnitude", "complex")
+METHODS = ("vegas", "tmcmc")
+NORMALISATIONS = ("renormalised", "thesis")
+_SAMPLER_KEYS = ("n_tmcmc", "n_chains", "n_iterations", "burn_in", "thin", "sigma_alpha", "n_predictive", "reference_inflation")
+
+
+@dataclass(frozen=True)
+class RecordSpec:
+    """One record file and what it is: its condition, its role, how to read it."""
+
+    condition: str
+    role: str
+    path: Path
+    format: str
+    options: dict
+
+
+@dataclass(frozen=True)
+class DataSpec:
+    """Either a virtual-lab configuration or a list of record files."""
+
+    virtual_lab: dict | None = None
+    records: tuple[RecordSpec, ...] = ()
+
+
+@dataclass(frozen=True)
+class FRFSpec:
+    """How each condition's records become observations (windows, resampling, point selection)."""
+
+    exponential_tau_s: float | None = None
+    force_window_s: float | None = None
+    pretrigger_s: float = 0.1
+    resample_to_hz: float | None = None
+    channel: int | str = 0
+    selection: dict = field(default_factory=lambda: {"method": "peak", "n_points": 25})
+    overrides: dict = field(default_factory=dict)
+
+    def for_condition(self, condition: str) -> "FRFSpec":
+        """The settings of one condition, its overrides applied."""
+        extra = self.overrides.get(condition, {})
+        values = {k: getattr(self, k) for k in ("exponential_tau_s", "force_window_s", "pretrigger_s", "resample_to_hz",
+                                                  "channel", "selection")}
+        values.update(extra)
+        return FRFSpec(**values)
+
+
+@dataclass(frozen=True)
+class PriorSource:
+    """A thesis table and/or inline distribution specs (inline entries override the table's)."""
+
+    table: str | None
+    entries: dict
+    where: str
+
+
+@dataclass(frozen=True)
+class StructureSpec:
+    kind: str
+    options: dict
+    condition: str
+    priors: PriorSource
+    start: dict | None
+
+
+@dataclass(frozen=True)
+class ModelSpec:
+    """One candidate occupant model on one occupied condition."""
+
+    name: str
+    occupant: str
+    occupant_name: str
+    condition: str
+    priors: PriorSource
+    start: dict | None
+
+
+@dataclass(frozen=True)
+class GroupSpec:
+    """A group of people predicted from their individual models (eq. 4.2)."""
+
+    name: str
+    condition: str
+    members: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class EvidenceSpec:
+    methods: tuple[str, ...] = METHODS
+    normalisation: str = "renormalised"
+    neval: int = 20_000
+    n_repeats: int = 20
+    tmcmc_runs: int = 5
+    tmcmc_samples: int = 2000
+
+
+@dataclass(frozen=True)
+class Study:
+    """A validated study file."""
+
+    name: str
+    description: str
+    seed: int
+    error: str
+    data: DataSpec
+    frf: FRFSpec
+    structure: StructureSpec
+    models: tuple[ModelSpec, ...]
+    groups: tuple[GroupSpec, ...]
+    sampler: UpdateSettings
+    evidence: EvidenceSpec
+    source: str
+    raw: dict
+
+    @property
+    def fingerprint(self) -> str:
+        """Hash of the file's content: a checkpoint of another study is never resumed."""
+        return hashlib.sha256(json.dumps(self.raw, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+    def conditions(self) -> list[str]:
+        """Every condition the study uses, the structure's first."""
+        names = [self.structure.condition, *(m.condition for m in self.models), *(g.condition for g in self.groups)]
+        return list(dict.fromkeys(names))
+
+
+def load_study(path: str | os.PathLike) -> Study:
+    """Read and validate a study file.
+
+    Raises
+    ------
+    HsiloopError
+        Naming the file, the key path and the line of the first problem.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise HsiloopError(f"{path}: study file not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise HsiloopError(f"{path}: cannot read the study file ({exc})") from None
+    return parse_study(text, str(path), base=path.parent)
+
+
+def parse_study(text: str, source: str = "<study>", *, base: str | os.PathLike = ".") -> Study:
+    """Validate the text of a study file; relative record paths are relative to ``base``."""
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise HsiloopError(f"{source}: not valid TOML: {exc}") from None
+    top = Where(source, LineIndex(text))
+    top.table(raw, ("study", "data", "frf", "structure", "models", "groups", "sampler", "evidence"),
+              ("study", "data", "structure", "models"))
+    w = top / "study"
+    study = w.table(raw["study"], ("name", "description", "seed", "error"), ("name", "seed"))
+    name = (w / "name").string(study["name"])
+    seed = (w / "seed").integer(study["seed"], minimum=0)
+    error = (w / "error").string(study.get("error", "magnitude"), ERRORS)
+    description = (w / "description").string(study["description"]) if "description" in study else ""
+    data = _data(top / "data", raw["data"], Path(base))
+    frf = _frf(top / "frf", raw.get("frf", {}))
+    structure = _structure(top / "structure", raw["structure"])
+    models = _models(top / "models", raw["models"])
+    groups = _groups(top / "groups", raw.get("groups", {}), models)
+    sampler = _sampler(top / "sampler", raw.get("sampler", {}))
+    evidence = _evidence(top / "evidence", raw.get("evidence", {}))
+    conditions = [structure.condition, *(m.condition for m in models), *(g.condition for g in groups)]
+    if data.records:
+        have = {r.condition for r in data.records}
+        for c in conditions:
+            if c not in have:
+                raise (top / "data" / "records").error(f"no records for condition '{c}'; conditions with records: {', '.join(sorted(have))}")
+        for c in have:
+            roles = sorted(r.role for r in data.records if r.condition == c)
+            if c in (structure.condition, *(m.condition for m in models)) and roles != list(ROLES):
+                raise (top / "data" / "records").error(f"condition '{c}' needs one record for each of D1, D2, D3, received {roles}")
+    for key in frf.overrides:
+        if key not in conditions:
+            raise (top / "frf" / "overrides" / key).error(f"no such condition; conditions are {', '.join(dict.fromkeys(conditions))}")
+    if structure.condition in {m.condition for m in models}:
+        raise (top / "structure" / "condition").error("the structure's condition must be the empty one, not an occupied model's")
+    return Study(name, description, seed, error, data, frf, structure, models, groups, sampler, evidence, source, raw)
+
+
+def _data(w: Where, value: Any, base: Path) -> DataSpec:
+    value = w.table(value, ("virtual_lab", "records"))
+    if ("virtual_lab" in value) == ("records" in value):
+        raise w.error("give exactly one of 'virtual_lab' (simulated records) and 'records' (files)")
+    if "virtual_lab" in value:
+        v = w / "virtual_lab"
+        lab = v.table(value["virtual_lab"], ("configuration", "seed", "occupant"), ("configuration", "seed"))
+        out = {"configuration": (v / "configuration").string(lab["configuration"], ("A", "B")),
+               "seed": (v / "seed").integer(lab["seed"], minimum=0)}
+        if "occupant" in lab:
+            if out["configuration"] != "A":
+                raise (v / "occupant").error("only configuration A takes an occupant; B has persons P1-P3")
+            o = v / "occupant"
+            occ = o.table(lab["occupant"], ("model", *_OCCUPANT_PARAMETERS_ALL), ("model",))
+            kind = (o / "model").string(occ["model"], OCCUPANT_KINDS)
+            params = {k: (o / k).number(x) for k, x in occ.items() if k != "model"}
+            out["occupant"] = {"model": kind, **params}
+        return DataSpec(virtual_lab=out)
+    records = value["records"]
+    r = w / "records"
+    if not isinstance(records, list) or not records:
+        raise r.error(f"expected a non-empty array of tables [[data.records]], received {records!r}")
+    specs, seen = [], set()
+    for i, entry in enumerate(records):
+        e = r / i
+        entry = e.table(entry, ("condition", "role", "path", "format", "force_column", "response_columns", "time_column",
+                                "sampling_rate_hz", "delimiter", "skip_rows", "force_channel", "response_channels", "group",
+                                "force_set", "response_sets"), ("condition", "role", "path"))
+        condition = (e / "condition").string(entry["condition"])
+        role = (e / "role").string(entry["role"], ROLES)
+        if (condition, role) in seen:
+            raise (e / "role").error(f"condition '{condition}' already has a {role} record")
+        seen.add((condition, role))
+        path = Path((e / "path").string(entry["path"]))
+        path = path if path.is_absolute() else base / path
+        fmt = entry.get("format") or _guess_format(path)
+        fmt = (e / "format").string(fmt, FORMATS)
+        options = {k: v for k, v in entry.items() if k not in ("condition", "role", "path", "format")}
+        allowed = {"delimited": ("force_column", "response_columns", "time_column", "sampling_rate_hz", "delimiter", "skip_rows"),
+                   "tdms": ("force_channel", "response_channels", "group", "sampling_rate_hz"),
+                   "uff58": ("force_set", "response_sets")}[fmt]
+        for k in options:
+            if k not in allowed:
+                raise (e / k).error(f"not an option of the {fmt} format; its options are {', '.join(allowed)}")
+        if fmt == "delimited":
+            for k in ("force_column", "response_columns"):
+                if k not in options:
+                    raise e.error(f"a delimited record needs '{k}' (0-based column numbers)")
+            (e / "force_column").integer(options["force_column"], minimum=0)
+            cols = options["response_columns"]
+            if not isinstance(cols, list) or not cols:
+                raise (e / "response_columns").error(f"expected a non-empty list of column numbers, received {cols!r}")
+            for j, c in enumerate(cols):
+                (e / "response_columns" / j).integer(c, minimum=0)
+            if ("time_column" in options) == ("sampling_rate_hz" in options):
+                raise e.error("a delimited record needs exactly one of 'time_column' and 'sampling_rate_hz'")
+        if fmt == "tdms":
+            for k in ("force_channel", "response_channels"):
+                if k not in options:
+                    raise e.error(f"a TDMS record needs '{k}'")
+        if "sampling_rate_hz" in options:
+            (e / "sampling_rate_hz").number(options["sampling_rate_hz"], positive=True)
+        specs.append(RecordSpec(condition, role, path, fmt, options))
+    return DataSpec(records=tuple(specs))
+
+
+def _guess_format(path: Path) -> str:
+    suffix = path.suffix.lower()
+    if suffix == ".tdms":
+        return "tdms"
+    if suffix in (".uff", ".unv"):
+        return "uff58"
+    return "delimited"
+
+
+_SELECTION = {"peak": ("method", "n_points", "band_rad_s"), "band": ("method", "omega_min_rad_s", "omega_max_rad_s")}
+_FRF_KEYS = ("exponential_tau_s", "force_window_s", "pretrigger_s", "resample_to_hz", "channel", "selection")
+
+
+def _frf_values(w: Where, value: Mapping) -> dict:
+    out: dict = {}
+    for key in ("exponential_tau_s", "force_window_s", "resample_to_hz"):
+        if key in value:
+            out[key] = (w / key).number(value[key], positive=True)
+    if "pretrigger_s" in value:
+        out["pretrigger_s"] = (w / "pretrigger_s").number(value["pretrigger_s"], nonnegative=True)
+    if "channel" in value:
+        c = value["channel"]
+        out["channel"] = (w / "channel").integer(c, minimum=0) if not isinstance(c, str) else c
+    if "selection" in value:
+        s = w / "selection"
+        sel = s.table(value["selection"], ("method", "n_points", "band_rad_s", "omega_min_rad_s", "omega_max_rad_s"), ("method",))
+        method = (s / "method").string(sel["method"], tuple(_SELECTION))
+        s.table(sel, _SELECTION[method])
+        if method == "peak":
+            out_sel = {"method": "peak", "n_points": (s / "n_points").integer(sel.get("n_points", 25), minimum=1)}
+            if "band_rad_s" in sel:
+                band = sel["band_rad_s"]
+                if not isinstance(band, list) or len(band) != 2:
+                    raise (s / "band_rad_s").error(f"expected [omega_min, omega_max] in rad/s, received {band!r}")
+                out_sel["band_rad_s"] = [(s / "band_rad_s" / i).number(b, nonnegative=True) for i, b in enumerate(band)]
+        else:
+            for k in ("omega_min_rad_s", "omega_max_rad_s"):
+                if k not in sel:
+                    raise s.error(f"a band selection needs '{k}'")
+            lo = (s / "omega_min_rad_s").number(sel["omega_min_rad_s"], nonnegative=True)
+            hi = (s / "omega_max_rad_s").number(sel["omega_max_rad_s"], positive=True)
+            if not lo < hi:
+                raise s.error(f"omega_min_rad_s must be below omega_max_rad_s, received {lo:g} and {hi:g}")
+            out_sel = {"method": "band", "omega_min_rad_s": lo, "omega_max_rad_s": hi}
+        out["selection"] = out_sel
+    return out
+
+
+def _frf(w: Where, value: Any) -> FRFSpec:
+    value = w.table(value, (*_FRF_KEYS, "overrides"))
+    base = _frf_values(w, value)
+    overrides = {}
+    o = w / "overrides"
+    for condition, entry in o.table(value.get("overrides", {}), list(value.get("overrides", {}))).items():
+        c = o / condition
+        overrides[condition] = _frf_values(c, c.table(entry, _FRF_KEYS))
+    return FRFSpec(**base, overrides=overrides)
+
+
+def _priors(w: Where, value: Any) -> PriorSource:
+    if isinstance(value, str):
+        value = {"table": value}
+    if not isinstance(value, Mapping):
+        raise w.error(f"expected a thesis table name or a table of priors, received {value!r}")
+    table = None
+    if "table" in value:
+        table = (w / "table").string(value["table"], thesis_table_names())
+    entries = {}
+    for key, spec in value.items():
+        if key == "table":
+            continue
+        distribution_from_spec(spec, str(w / key))  # fails early, with the position
+        entries[key] = dict(spec)
+    if table is None and not entries:
+        raise w.error("expected 'table' (one of the thesis' tables) or distributions for the parameters")
+    return PriorSource(table, entries, str(w))
+
+
+def _start(w: Where, value: Any) -> dict:
+    value = w.table(value, list(value) if isinstance(value, Mapping) else ())
+    return {k: (w / k).number(v) for k, v in value.items()}
+
+
+def _structure(w: Where, value: Any) -> StructureSpec:
+    value = w.table(value, ("model", "n_poles", "n_zeros", "condition", "priors", "start"), ("model", "priors"))
+    kind = (w / "model").string(value["model"], STRUCTURE_KINDS)
+    options = {}
+    if kind == "PolesZeros":
+        options = {"n_poles": (w / "n_poles").integer(value.get("n_poles", 2), minimum=1),
+                   "n_zeros": (w / "n_zeros").integer(value.get("n_zeros", 1), minimum=0)}
+        if options["n_zeros"] >= options["n_poles"] + 1:
+            raise (w / "n_zeros").error(f"an accelerance needs n_zeros <= n_poles, received {options['n_zeros']} > {options['n_poles']}")
+    else:
+        for k in ("n_poles", "n_zeros"):
+            if k in value:
+                raise (w / k).error("only the PolesZeros structure has this option")
+    condition = (w / "condition").string(value.get("condition", "empty"))
+    start = _start(w / "start", value["start"]) if "start" in value else None
+    return StructureSpec(kind, options, condition, _priors(w / "priors", value["priors"]), start)
+
+
+def _models(w: Where, value: Any) -> tuple[ModelSpec, ...]:
+    if not isinstance(value, Mapping) or not value:
+        raise w.error("expected at least one candidate model, e.g. [models.PI]")
+    out = []
+    for name, entry in value.items():
+        m = w / name
+        entry = m.table(entry, ("occupant", "occupant_name", "condition", "priors", "start"), ("occupant", "condition", "priors"))
+        occupant = (m / "occupant").string(entry["occupant"], OCCUPANT_KINDS)
+        occupant_name = (m / "occupant_name").string(entry.get("occupant_name", "occupant1"))
+        if "." in occupant_name or occupant_name == "structure" or occupant_name == "sigma":
+            raise (m / "occupant_name").error(f"expected a plain name such as 'P1', received {occupant_name!r}")
+        start = _start(m / "start", entry["start"]) if "start" in entry else None
+        out.append(ModelSpec(str(name), occupant, occupant_name, (m / "condition").string(entry["condition"]),
+                             _priors(m / "priors", entry["priors"]), start))
+    return tuple(out)
+
+
+def _groups(w: Where, value: Any, models: tuple[ModelSpec, ...]) -> tuple[GroupSpec, ...]:
+    value = w.table(value, list(value) if isinstance(value, Mapping) else ())
+    names = {m.name: m for m in models}
+    out = []
+    for name, entry in value.items():
+        g = w / name
+        entry = g.table(entry, ("condition", "members"), ("condition", "members"))
+        members = (g / "members").strings(entry["members"], tuple(names))
+        if len(members) < 2:
+            raise (g / "members").error(f"a group needs at least two members, received {members}")
+        occupants = [names[m].occupant_name for m in members]
+        if len(set(occupants)) != len(occupants):
+            raise (g / "members").error(f"members must be different people (occupant_name), received {occupants}")
+        out.append(GroupSpec(str(name), (g / "condition").string(entry["condition"]), tuple(members)))
+    return tuple(out)
+
+
+def _sampler(w: Where, value: Any) -> UpdateSettings:
+    value = w.table(value, _SAMPLER_KEYS)
+    values: dict = {}
+    for key in _SAMPLER_KEYS:
+        if key in value:
+            if key in ("sigma_alpha", "reference_inflation"):
+                values[key] = (w / key).number(value[key], positive=True)
+            else:
+                values[key] = (w / key).integer(value[key], minimum=1 if key != "burn_in" else 0)
+    settings = UpdateSettings(**values)
+    if settings.burn_in >= settings.n_iterations:
+        raise (w / "burn_in").error(f"must be below n_iterations ({settings.n_iterations}), received {settings.burn_in}")
+    if settings.sigma_alpha <= 1:
+        raise (w / "sigma_alpha").error(f"must be > 1 (the prior mean of sigma must exist), received {settings.sigma_alpha}")
+    if settings.n_chains < 2:
+        raise (w / "n_chains").error(f"R-hat needs at least 2 chains, received {settings.n_chains}")
+    return settings
+
+
+def _evidence(w: Where, value: Any) -> EvidenceSpec:
+    value = w.table(value, ("methods", "normalisation", "neval", "n_repeats", "tmcmc_runs", "tmcmc_samples"))
+    values: dict = {}
+    if "methods" in value:
+        values["methods"] = tuple((w / "methods").strings(value["methods"], METHODS))
+    if "normalisation" in value:
+        values["normalisation"] = (w / "normalisation").string(value["normalisation"], NORMALISATIONS)
+    for key, minimum in (("neval", 1000), ("n_repeats", 2), ("tmcmc_runs", 2), ("tmcmc_samples", 200)):
+        if key in value:
+            values[key] = (w / key).integer(value[key], minimum=minimum)
+    return EvidenceSpec(**values)
+
+
+#: Every parameter name an occupant model has (for the virtual lab's occupant table).
+_OCCUPANT_PARAMETERS_ALL = ("kp", "td", "ti", "m", "c", "k", "m1", "c1", "k1", "m2", "c2", "k2")

@@ -1,0 +1,220 @@
+"""Tables (CSV and Markdown), figures (PNG) and posteriors (netCDF) of one study, written atomically."""
+
+from __future__ import annotations
+
+import csv
+import io
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..inference import save_netcdf
+from ..inference.plots import _png, _pyplot, geweke_plot, pair_plot, predictive_plot
+from ..io import atomic_write_bytes, atomic_write_text
+from .pipeline import StudyResult
+
+__all__ = ["StudyFiles", "Table", "write_study_outputs"]
+
+
+@dataclass(frozen=True)
+class Table:
+    """A titled table with a header row, written as CSV and as Markdown."""
+
+    title: str
+    header: list[str]
+    rows: list[list]
+
+    def csv(self) -> str:
+        buf = io.StringIO()
+        writer = csv.writer(buf, lineterminator="\n")
+        writer.writerow(self.header)
+        writer.writerows([[_cell(v) for v in row] for row in self.rows])
+        return buf.getvalue()
+
+    def markdown(self) -> str:
+        lines = [f"**{self.title}**", "", "| " + " | ".join(self.header) + " |", "|" + "---|" * len(self.header)]
+        lines += ["| " + " | ".join(_cell(v) for v in row) + " |" for row in self.rows]
+        return "\n".join(lines) + "\n"
+
+
+def _cell(v) -> str:
+    if isinstance(v, float):
+        if not np.isfinite(v):
+            return str(v)
+        return f"{v:.4g}" if abs(v) >= 1e-3 or v == 0 else f"{v:.3e}"
+    if isinstance(v, (list, tuple)) and len(v) == 2 and all(isinstance(x, float) for x in v):
+        return f"({_cell(v[0])}, {_cell(v[1])})"
+    return str(v)
+
+
+@dataclass
+class StudyFiles:
+    """Paths (relative to the output folder) of what was written for one study, by kind."""
+
+    tables: dict[str, Table] = field(default_factory=dict)
+    figures: dict[str, str] = field(default_factory=dict)
+    posteriors: dict[str, str] = field(default_factory=dict)
+    written: list[str] = field(default_factory=list)
+
+
+def _parameter_table(title: str, parameters: dict) -> Table:
+    rows = [[name, p["mean"], p["sd"], p["hdi_95"], p["ess_bulk"], p["rhat"], p["geweke_z"]] for name, p in parameters.items()]
+    return Table(title, ["parameter", "mean", "sd", "95 % HPD", "ESS (bulk)", "R-hat", "|Geweke z|"], rows)
+
+
+def _tables(summary: dict, result: StudyResult) -> dict[str, Table]:
+    study = result.prepared.study
+    tables: dict[str, Table] = {}
+    prior_rows = []
+    for key, dist in result.prepared.structure_prior.blocks.items():
+        prior_rows.append([key, type(dist).__name__, ", ".join(f"{k}={v:g}" for k, v in vars(dist).items()
+                                                               if isinstance(v, (int, float)))])
+    tables["structure_priors"] = Table("Priors of the empty structure (the layout of Table 3.1)", ["parameter", "distribution", "values"], prior_rows)
+    tables["structure_posterior"] = _parameter_table("Empty structure: posterior moments", summary["structure"]["parameters"])
+    for name, m in summary["models"].items():
+        if m["status"] == "ok":
+            tables[f"posterior_{name}"] = _parameter_table(f"{name}: posterior moments (the layout of Tables 4.5, 4.7, 4.9-4.10, 4.15)",
+                                                            m["parameters"])
+    rows = []
+    for name, m in summary["models"].items():
+        if m["status"] != "ok":
+            rows.append([name, m["condition"], "failed", "", "", "", ""])
+            continue
+        for method, e in m["log_evidence"].items():
+            rows.append([name, m["condition"], method, e["value"], e["error"], e["n_evaluations"], e["normalisation"]])
+    tables["evidence"] = Table("Log-evidence of each candidate (the layout of Table 4.11)",
+                               ["model", "condition", "method", "ln Z", "error", "evaluations", "normalisation"], rows)
+    for condition, sel in summary["model_selection"].items():
+        order = sel["order"]
+        if len(order) < 2:
+            continue
+        matrix = summary["bayes_factors_2lnK"]
+        tables[f"bayes_factors_{condition}"] = Table(
+            f"2 ln K, condition {condition} (rows over columns; the layout of Table 4.12)",
+            ["model (i) \\ model (j)", *order[1:]],
+            [[row, *[(matrix[row][col] if j > i else "") for j, col in enumerate(order[1:], start=1)]] for i, row in enumerate(order[:-1])])
+        tables[f"interpretation_{condition}"] = Table(
+            f"Kass-Raftery reading, condition {condition} (the layout of Table 4.13)",
+            ["numerator", "denominator", "2 ln K", "evidence against the denominator"],
+            [[x["numerator"], x["denominator"], x["two_ln_k"], x["label"]] for x in sel["interpretation"]])
+    rows = []
+    for i, mode in enumerate(summary["structure"]["modes"]):
+        rows.append(["empty", i + 1, mode["frequency_hz"]["mean"], mode["frequency_hz"]["hdi_95"],
+                     100 * mode["damping_ratio"]["mean"], [100 * x for x in mode["damping_ratio"]["hdi_95"]]])
+    for name, m in summary["models"].items():
+        for i, mode in enumerate(m.get("occupied_modes", [])):
+            rows.append([name, i + 1, mode["frequency_hz"]["mean"], mode["frequency_hz"]["hdi_95"],
+                         100 * mode["damping_ratio"]["mean"], [100 * x for x in mode["damping_ratio"]["hdi_95"]]])
+    tables["modes"] = Table("Natural frequency and damping ratio, empty and occupied (cf. Table 1.1)",
+                            ["model", "mode", "frequency [Hz]", "95 % HPD [Hz]", "damping ratio [%]", "95 % HPD [%]"], rows)
+    if summary["groups"]:
+        tables["groups"] = Table("Groups predicted from individual posteriors (eq. 4.2)",
+                                 ["group", "members", "points", "inside the 95 % band"],
+                                 [[g, " + ".join(v["members"]), v["n_points"], v["ppc_coverage"]] for g, v in summary["groups"].items()])
+    del study
+    return tables
+
+
+def _frf_figure(result: StudyResult, best: dict[str, str]) -> bytes:
+    """Measured |H1| of every condition (D2) with the posterior-mean model (Figure 4.1)."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(7.0, 4.2), dpi=100)
+    prepared = result.prepared
+    for i, (name, cond) in enumerate(prepared.conditions.items()):
+        frf = cond.frfs[1]
+        obs = cond.observations[1]
+        lo, hi = obs.omega_rad_s.min(), obs.omega_rad_s.max()
+        pad = 0.5 * (hi - lo)
+        keep = (frf.omega_rad_s >= max(lo - pad, 0)) & (frf.omega_rad_s <= hi + pad)
+        ax.plot(frf.omega_rad_s[keep], np.abs(frf.h1[keep]), ".", ms=3, color=f"C{i}", label=f"{name}: measured H1 (D2)")
+        fit = result.structure if name == prepared.study.structure.condition else result.models.get(best.get(name, ""))
+        if fit is not None:
+            theta = np.array([s.mean for s in fit.summaries if s.name != "sigma"])
+            s = frf.s[keep]
+            ax.plot(frf.omega_rad_s[keep], np.abs(fit.model.evaluate(s, theta)), "-", lw=1, color=f"C{i}",
+                    label=f"{name}: {'structure' if fit is result.structure else best[name]} (posterior mean)")
+    ax.set_yscale("log")
+    ax.set_xlabel("angular frequency ω [rad/s]")
+    ax.set_ylabel("|accelerance| [1/kg]")
+    ax.set_title("Empty and occupied FRFs (cf. Figure 4.1)")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    return _png(fig)
+
+
+def _bayes_figure(summary: dict) -> bytes | None:
+    plt = _pyplot()
+    selections = [(c, s) for c, s in summary["model_selection"].items() if len(s["order"]) > 1]
+    if not selections:
+        return None
+    fig, axes = plt.subplots(1, len(selections), figsize=(6.5 * len(selections), 3.8), dpi=100, squeeze=False)
+    for ax, (condition, sel) in zip(axes[0], selections):
+        best = sel["order"][0]
+        values = [summary["bayes_factors_2lnK"][best][m] for m in sel["order"]]
+        ax.barh(sel["order"][::-1], values[::-1], color="C0")
+        for x, level in ((2, "positive"), (6, "strong"), (10, "very strong")):
+            ax.axvline(x, color="k", lw=0.6, ls="--")
+            ax.text(x, len(values) - 0.5, level, fontsize=7, rotation=90, va="top")
+        ax.set_xscale("symlog", linthresh=10)
+        ax.set_xlabel(f"2 ln K of {best} over each model")
+        ax.set_title(f"Model selection, condition {condition}")
+    fig.tight_layout()
+    return _png(fig)
+
+
+def write_study_outputs(result: StudyResult, summary: dict, folder: Path, relative_to: Path) -> StudyFiles:
+    """Write the study's tables, figures and netCDF posteriors under ``folder``."""
+    files = StudyFiles()
+    for sub in ("tables", "figures", "posteriors"):
+        (folder / sub).mkdir(parents=True, exist_ok=True)
+
+    def rel(path: Path) -> str:
+        files.written.append(str(path.relative_to(relative_to)))
+        return str(path.relative_to(relative_to))
+
+    files.tables = _tables(summary, result)
+    for key, table in files.tables.items():
+        for suffix, text in (("csv", table.csv()), ("md", table.markdown())):
+            path = folder / "tables" / f"{_name(key)}.{suffix}"
+            atomic_write_text(path, text)
+            rel(path)
+    best = {c: s["order"][0] for c, s in summary["model_selection"].items()}
+    figures: dict[str, bytes | None] = {"frf_empty_vs_occupied": _frf_figure(result, best), "bayes_factors": _bayes_figure(summary)}
+    fits = {"structure": result.structure, **result.models}
+    for name, r in fits.items():
+        label = "empty structure" if name == "structure" else name
+        figures[f"pair_{name}"] = pair_plot(r.samples(), r.names, title=f"{label}: posterior samples")
+        figures[f"geweke_{name}"] = geweke_plot(r.mcmc.samples, r.names, title=f"{label}: Geweke z-scores")
+        figures[f"ppc_{name}"] = predictive_plot(r.predictive, title=f"{label}: predictive check on D3, "
+                                                       f"{100 * r.predictive.coverage:.0f} % inside")
+    for name, g in result.groups.items():
+        figures[f"group_{name}"] = predictive_plot(g.check, title=f"{name} predicted from {' + '.join(g.members)}: "
+                                                         f"{100 * g.check.coverage:.0f} % inside (cf. Figure 4.22)")
+    for key, png in figures.items():
+        if png is None:
+            continue
+        path = folder / "figures" / f"{_name(key)}.png"
+        atomic_write_bytes(path, png)
+        files.figures[key] = rel(path)
+    for name, r in fits.items():
+        path = folder / "posteriors" / f"{_name(name)}.nc"
+        save_netcdf(r.idata, path)
+        files.posteriors[name] = rel(path)
+    return files
+
+
+def _name(text: str) -> str:
+    import re
+
+    return re.sub(r"[^A-Za-z0-9_.-]+", "_", text).strip("_")
+
+
+def table_markdown(tables: Sequence[Table]) -> str:
+    """Several tables as one Markdown document."""
+    return "\n".join(t.markdown() for t in tables)
+
+
+__all__.append("table_markdown")

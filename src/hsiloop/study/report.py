@@ -1,0 +1,140 @@
+"""``report.html``: one self-contained page (figures embedded as data URIs) per run of one or more studies."""
+
+from __future__ import annotations
+
+import base64
+import html
+from pathlib import Path
+
+from .outputs import StudyFiles, Table
+
+__all__ = ["render_report"]
+
+_STYLE = """
+body{font-family:system-ui,-apple-system,Segoe UI,Roboto,sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;color:#222;line-height:1.45}
+h1{border-bottom:2px solid #2a6;padding-bottom:.2em}h2{margin-top:2em;border-bottom:1px solid #ccc}
+table{border-collapse:collapse;margin:.6em 0 1.4em;font-size:.88em}th,td{border:1px solid #ccc;padding:.25em .6em;text-align:right}
+th{background:#f2f2f2}td:first-child,th:first-child{text-align:left}caption{text-align:left;font-weight:600;padding:.3em 0}
+figure{margin:1em 0}figure img{max-width:100%;border:1px solid #ddd}figcaption{font-size:.85em;color:#555}
+.verdict{background:#eef8f1;border-left:4px solid #2a6;padding:.6em 1em}.warn{background:#fff4e5;border-left:4px solid #e90;padding:.6em 1em}
+code{background:#f4f4f4;padding:0 .2em}
+"""
+
+
+def _esc(x) -> str:
+    return html.escape(str(x))
+
+
+def _table(t: Table) -> str:
+    from .outputs import _cell
+
+    head = "".join(f"<th>{_esc(h)}</th>" for h in t.header)
+    body = "".join("<tr>" + "".join(f"<td>{_esc(_cell(v))}</td>" for v in row) + "</tr>" for row in t.rows)
+    return f"<table><caption>{_esc(t.title)}</caption><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
+
+
+def _figure(out_dir: Path, path: str | None, caption: str) -> str:
+    if not path:
+        return ""
+    data = base64.b64encode((out_dir / path).read_bytes()).decode("ascii")
+    return (f'<figure><img alt="{_esc(caption)}" src="data:image/png;base64,{data}">'
+            f"<figcaption>{_esc(caption)} (file <code>{_esc(path)}</code>)</figcaption></figure>")
+
+
+def _verdict(name: str, summary: dict) -> str:
+    parts = []
+    for condition, sel in summary["model_selection"].items():
+        if len(sel["order"]) < 2:
+            continue
+        b = sel["best_over_next"]
+        p = sel["posterior_probability"][sel["best"]]
+        parts.append(f"On condition <b>{_esc(condition)}</b> the best model is <b>{_esc(sel['best'])}</b>: "
+                     f"2 ln K = {b['two_ln_k']:.1f} over the runner-up {_esc(sel['order'][1])} "
+                     f"(<i>{_esc(b['label'])}</i> on the Kass–Raftery scale); posterior probability {p:.3f} "
+                     f"with equal prior probabilities ({_esc(sel['method'])} evidence).")
+    if not parts:
+        return ""
+    return '<p class="verdict">' + "<br>".join(parts) + "</p>"
+
+
+def _warnings(summary: dict) -> str:
+    items = []
+    for name, m in summary["models"].items():
+        if m["status"] != "ok":
+            items.append(f"{_esc(name)}: calibration failed: {_esc(m['reason'])}")
+            continue
+        if not m["diagnostics"]["converged"]:
+            items.append(f"{_esc(name)}: chains not converged ({_esc('; '.join(m['diagnostics']['reasons']))})")
+        if m.get("evidence_methods_agree") is False:
+            values = ", ".join(f"{k} {v['value']:.2f} ± {v['error']:.2g}" for k, v in m["log_evidence"].items())
+            items.append(f"{_esc(name)}: the two evidence methods disagree ({_esc(values)})")
+    if not summary["structure"]["diagnostics"]["converged"]:
+        items.append("empty structure: chains not converged (" + _esc("; ".join(summary["structure"]["diagnostics"]["reasons"])) + ")")
+    if not items:
+        return ""
+    return '<div class="warn"><b>Read with care:</b><ul>' + "".join(f"<li>{i}</li>" for i in items) + "</ul></div>"
+
+
+def _study_section(out_dir: Path, name: str, summary: dict, files: StudyFiles) -> str:
+    t, f = files.tables, files.figures
+    conditions = "".join(
+        f"<tr><td>{_esc(c)}</td><td>{v['n_points']}</td><td>{v['band_rad_s'][0]:.2f}–{v['band_rad_s'][1]:.2f}</td>"
+        f"<td>{_esc(v['exponential_tau_s'] if v['exponential_tau_s'] is not None else 'none')}</td>"
+        f"<td>{_esc('; '.join(v['sources']))}</td></tr>" for c, v in summary["conditions"].items())
+    out = [f"<h2>Study: {_esc(name)}</h2>", f"<p>{_esc(summary['description'])}</p>" if summary["description"] else "",
+           _verdict(name, summary), _warnings(summary),
+           "<h3>What was measured</h3>",
+           "<p>Each condition has three impact tests: D1 for the preliminary fit, D2 for the calibration, D3 held out "
+           "for the predictive check. The FRF points used are those in the band below.</p>",
+           "<table><caption>Conditions</caption><thead><tr><th>condition</th><th>points per record</th><th>band [rad/s]</th>"
+           f"<th>exponential window τ [s]</th><th>records</th></tr></thead><tbody>{conditions}</tbody></table>",
+           _figure(out_dir, f.get("frf_empty_vs_occupied"), "Measured FRFs (D2) and the posterior-mean models"),
+           "<h3>The empty structure</h3>", _table(t["structure_priors"]), _table(t["structure_posterior"]),
+           _figure(out_dir, f.get("ppc_structure"), "Empty structure: predictive check on D3"),
+           _figure(out_dir, f.get("pair_structure"), "Empty structure: posterior samples"),
+           "<h3>Candidate occupant models</h3>",
+           "<p>Each candidate is calibrated with the empty structure's posterior as the prior of the structure's "
+           f"parameters (eq. 2.11). Evidence normalisation: {_esc(summary['evidence_normalisation_note'])}.</p>",
+           _table(t["evidence"])]
+    for key in t:
+        if key.startswith("bayes_factors_") or key.startswith("interpretation_"):
+            out.append(_table(t[key]))
+    out.append(_figure(out_dir, f.get("bayes_factors"), "2 ln K of the best model over each candidate"))
+    out += ["<h3>Occupied structure: natural frequency and damping</h3>", _table(t["modes"])]
+    if "groups" in t:
+        out += ["<h3>Groups of people</h3>",
+                "<p>Each group's FRF is predicted with the members' controllers in parallel (eq. 4.2), each from its "
+                "own posterior, and compared with the group's three records, none of them used for fitting.</p>",
+                _table(t["groups"])]
+        out += [_figure(out_dir, f.get(f"group_{g}"), f"Group {g}: prediction and records") for g in summary["groups"]]
+    out.append("<h3>Each model in detail</h3>")
+    for model, m in summary["models"].items():
+        if m["status"] != "ok":
+            out.append(f"<h4>{_esc(model)}</h4><p>Calibration failed: {_esc(m['reason'])}</p>")
+            continue
+        d = m["diagnostics"]
+        out.append(f"<h4>{_esc(model)} ({_esc(m['occupant'])} on condition {_esc(m['condition'])})</h4>"
+                   f"<p>max |Geweke z| {d['max_abs_geweke_z']:.2f}, min ESS {d['min_ess']:.0f}, max R-hat {d['max_rhat']:.3f}: "
+                   f"{'converged' if d['converged'] else 'not converged'}; {100 * m['ppc_coverage']:.0f} % of the held-out "
+                   "points inside the 95 % predictive band.</p>")
+        out.append(_table(t[f"posterior_{model}"]))
+        out += [_figure(out_dir, f.get(f"ppc_{model}"), f"{model}: predictive check on D3"),
+                _figure(out_dir, f.get(f"pair_{model}"), f"{model}: posterior samples"),
+                _figure(out_dir, f.get(f"geweke_{model}"), f"{model}: Geweke z-scores")]
+    out.append(_figure(out_dir, f.get("geweke_structure"), "Empty structure: Geweke z-scores"))
+    return "\n".join(x for x in out if x)
+
+
+def render_report(out_dir: Path, summary: dict, files: dict[str, StudyFiles]) -> str:
+    """The HTML text of the report of every study in ``summary``."""
+    versions = ", ".join(f"{k} {v}" for k, v in summary["software"].items())
+    body = [f"<h1>hsiloop report</h1><p>Standing people modelled as feedback controllers (PD, PI, PID) and as "
+            f"mass–spring–damper bodies, updated from impact tests by Bayesian inference and ranked by their "
+            f"evidence. Studies: {_esc(', '.join(summary['studies']))}. Numbers in <code>summary.json</code> "
+            f"(schema version {summary['schema_version']}).</p>"]
+    for name, s in summary["studies"].items():
+        body.append(_study_section(out_dir, name, s, files[name]))
+    body.append(f"<h2>Software</h2><p>{_esc(versions)}. Total run time {summary['total_run_time_s']:.0f} s.</p>")
+    return ("<!DOCTYPE html><html lang=\"en\"><head><meta charset=\"utf-8\"><title>hsiloop report</title>"
+            f"<meta name=\"viewport\" content=\"width=device-width,initial-scale=1\"><style>{_STYLE}</style></head>"
+            f"<body>{''.join(body)}</body></html>")

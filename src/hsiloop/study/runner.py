@@ -1,0 +1,153 @@
+"""Run one or more studies into an output folder: checkpoints, outputs, ``summary.json``, ``report.html``.
+
+Layout of the folder::
+
+    summary.json             every number, schema_version 1 (README "Outputs")
+    report.html              self-contained page: figures embedded
+    <study>/tables/*.csv|md  the thesis' tables for this study
+    <study>/figures/*.png
+    <study>/posteriors/*.nc  ArviZ InferenceData, one per model
+    .hsiloop/checkpoints/    one file per completed stage (for --resume)
+
+All inputs are checked before anything is written; every file is written
+atomically (temporary file, then rename).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import re
+import shutil
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+from ..errors import HsiloopError
+from ..io import atomic_write_text
+from .config import Study, load_study
+from .outputs import StudyFiles, write_study_outputs
+from .pipeline import Checkpoints, StudyResult, run_pipeline
+from .prepare import PreparedStudy, prepare
+from .report import render_report
+from .summary import SCHEMA_VERSION, software_versions, study_summary
+
+__all__ = ["MARKER", "run_studies", "study_folder_name"]
+
+logger = logging.getLogger(__name__)
+
+#: Sub-folder that marks an hsiloop output folder and holds its checkpoints.
+MARKER = ".hsiloop"
+
+
+def study_folder_name(study: Study) -> str:
+    """The study's sub-folder: its name with anything but letters, digits, '-', '_' and '.' replaced."""
+    return re.sub(r"[^A-Za-z0-9_.-]+", "_", study.name).strip("_") or "study"
+
+
+def _check_output_folder(out: Path, resume: bool) -> None:
+    if out.exists() and not out.is_dir():
+        raise HsiloopError(f"--out {out}: exists and is not a folder")
+    if out.is_dir() and any(out.iterdir()) and not (out / MARKER).is_dir():
+        raise HsiloopError(f"--out {out}: the folder is not empty and holds no earlier hsiloop run; choose another folder")
+    if resume and not (out / MARKER).is_dir():
+        logger.info("--resume: no earlier run in %s; starting from the beginning", out)
+
+
+def _progress(total: int, enabled: bool):
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, desc="hsiloop", unit="stage", disable=not enabled, dynamic_ncols=True,
+                bar_format="{desc}: {n}/{total} stages |{bar}| {elapsed} elapsed, ~{remaining} left  {postfix}")
+
+
+def _n_stages(study: Study) -> int:
+    return 1 + 2 * len(study.models) + len(study.groups)
+
+
+def run_studies(
+    studies: Sequence[Study | str | os.PathLike],
+    out_dir: str | os.PathLike,
+    *,
+    resume: bool = False,
+    progress: bool = True,
+) -> dict:
+    """Run studies (objects or study-file paths) into ``out_dir`` and return the summary.
+
+    Parameters
+    ----------
+    studies : sequence of Study or path
+    out_dir : path
+        Created if needed; must be empty or hold an earlier hsiloop run.
+    resume : bool
+        Reuse the checkpoints of an earlier, interrupted run of the same
+        study files; completed stages are not run again.
+    progress : bool
+        Show a progress bar on stderr.
+    """
+    loaded = [s if isinstance(s, Study) else load_study(s) for s in studies]
+    names = [s.name for s in loaded]
+    if len(set(names)) != len(names) or len({study_folder_name(s) for s in loaded}) != len(loaded):
+        raise HsiloopError(f"study names must differ (and give different folder names), received {names}")
+    out = Path(out_dir)
+    _check_output_folder(out, resume)
+    prepared: list[PreparedStudy] = [prepare(s) for s in loaded]  # all input checks, before any output
+    out.mkdir(parents=True, exist_ok=True)
+    (out / MARKER).mkdir(exist_ok=True)
+    started = time.perf_counter()
+    results: list[StudyResult] = []
+    bar = _progress(sum(_n_stages(s) for s in loaded), progress)
+    try:
+        for p in prepared:
+            folder = out / MARKER / "checkpoints" / study_folder_name(p.study)
+            if not resume and folder.exists():
+                shutil.rmtree(folder)
+
+            ticker = _Ticker(bar, p.study.name)
+            results.append(run_pipeline(p, Checkpoints(folder, p.study.fingerprint, resume), ticker))
+            ticker.finish()
+    finally:
+        bar.close()
+    summary: dict = {"schema_version": SCHEMA_VERSION, "studies": {}, "software": software_versions()}
+    files: dict[str, StudyFiles] = {}
+    for r in results:
+        name = r.prepared.study.name
+        s = study_summary(r)
+        summary["studies"][name] = s
+        files[name] = write_study_outputs(r, s, out / study_folder_name(r.prepared.study), out)
+        s["files"] = {"tables": sorted(f for f in files[name].written if "/tables/" in f),
+                      "figures": files[name].figures, "posteriors": files[name].posteriors}
+    summary["total_run_time_s"] = time.perf_counter() - started
+    atomic_write_text(out / "summary.json", json.dumps(summary, indent=2, allow_nan=False, default=_json_default))
+    atomic_write_text(out / "report.html", render_report(out, summary, files))
+    return summary
+
+
+class _Ticker:
+    """Advances the progress bar once per finished stage."""
+
+    def __init__(self, bar, study: str) -> None:
+        self.bar, self.study, self.started = bar, study, False
+
+    def __call__(self, stage: str) -> None:
+        if self.started:
+            self.bar.update(1)
+        self.started = True
+        self.bar.set_postfix_str(f"{self.study}: {stage}")
+
+    def finish(self) -> None:
+        """Count the study's last stage."""
+        if self.started:
+            self.bar.update(1)
+        self.started = False
+
+
+def _json_default(value):
+    import numpy as np
+
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    raise TypeError(f"not JSON serialisable: {type(value).__name__}")

@@ -1,0 +1,158 @@
+"""Validation of a parsed study file: key paths, closest-key suggestions and line numbers.
+
+``tomllib`` keeps no positions, so :class:`LineIndex` reads them back from the
+text: every ``key =`` and ``[table]`` header with the key path it defines.
+Messages then read ``study.toml: models.PI.priors.kp (line 31): expected ...``.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import re
+from collections.abc import Iterable, Mapping, Sequence
+from typing import Any
+
+from ..errors import HsiloopError
+
+__all__ = ["LineIndex", "Where"]
+
+_HEADER = re.compile(r"^\s*(\[\[?)\s*([^\]]+?)\s*\]\]?")
+_KEY = re.compile(r"^\s*([A-Za-z0-9_\-\"'. ]+?)\s*=")
+
+
+def _split_key(text: str) -> list[str]:
+    parts, current, quote = [], "", ""
+    for ch in text:
+        if quote:
+            if ch == quote:
+                quote = ""
+            else:
+                current += ch
+        elif ch in "\"'":
+            quote = ch
+        elif ch == ".":
+            parts.append(current.strip())
+            current = ""
+        else:
+            current += ch
+    parts.append(current.strip())
+    return [p for p in parts if p != ""]
+
+
+class LineIndex:
+    """Line of every key path defined in a TOML text (arrays of tables get their index)."""
+
+    def __init__(self, text: str) -> None:
+        self.lines: dict[tuple, int] = {}
+        table: list = []
+        counts: dict[tuple, int] = {}
+        for number, line in enumerate(text.splitlines(), start=1):
+            stripped = line.split("#", 1)[0] if "\"" not in line and "'" not in line else line
+            header = _HEADER.match(stripped)
+            if header:
+                path = _split_key(header.group(2))
+                if header.group(1) == "[[":
+                    index = counts.get(tuple(path), 0)
+                    counts[tuple(path)] = index + 1
+                    table = [*path, index]
+                else:
+                    table = path
+                self.lines.setdefault(tuple(table), number)
+                continue
+            key = _KEY.match(stripped)
+            if key:
+                self.lines.setdefault(tuple([*table, *_split_key(key.group(1))]), number)
+
+    def line(self, path: Sequence) -> int | None:
+        """The line of ``path`` or of its longest defined prefix."""
+        path = tuple(path)
+        while path:
+            if path in self.lines:
+                return self.lines[path]
+            path = path[:-1]
+        return None
+
+
+class Where:
+    """A position in the study file: file name, key path, and the index of lines."""
+
+    def __init__(self, file: str, index: LineIndex, path: tuple = ()) -> None:
+        self.file, self.index, self.path = file, index, path
+
+    def __truediv__(self, key) -> "Where":
+        return Where(self.file, self.index, (*self.path, key))
+
+    def __str__(self) -> str:
+        dotted = ".".join(f"[{p}]" if isinstance(p, int) else str(p) for p in self.path).replace(".[", "[")
+        line = self.index.line(self.path)
+        return f"{self.file}: {dotted or '(top level)'}" + (f" (line {line})" if line else "")
+
+    def error(self, message: str) -> HsiloopError:
+        """The project's error, prefixed with this position."""
+        return HsiloopError(f"{self}: {message}")
+
+    # --- typed readers -------------------------------------------------------------
+    def table(self, value: Any, allowed: Iterable[str], required: Iterable[str] = ()) -> Mapping:
+        """A table with only ``allowed`` keys (closest valid key suggested) and all ``required`` ones."""
+        if not isinstance(value, Mapping):
+            raise self.error(f"expected a table, received {_show(value)}")
+        allowed = list(allowed)
+        for key in value:
+            if key not in allowed:
+                close = difflib.get_close_matches(str(key), allowed, n=1, cutoff=0.5)
+                hint = f"; did you mean '{close[0]}'?" if close else f"; valid keys: {', '.join(allowed)}"
+                raise (self / key).error(f"unknown key '{key}'{hint}")
+        for key in required:
+            if key not in value:
+                raise self.error(f"missing key '{key}'")
+        return value
+
+    def string(self, value: Any, choices: Sequence[str] | None = None) -> str:
+        """A string, optionally one of ``choices``."""
+        if not isinstance(value, str) or not value.strip():
+            raise self.error(f"expected a non-empty string, received {_show(value)}")
+        if choices is not None and value not in choices:
+            close = difflib.get_close_matches(value, list(choices), n=1, cutoff=0.5)
+            hint = f" (did you mean '{close[0]}'?)" if close else ""
+            raise self.error(f"expected one of {', '.join(map(repr, choices))}, received {value!r}{hint}")
+        return value
+
+    def integer(self, value: Any, minimum: int | None = None) -> int:
+        """An integer (not a bool), at least ``minimum``."""
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise self.error(f"expected an integer, received {_show(value)}")
+        if minimum is not None and value < minimum:
+            raise self.error(f"expected an integer >= {minimum}, received {value}")
+        return value
+
+    def number(self, value: Any, *, positive: bool = False, nonnegative: bool = False) -> float:
+        """A finite number, optionally > 0 or >= 0."""
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise self.error(f"expected a finite number, received {_show(value)}")
+        if positive and not value > 0:
+            raise self.error(f"expected a number > 0, received {value}")
+        if nonnegative and not value >= 0:
+            raise self.error(f"expected a number >= 0, received {value}")
+        return float(value)
+
+    def boolean(self, value: Any) -> bool:
+        """true or false."""
+        if not isinstance(value, bool):
+            raise self.error(f"expected true or false, received {_show(value)}")
+        return value
+
+    def strings(self, value: Any, choices: Sequence[str] | None = None, *, allow_empty: bool = False) -> list[str]:
+        """A list of strings, each one of ``choices`` if given."""
+        if not isinstance(value, list) or (not value and not allow_empty):
+            raise self.error(f"expected a {'' if allow_empty else 'non-empty '}list of strings, received {_show(value)}")
+        return [(self / i).string(v, choices) for i, v in enumerate(value)]
+
+
+def _show(value: Any) -> str:
+    if isinstance(value, Mapping):
+        return "a table"
+    if isinstance(value, list):
+        return f"a list of {len(value)}"
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."

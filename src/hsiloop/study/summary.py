@@ -1,0 +1,189 @@
+"""The numbers of a study as JSON-ready dictionaries (the shape of ``summary.json``, README "Outputs")."""
+
+from __future__ import annotations
+
+import platform
+import warnings
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..evidence import bayes_factor_table, kass_raftery
+from ..inference import UpdateResult
+from ..models import TransferModel
+from .pipeline import StudyResult
+
+__all__ = ["SCHEMA_VERSION", "mode_summary", "occupied_modes", "software_versions", "study_summary", "update_summary"]
+
+#: Version of the layout of summary.json; bumped when a key changes meaning or goes away.
+SCHEMA_VERSION = 1
+
+
+def _hdi(x: NDArray, prob: float = 0.95) -> list[float]:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        import arviz as az
+
+        lo, hi = az.hdi(np.asarray(x, dtype=float), hdi_prob=prob)
+    return [float(lo), float(hi)]
+
+
+def update_summary(result: UpdateResult) -> dict:
+    """Parameters (mean, sd, 95 % HPD), diagnostics and predictive coverage of one calibration."""
+    c = result.convergence
+    return {
+        "parameters": {s.name: {"mean": s.mean, "sd": s.sd, "hdi_95": list(s.hdi_95), "ess_bulk": s.ess_bulk,
+                                "rhat": s.rhat, "geweke_z": s.max_abs_geweke_z} for s in result.summaries},
+        "diagnostics": {"max_abs_geweke_z": c.max_abs_geweke_z, "min_ess": c.min_ess, "max_rhat": c.max_rhat,
+                        "converged": bool(c.converged), "reasons": list(c.reasons)},
+        "ppc_coverage": float(result.predictive.coverage),
+        "preliminary_fit": {"rmse": float(result.fit.rmse), "theta": dict(zip(result.fit.names, map(float, result.fit.theta)))},
+        "n_draws": int(result.samples().shape[0]),
+    }
+
+
+def occupied_modes(model: TransferModel, samples: NDArray, reference_hz: Sequence[float], seed: int = 0,
+                   n_draws: int = 2000) -> list[dict[str, NDArray]]:
+    """Per reference mode, the natural frequency [Hz] and damping ratio of the nearest mode of each draw.
+
+    ``reference_hz`` are the empty structure's natural frequencies: an occupied
+    loop has extra (occupant) poles, and the structural mode of a draw is the one
+    closest in frequency to the empty structure's.
+    """
+    rng = np.random.default_rng(seed)
+    theta = samples[rng.choice(samples.shape[0], min(n_draws, samples.shape[0]), replace=False), : model.n_params]
+    modes = model.modes(theta, check=False)
+    out = []
+    for f0 in reference_hz:
+        gap = np.abs(np.nan_to_num(modes.natural_frequency_hz, nan=np.inf) - f0)
+        pick = np.argmin(gap, axis=1)
+        rows = np.arange(theta.shape[0])
+        ok = np.isfinite(gap[rows, pick])
+        out.append({"frequency_hz": modes.natural_frequency_hz[rows, pick][ok], "damping_ratio": modes.damping_ratio[rows, pick][ok]})
+    return out
+
+
+def mode_summary(draws: list[dict[str, NDArray]]) -> list[dict]:
+    """Mean and 95 % HPD of each mode's frequency and damping ratio."""
+    return [{key: {"mean": float(np.mean(v)), "sd": float(np.std(v, ddof=1)), "hdi_95": _hdi(v)} for key, v in mode.items()}
+            for mode in draws]
+
+
+def _evidence_entry(e) -> dict:
+    out = e.as_dict()
+    out["value_thesis_normalisation"] = e.log_evidence + e.log_prior_mass if e.normalisation == "renormalised" else e.log_evidence
+    out["log_prior_mass_error"] = e.log_prior_mass_error
+    return out
+
+
+def software_versions() -> dict[str, str]:
+    """Versions of Python, hsiloop and the libraries the numbers depend on."""
+    from importlib import metadata
+
+    out = {"python": platform.python_version()}
+    for package in ("hsiloop", "numpy", "scipy", "arviz", "vegas", "matplotlib"):
+        try:
+            out[package] = metadata.version(package)
+        except metadata.PackageNotFoundError:
+            out[package] = "not installed"
+    return out
+
+
+def _structure_modes(result: StudyResult) -> tuple[list[float], list[dict[str, NDArray]]]:
+    s = result.structure
+    theta = np.array([x.mean for x in s.summaries if x.name != "sigma"])
+    reference = [float(f) for f in np.atleast_1d(s.model.modes(theta).natural_frequency_hz) if np.isfinite(f)]
+    draws = occupied_modes(s.model, s.samples(), reference, seed=0)
+    return reference, draws
+
+
+def study_summary(result: StudyResult) -> dict:
+    """The summary of one study: structure, candidate models, Bayes factors, groups, timings."""
+    study = result.prepared.study
+    reference, empty_draws = _structure_modes(result)
+    structure = update_summary(result.structure)
+    structure["model"] = study.structure.kind
+    structure["condition"] = study.structure.condition
+    structure["modes"] = mode_summary(empty_draws)
+    models: dict = {}
+    for spec in study.models:
+        name = spec.name
+        entry: dict = {"occupant": spec.occupant, "occupant_name": spec.occupant_name, "condition": spec.condition}
+        if name in result.failures:
+            entry.update({"status": "failed", "reason": result.failures[name]})
+            models[name] = entry
+            continue
+        r = result.models[name]
+        entry["status"] = "ok"
+        entry.update(update_summary(r))
+        evidence = result.evidence.get(name, {})
+        entry["log_evidence"] = {method: _evidence_entry(e) for method, e in evidence.items()}
+        if len(evidence) == 2:
+            entry["evidence_methods_agree"] = bool(next(iter(evidence.values())).details.get("agree", True))
+        entry["occupied_modes"] = mode_summary(occupied_modes(r.model, r.samples(), reference, seed=1))
+        models[name] = entry
+    conditions = sorted({m.condition for m in study.models}, key=[m.condition for m in study.models].index)
+    matrix: dict = {}
+    selection: dict = {}
+    method = study.evidence.methods[0]
+    for condition in conditions:
+        values = {m.name: result.evidence[m.name][method].log_evidence for m in study.models
+                  if m.condition == condition and m.name in result.evidence}
+        if not values:
+            continue
+        if len(values) == 1:
+            only = next(iter(values))
+            matrix[only] = {only: 0.0}
+            selection[condition] = {"order": [only], "posterior_probability": {only: 1.0}, "method": method}
+            continue
+        table = bayes_factor_table(values)
+        # The other reading of the stability constraint, from the same runs: the
+        # renormalised log Z plus the log prior mass is the thesis' (and back).
+        # (With the thesis' reading the prior mass is not computed, so there is no other.)
+        renormalised = study.evidence.normalisation == "renormalised"
+        other_table = bayes_factor_table({m: v + result.evidence[m][method].log_prior_mass for m, v in values.items()})
+        for row in table.models:
+            matrix[row] = dict(table.two_ln_k[row])
+        selection[condition] = {
+            "method": method,
+            "order": list(table.models),
+            "posterior_probability": table.posterior_probability,
+            "interpretation": [{"numerator": a, "denominator": b, "two_ln_k": v, "label": lab} for a, b, v, lab in table.upper_triangle()],
+            "best": table.models[0],
+            "best_over_next": {"two_ln_k": table.two_ln_k[table.models[0]][table.models[1]],
+                               "label": kass_raftery(table.two_ln_k[table.models[0]][table.models[1]])},
+            "other_normalisation": None if not renormalised else {
+                "normalisation": "thesis",
+                "order": list(other_table.models),
+                "bayes_factors_2lnK": other_table.two_ln_k,
+                "best_over_next": {"two_ln_k": other_table.two_ln_k[other_table.models[0]][other_table.models[1]],
+                                   "label": kass_raftery(other_table.two_ln_k[other_table.models[0]][other_table.models[1]])},
+            },
+        }
+    groups = {name: {"members": list(g.members), "ppc_coverage": float(g.check.coverage), "n_points": int(g.check.inside.size),
+                     "n_draws": g.n_draws} for name, g in result.groups.items()}
+    observations = {c: {"n_points": int(sum(o.values.size for o in cond.observations) // 3),
+                        "band_rad_s": [float(cond.observations[0].omega_rad_s.min()), float(cond.observations[0].omega_rad_s.max())],
+                        "exponential_tau_s": cond.settings.exponential_tau_s,
+                        "sources": [r.source for r in cond.records]}
+                    for c, cond in result.prepared.conditions.items()}
+    return {
+        "description": study.description,
+        "source": study.source,
+        "seed": study.seed,
+        "error_form": study.error,
+        "evidence_normalisation": study.evidence.normalisation,
+        "evidence_normalisation_note": (
+            "prior renormalised over the stable region (its mass estimated and reported as log_prior_mass)"
+            if study.evidence.normalisation == "renormalised"
+            else "thesis reading: prior density zero where unstable, not renormalised"),
+        "conditions": observations,
+        "structure": structure,
+        "models": models,
+        "bayes_factors_2lnK": matrix,
+        "model_selection": selection,
+        "groups": groups,
+        "failures": dict(result.failures),
+        "run_times_s": {k: float(v) for k, v in result.seconds.items()},
+    }
