@@ -2,35 +2,28 @@
 
 from __future__ import annotations
 
-import csv
+import json
 import subprocess
 import sys
 
-import numpy as np
+import pytest
 
 from hsiloop.cli import main
 
 
-def test_demo_writes_tables_and_figures(tmp_path, capsys):
+@pytest.mark.slow
+def test_demo_runs_both_example_studies(tmp_path, capsys):
     out = tmp_path / "demo"
-    assert main(["demo", "--out", str(out)]) == 0
+    assert main(["demo", "--out", str(out), "--quiet"]) == 0
     printed = capsys.readouterr().out
-    assert "natural_frequency_hz" in printed and str(out) in printed
-    names = sorted(p.name for p in out.iterdir())
-    assert names == sorted(
-        ["modal_properties.csv", "frf_configuration_a.csv", "frf_configuration_a.png", "frf_configuration_b.csv",
-         "frf_configuration_b.png", "virtual_lab_configuration_a.png", "virtual_lab_frf_configuration_a_empty.csv",
-         "virtual_lab_frf_configuration_a_occupied.csv"]
-    )
-    assert "max |H1| error vs model" in printed
-    rows = list(csv.DictReader((out / "modal_properties.csv").open()))
-    empty = next(r for r in rows if r["configuration"] == "A" and r["condition"] == "empty")
-    pi = next(r for r in rows if r["configuration"] == "A" and r["condition"].startswith("PI"))
-    assert abs(float(empty["natural_frequency_hz"]) - 5.26) < 0.005
-    assert abs(float(pi["damping_ratio_percent"]) - 4.0) < 0.05
-    assert (out / "frf_configuration_a.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    frf = np.loadtxt(out / "frf_configuration_a.csv", delimiter=",", skiprows=1)
-    assert frf.shape[0] == 2001 and np.all(np.isfinite(frf))
+    assert "configuration A:" in printed and "configuration B:" in printed and str(out / "report.html") in printed
+    summary = json.loads((out / "summary.json").read_text())
+    a, b = summary["studies"]["configuration A"], summary["studies"]["configuration B"]
+    assert set(a["models"]) == {"PID", "PI", "PD", "SDOF body", "2DOF body"}
+    assert set(b["groups"]) == {"P1+P2", "P1+P3", "P2+P3"}
+    # PD can only remove damping: rejected against the PI that generated the data.
+    assert a["bayes_factors_2lnK"]["PI"]["PD"] > 10
+    assert (out / "report.html").stat().st_size > 100_000
 
 
 def test_bad_flag_exits_2_with_one_line():

@@ -143,7 +143,7 @@ def main(argv: list[str] | None = None) -> int:
         click.echo(f"hsiloop: error: {_one_line(str(exc))}", err=True)
         return 2
     except click.exceptions.Abort:
-        click.echo("hsiloop: aborted", err=True)
+        click.echo("hsiloop: interrupted; completed stages are checkpointed, continue with --resume", err=True)
         return 130
     except click.ClickException as exc:
         click.echo(f"hsiloop: error: {_one_line(exc.format_message())}", err=True)

@@ -77,6 +77,7 @@ def metropolis(
     proposal_covariance: NDArray | None = None,
     adapt: bool = True,
     adapt_every: int = 100,
+    differential_evolution: float = 0.5,
     progress: bool = False,
 ) -> MCMCResult:
     """Run parallel random-walk Metropolis chains.
@@ -101,6 +102,16 @@ def metropolis(
         spread, or 1e-4 of their squared magnitude).
     adapt : bool
         Adapt the proposal during burn-in.
+    differential_evolution : float
+        Fraction of iterations that make differential-evolution moves (ter Braak
+        2006) instead of random-walk ones: each chain of one half of the ensemble
+        proposes theta + gamma (theta_a - theta_b) from two chains of the other
+        half, then the halves swap roles, so every move is a valid Metropolis
+        step given the other half. The differences follow the posterior's own
+        shape, ridges included (a PID's ti-td, a body's k-c), where one global
+        Gaussian proposal crawls. gamma = 2.38 / sqrt(2 dim), and 1 every tenth
+        move to jump between modes. 0 gives plain random-walk Metropolis; needs
+        at least 6 chains.
     progress : bool
         Show a progress bar (tqdm).
     """
@@ -138,32 +149,59 @@ def metropolis(
     accepted_after = np.zeros(n_chains)
     window: list[NDArray] = []
     window_accept = 0
+    window_moves = 0
     iterator = range(n_iterations)
     if progress:
         from tqdm.auto import tqdm
 
         iterator = tqdm(iterator, desc="metropolis", unit="it", leave=False, mininterval=0.5)
+    if not 0.0 <= differential_evolution <= 1.0:
+        raise HsiloopError(f"metropolis: differential_evolution must be in [0, 1], received {differential_evolution!r}")
+    if n_chains < 6:
+        differential_evolution = 0.0
+    halves = (np.arange(0, n_chains, 2), np.arange(1, n_chains, 2))
+    gamma = 2.38 / np.sqrt(2.0 * dim)
     for it in iterator:
-        proposal = theta + scale * rng.standard_normal((n_chains, dim)) @ chol.T
-        lp, ll = target.evaluate(proposal)
-        with np.errstate(invalid="ignore"):
-            accept = np.log(rng.uniform(size=n_chains)) < (lp + ll) - (log_prior + log_like)
-        accept &= np.isfinite(lp) & np.isfinite(ll)
-        theta[accept], log_prior[accept], log_like[accept] = proposal[accept], lp[accept], ll[accept]
+        if rng.uniform() < differential_evolution:
+            accept = np.zeros(n_chains, dtype=bool)
+            step = 1.0 if it % 10 == 9 else gamma
+            for moving, other in (halves, halves[::-1]):
+                a = rng.integers(other.size, size=moving.size)
+                b = (a + rng.integers(1, other.size, size=moving.size)) % other.size  # b != a
+                jitter = 1e-3 * scale * rng.standard_normal((moving.size, dim)) @ chol.T
+                proposal = theta[moving] + step * (theta[other[a]] - theta[other[b]]) + jitter
+                lp, ll = target.evaluate(proposal)
+                with np.errstate(invalid="ignore"):
+                    ok = np.log(rng.uniform(size=moving.size)) < (lp + ll) - (log_prior[moving] + log_like[moving])
+                ok &= np.isfinite(lp) & np.isfinite(ll)
+                rows = moving[ok]
+                theta[rows], log_prior[rows], log_like[rows] = proposal[ok], lp[ok], ll[ok]
+                accept[rows] = True
+        else:
+            proposal = theta + scale * rng.standard_normal((n_chains, dim)) @ chol.T
+            lp, ll = target.evaluate(proposal)
+            with np.errstate(invalid="ignore"):
+                accept = np.log(rng.uniform(size=n_chains)) < (lp + ll) - (log_prior + log_like)
+            accept &= np.isfinite(lp) & np.isfinite(ll)
+            theta[accept], log_prior[accept], log_like[accept] = proposal[accept], lp[accept], ll[accept]
+            if it < burn_in and adapt:
+                window_accept += int(accept.sum())
+                window_moves = window_moves + n_chains
         if it < burn_in:
             if adapt:
                 window.append(theta.copy())
-                window_accept += int(accept.sum())
                 if (it + 1) % adapt_every == 0:
-                    rate = window_accept / (adapt_every * n_chains)
-                    scale *= float(np.exp(np.clip(rate - 0.234, -0.3, 0.3) * 3.0))
+                    # The random-walk scale adapts to the random-walk moves' acceptance only.
+                    if window_moves:
+                        rate = window_accept / window_moves
+                        scale *= float(np.exp(np.clip(rate - 0.234, -0.3, 0.3) * 3.0))
                     pooled = np.concatenate(window)
                     if pooled.shape[0] > 2 * dim:
                         new = np.cov(pooled, rowvar=False).reshape(dim, dim) * 2.38**2 / dim
                         if np.all(np.isfinite(new)) and np.all(np.diag(new) > 0):
                             cov = new
                             chol = _cholesky(cov)
-                    window, window_accept = [], 0
+                    window, window_accept, window_moves = [], 0, 0
         else:
             accepted_after += accept
             j = it - burn_in

@@ -66,7 +66,7 @@ def to_inference_data(
         "thin": result.thin,
         "n_evaluations": result.n_evaluations,
         "wall_time_s": result.wall_time_s,
-        "sampler": "hsiloop.inference.metropolis (parallel random-walk Metropolis)",
+        "sampler": "hsiloop.inference.metropolis (parallel Metropolis: random-walk and differential-evolution moves)",
     }
     if likelihood is not None:
         base_attrs["error_form"] = likelihood.error

@@ -299,9 +299,12 @@ def estimate_frf(
             if rep.trigger_index is None:
                 raise HsiloopError(f"estimate_frf: record '{record.source}' has no detected impact to place the windows at")
             start = max(0.0, rep.trigger_time_s - pretrigger_s)
-            before = t < start
+            # Window edges fall on samples; a millionth of a step decides them the
+            # same way whether the rate is 150 or 150.00000000000026 (a CSV's time column).
+            edge = 1e-6 / record.sampling_rate_hz
+            before = t < start - edge
             if force_window_s is not None:
-                force_window[before | (t > start + force_window_s)] = 0.0
+                force_window[before | (t > start + force_window_s + edge)] = 0.0
                 force *= force_window
             if exponential_tau_s is not None:
                 decay = np.where(before, 0.0, np.exp(-(t - start) / exponential_tau_s))

@@ -145,6 +145,51 @@ def _frf_figure(result: StudyResult, best: dict[str, str]) -> bytes:
     return _png(fig)
 
 
+def _apparent_mass_figure(result: StudyResult, condition: str) -> bytes | None:
+    """Each candidate's apparent mass H(s) over the band, 95 % band of its posterior, and the measured one.
+
+    Why two models can be hard to tell apart: where their apparent masses
+    coincide over the fitted band, so do their FRFs (eq. 2.8). The measured
+    apparent mass is 1 / TF - 1 / G from D2 with the empty structure's
+    posterior mean in G.
+    """
+    names = [m.name for m in result.prepared.study.models if m.condition == condition and m.name in result.models]
+    if len(names) < 2:
+        return None
+    plt = _pyplot()
+    obs = result.prepared.conditions[condition].observations[1]
+    omega = obs.omega_rad_s
+    s = obs.s
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(7.0, 6.0), dpi=100, sharex=True)
+    rng = np.random.default_rng(0)
+    for i, name in enumerate(names):
+        r = result.models[name]
+        spec = result.prepared.models[name].spec
+        occupant = r.model.occupants[spec.occupant_name]
+        cols = [j for j, n in enumerate(r.names) if n.startswith(spec.occupant_name + ".")]
+        draws = r.samples()[rng.choice(r.samples().shape[0], min(400, r.samples().shape[0]), replace=False)][:, cols]
+        h = occupant.evaluate(s, draws, check=False)
+        for ax, values in ((top, np.abs(h)), (bottom, np.degrees(np.angle(h)))):
+            lo, mid, hi = np.quantile(values, [0.025, 0.5, 0.975], axis=0)
+            ax.fill_between(omega, lo, hi, color=f"C{i}", alpha=0.25)
+            ax.plot(omega, mid, color=f"C{i}", lw=1.2, label=name)
+    structure = result.structure
+    theta = np.array([x.mean for x in structure.summaries if x.name != "sigma"])
+    g = structure.model.evaluate(s, theta)
+    measured = 1.0 / obs.values - 1.0 / g
+    top.plot(omega, np.abs(measured), "k.", ms=4, label="measured (D2): 1/TF - 1/G")
+    bottom.plot(omega, np.degrees(np.angle(measured)), "k.", ms=4)
+    top.set_ylabel("|H| [kg]")
+    bottom.set_ylabel("phase of H [deg]")
+    bottom.set_xlabel("s = iω (+ 1/τ); ω [rad/s]")
+    top.set_title(f"Apparent mass of each candidate, condition {condition} (95 % posterior band)")
+    top.legend(fontsize=7)
+    for ax in (top, bottom):
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    return _png(fig)
+
+
 def _bayes_figure(summary: dict) -> bytes | None:
     plt = _pyplot()
     selections = [(c, s) for c, s in summary["model_selection"].items() if len(s["order"]) > 1]
@@ -183,6 +228,8 @@ def write_study_outputs(result: StudyResult, summary: dict, folder: Path, relati
             rel(path)
     best = {c: s["order"][0] for c, s in summary["model_selection"].items()}
     figures: dict[str, bytes | None] = {"frf_empty_vs_occupied": _frf_figure(result, best), "bayes_factors": _bayes_figure(summary)}
+    for condition in summary["model_selection"]:
+        figures[f"apparent_mass_{condition}"] = _apparent_mass_figure(result, condition)
     fits = {"structure": result.structure, **result.models}
     for name, r in fits.items():
         label = "empty structure" if name == "structure" else name

@@ -82,8 +82,12 @@ class Checkpoints:
         value = compute()
         seconds = time.perf_counter() - start
         self.folder.mkdir(parents=True, exist_ok=True)
-        atomic_write_bytes(path, pickle.dumps((self.fingerprint, value, seconds), protocol=pickle.HIGHEST_PROTOCOL))
-        return value, seconds, False
+        data = pickle.dumps((self.fingerprint, value, seconds), protocol=pickle.HIGHEST_PROTOCOL)
+        atomic_write_bytes(path, data)
+        # Later stages get the value as a resumed run would: the unpickled copy.
+        # Memory layout (a view vs a contiguous copy) changes summation order in
+        # the last bit, and a last bit can move a draw across a constraint.
+        return pickle.loads(data)[1], seconds, False
 
 
 @dataclass(frozen=True)

@@ -100,6 +100,11 @@ def _study_section(out_dir: Path, name: str, summary: dict, files: StudyFiles) -
         if key.startswith("bayes_factors_") or key.startswith("interpretation_"):
             out.append(_table(t[key]))
     out.append(_figure(out_dir, f.get("bayes_factors"), "2 ln K of the best model over each candidate"))
+    for key in f:
+        if key.startswith("apparent_mass_"):
+            out.append(_figure(out_dir, f[key], f"Apparent mass of each candidate over the fitted band, condition "
+                                                f"{key[len('apparent_mass_'):]}: models whose bands overlap the measured "
+                                                "points there cannot be told apart by these data"))
     out += ["<h3>Occupied structure: natural frequency and damping</h3>", _table(t["modes"])]
     if "groups" in t:
         out += ["<h3>Groups of people</h3>",

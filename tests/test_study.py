@@ -1,0 +1,375 @@
+"""The study workflow: study files, the pipeline, its outputs, the report, resume, and the CLI on bad input."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+import subprocess
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hsiloop.cli import main
+from hsiloop.errors import HsiloopError
+from hsiloop.study import load_study, parse_study, prepare, run_studies
+from hsiloop.study import pipeline as pipeline_module
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+
+# Small sampler and evidence settings: the same pipeline, a tenth of the work.
+FAST = """
+[sampler]
+n_tmcmc = 500
+n_chains = 16
+n_iterations = 1500
+burn_in = 750
+n_predictive = 1000
+
+[evidence]
+neval = 2000
+n_repeats = 6
+tmcmc_runs = 2
+tmcmc_samples = 500
+"""
+
+STUDY_A = """
+[study]
+name = "small A"
+seed = 11
+
+[data]
+virtual_lab = { configuration = "A", seed = 3 }
+
+[frf]
+force_window_s = 0.2
+selection = { method = "peak", n_points = 25 }
+
+[frf.overrides.empty]
+exponential_tau_s = 1.0
+
+[structure]
+model = "SDOF"
+priors = "table_3_1"
+
+[models.PI]
+occupant = "PI"
+condition = "occupied"
+priors = "table_4_3"
+
+[models."SDOF body"]
+occupant = "SDOFBody"
+condition = "occupied"
+priors = "table_4_6"
+""" + FAST
+
+STUDY_B = """
+[study]
+name = "small B"
+seed = 12
+
+[data]
+virtual_lab = { configuration = "B", seed = 4 }
+
+[frf]
+exponential_tau_s = 4.0
+force_window_s = 0.2
+selection = { method = "band", omega_min_rad_s = 18.0, omega_max_rad_s = 28.0 }
+
+[structure]
+model = "PolesZeros"
+priors = { table = "table_3_2", K = { distribution = "Uniform", lower = 1.0e-6, upper = 0.5 } }
+
+[models.P1]
+occupant = "PI"
+occupant_name = "P1"
+condition = "P1"
+priors = "table_4_3"
+
+[models.P2]
+occupant = "PI"
+occupant_name = "P2"
+condition = "P2"
+priors = "table_4_3"
+
+[groups."P1+P2"]
+condition = "P1+P2"
+members = ["P1", "P2"]
+""" + FAST
+
+
+def _write(folder: Path, name: str, text: str) -> Path:
+    path = folder / name
+    path.write_text(textwrap.dedent(text))
+    return path
+
+
+@pytest.fixture(scope="module")
+def small_run(tmp_path_factory):
+    """Both small studies run once through the CLI; the folder and its summary."""
+    folder = tmp_path_factory.mktemp("small")
+    a, b = _write(folder, "a.toml", STUDY_A), _write(folder, "b.toml", STUDY_B)
+    out_a, out_b = folder / "out-a", folder / "out-b"
+    assert main(["run", str(a), "--out", str(out_a), "--quiet"]) == 0
+    assert main(["run", str(b), "--out", str(out_b), "--quiet"]) == 0
+    return folder, json.loads((out_a / "summary.json").read_text()), json.loads((out_b / "summary.json").read_text())
+
+
+def test_examples_load_and_prepare():
+    for name, n_models in (("configuration_a.toml", 5), ("configuration_b.toml", 3)):
+        study = load_study(EXAMPLES / name)
+        assert len(study.models) == n_models
+        prepared = prepare(study)
+        assert set(prepared.conditions) == set(study.conditions())
+        for cond in prepared.conditions.values():
+            assert len(cond.observations) == 3 and all(o.values.size >= 25 for o in cond.observations)
+    b = load_study(EXAMPLES / "configuration_b.toml")
+    assert [g.name for g in b.groups] == ["P1+P2", "P1+P3", "P2+P3"]
+
+
+def test_unknown_key_names_file_key_line_and_suggestion(tmp_path):
+    text = STUDY_A.replace('occupant = "PI"\ncondition', 'ocupant = "PI"\ncondition')
+    path = _write(tmp_path, "typo.toml", text)
+    with pytest.raises(HsiloopError) as info:
+        load_study(path)
+    message = str(info.value)
+    line = next(i for i, s in enumerate(path.read_text().splitlines(), 1) if s.startswith("ocupant"))
+    assert str(path) in message and "models.PI.ocupant" in message and f"line {line}" in message
+    assert "did you mean 'occupant'" in message
+
+
+def test_summary_has_the_documented_shape(small_run):
+    _, a, b = small_run
+    assert a["schema_version"] == 1 and set(a["software"]) >= {"python", "hsiloop", "numpy"}
+    study = a["studies"]["small A"]
+    for name, p in study["structure"]["parameters"].items():
+        assert p["hdi_95"][0] <= p["mean"] <= p["hdi_95"][1] and p["sd"] > 0, name
+    for name in ("PI", "SDOF body"):
+        m = study["models"][name]
+        assert m["status"] == "ok"
+        assert set(m["diagnostics"]) >= {"max_abs_geweke_z", "min_ess", "max_rhat", "converged"}
+        assert 0 <= m["ppc_coverage"] <= 1
+        assert set(m["log_evidence"]) == {"vegas", "tmcmc"}
+        assert all(np.isfinite(e["value"]) and e["error"] > 0 for e in m["log_evidence"].values())
+        mode = m["occupied_modes"][0]
+        assert mode["frequency_hz"]["hdi_95"][0] <= mode["frequency_hz"]["mean"] <= mode["frequency_hz"]["hdi_95"][1]
+    k = study["bayes_factors_2lnK"]
+    assert k["PI"]["SDOF body"] == pytest.approx(-k["SDOF body"]["PI"])
+    ln_z = {n: study["models"][n]["log_evidence"]["vegas"]["value"] for n in ("PI", "SDOF body")}
+    assert k["PI"]["SDOF body"] == pytest.approx(2 * (ln_z["PI"] - ln_z["SDOF body"]))
+    # The data were generated by a PI occupant (Table 4.5 means): PI wins, and the
+    # occupied structure has the PI's frequency and damping (5.02 Hz, 4.0 %, demo table).
+    assert study["model_selection"]["occupied"]["best"] == "PI"
+    pi_mode = study["models"]["PI"]["occupied_modes"][0]
+    assert pi_mode["frequency_hz"]["hdi_95"][0] - 0.005 <= 5.023 <= pi_mode["frequency_hz"]["hdi_95"][1] + 0.005
+    assert abs(pi_mode["damping_ratio"]["mean"] - 0.0398) < 0.003
+    assert study["structure"]["modes"][0]["frequency_hz"]["mean"] == pytest.approx(5.259, abs=0.005)
+    group = b["studies"]["small B"]["groups"]["P1+P2"]
+    assert group["members"] == ["P1", "P2"] and group["ppc_coverage"] >= 0.8
+
+
+def test_outputs_tables_figures_posteriors(small_run):
+    import arviz as az
+
+    folder, a, _ = small_run
+    out = folder / "out-a"
+    files = a["studies"]["small A"]["files"]
+    for rel in (*files["figures"].values(), *files["posteriors"].values(), *files["tables"]):
+        assert (out / rel).stat().st_size > 0, rel
+    for rel in files["figures"].values():
+        assert (out / rel).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    idata = az.from_netcdf(out / files["posteriors"]["PI"])
+    assert "occupant1.kp" in idata.posterior and idata.posterior.attrs["seed"] >= 0
+    md = (out / "small_A" / "tables" / "bayes_factors_occupied.md").read_text()
+    assert "PI" in md and "SDOF body" in md
+    assert not list(out.rglob("*.tmp"))
+
+
+def _chromium() -> str | None:
+    return shutil.which("chromium") or shutil.which("chromium-browser")
+
+
+def test_report_renders_in_headless_chromium_with_every_figure(small_run, tmp_path):
+    browser = _chromium()
+    if browser is None:
+        if os.environ.get("HSILOOP_REQUIRE_CHROMIUM"):
+            pytest.fail("chromium is required here (.ci/run installs Debian's package) to test the report")
+        pytest.skip("chromium is not installed")
+    folder, a, b = small_run
+    for out, summary in ((folder / "out-a", a), (folder / "out-b", b)):
+        html = (out / "report.html").read_text()
+        assert "src=\"data:image/png;base64," in html and "http" not in html.split("<body>")[1].split("</body>")[0].replace(
+            "http-equiv", "")
+        n_figures = sum(len(s["files"]["figures"]) for s in summary["studies"].values())
+        # Ask the browser itself: after loading, write how many images decoded to the title.
+        probe = tmp_path / f"{out.name}.html"
+        probe.write_text(html.replace("</body>", "<script>window.addEventListener('load',()=>{const i=[...document.images];"
+                                      "document.title='loaded '+i.filter(x=>x.complete&&x.naturalWidth>0).length+' of '+i.length;"
+                                      "});</script></body>"))
+        proc = subprocess.run(
+            [browser, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+             "--disable-background-networking", "--disable-component-update", "--disable-sync",
+             f"--user-data-dir={tmp_path / ('profile-' + out.name)}", "--virtual-time-budget=10000", "--dump-dom",
+             probe.as_uri()], capture_output=True, text=True, timeout=120)
+        title = re.search(r"<title>(.*?)</title>", proc.stdout)
+        assert title is not None, proc.stderr[-500:]
+        assert title.group(1) == f"loaded {n_figures} of {n_figures}"
+
+
+def _strip_times(summary: dict) -> dict:
+    summary = json.loads(json.dumps(summary))
+    summary.pop("total_run_time_s")
+    for s in summary["studies"].values():
+        s.pop("run_times_s")
+    return summary
+
+
+def test_resume_after_an_interruption_gives_the_same_summary(small_run, tmp_path, monkeypatch):
+    folder, a, _ = small_run
+    study = folder / "a.toml"
+    out = tmp_path / "interrupted"
+    original = pipeline_module._evidence
+
+    def interrupted(prepared, name, result):
+        if name == "SDOF body":
+            raise KeyboardInterrupt
+        return original(prepared, name, result)
+
+    monkeypatch.setattr(pipeline_module, "_evidence", interrupted)
+    assert main(["run", str(study), "--out", str(out), "--quiet"]) == 130
+    assert not (out / "summary.json").exists()
+    done = sorted(p.name for p in (out / ".hsiloop" / "checkpoints" / "small_A").iterdir())
+    assert done == ["evidence_PI.pkl", "model_PI.pkl", "model_SDOF_body.pkl", "structure.pkl"]
+    monkeypatch.setattr(pipeline_module, "_evidence", original)
+    calls = []
+    monkeypatch.setattr(pipeline_module, "_calibrate_structure", lambda p: calls.append(p) or pytest.fail("re-ran"))
+    assert main(["run", str(study), "--out", str(out), "--quiet", "--resume"]) == 0
+    resumed = json.loads((out / "summary.json").read_text())
+    assert _strip_times(resumed) | {"studies": None} == _strip_times(a) | {"studies": None}
+    strip = _strip_times(resumed)["studies"]["small A"], _strip_times(a)["studies"]["small A"]
+    strip[0].pop("source"), strip[1].pop("source")
+    assert _differences(strip[0], strip[1]) == []
+
+
+def _differences(a, b, path="") -> list[str]:
+    if isinstance(a, dict) and isinstance(b, dict):
+        out = [f"{path}.{k}: only on one side" for k in set(a) ^ set(b)]
+        for k in set(a) & set(b):
+            out += _differences(a[k], b[k], f"{path}.{k}")
+        return out
+    if isinstance(a, list) and isinstance(b, list) and len(a) == len(b):
+        return [d for i, (x, y) in enumerate(zip(a, b)) for d in _differences(x, y, f"{path}[{i}]")]
+    return [] if a == b else [f"{path}: {a!r} != {b!r}"]
+
+
+def test_simulate_then_run_from_files_reads_the_same_records(small_run, tmp_path):
+    folder, _, _ = small_run
+    records = tmp_path / "records"
+    assert main(["simulate", str(folder / "a.toml"), "--out", str(records)]) == 0
+    assert sorted(p.name for p in records.glob("*.csv")) == sorted(
+        f"{c}_{r}.csv" for c in ("empty", "occupied") for r in ("D1", "D2", "D3"))
+    from_files = prepare(load_study(records / "study.toml"))
+    simulated = prepare(load_study(folder / "a.toml"))
+    for c in ("empty", "occupied"):
+        for o1, o2 in zip(from_files.conditions[c].observations, simulated.conditions[c].observations):
+            np.testing.assert_allclose(o1.values, o2.values, rtol=1e-9)
+    frfs = tmp_path / "frfs"
+    assert main(["frf", str(records / "study.toml"), "--out", str(frfs)]) == 0
+    table = np.loadtxt(frfs / "frf_occupied_D2.csv", delimiter=",", skiprows=2)
+    assert table.shape[1] == 7 and np.all(np.isfinite(table))
+
+
+# ---- bad input: exit 2, one line naming the problem, nothing written ------------------------------
+
+def _bad_cases(tmp: Path) -> list[tuple[list[str], str]]:
+    good = textwrap.dedent(STUDY_A)
+    cases: list[tuple[str, str]] = [
+        ("[study\nname = 'x'", "not valid TOML"),
+        (good.replace('name = "small A"', 'nme = "small A"'), "did you mean 'name'"),
+        (good.replace("seed = 11", "seed = -1"), "study.seed"),
+        (good.replace("seed = 11", 'seed = "eleven"'), "expected an integer"),
+        (good.replace('[models.PI]\noccupant = "PI"', '[models.PI]\noccupant = "PIX"'), "did you mean 'PI'"),
+        (good.replace('priors = "table_4_3"', 'priors = "table_9_9"'), "table_9_9"),
+        (good.replace('model = "SDOF"', 'model = "Beam"'), "structure.model"),
+        (good.replace('virtual_lab = { configuration = "A", seed = 3 }', 'virtual_lab = { configuration = "C", seed = 3 }'),
+         "configuration"),
+        (good.replace('n_points = 25', 'n_points = 0'), "n_points"),
+        (good.replace('selection = { method = "peak", n_points = 25 }',
+                      'selection = { method = "band", omega_min_rad_s = 100.0, omega_max_rad_s = 100.2 }'), "band"),
+        (good.replace('selection = { method = "peak", n_points = 25 }',
+                      'selection = { method = "band", omega_min_rad_s = 38.0, omega_max_rad_s = 28.0 }'), "omega_min_rad_s"),
+        (good.replace('priors = "table_4_3"', 'priors = { table = "table_4_3", kp = { distribution = "Uniform", lower = 5.0, upper = 1.0 } }'),
+         "lower must be < upper"),
+        (good.replace('priors = "table_4_3"', 'priors = { table = "table_4_3", kp = { distribution = "Normal", mu = 1.0 } }'),
+         "Normal needs sigma"),
+        (good.replace('priors = "table_4_3"', 'priors = { table = "table_4_3", xx = { distribution = "Normal", mu = 1.0, sigma = 1.0 } }'),
+         "not a parameter"),
+        (good.replace('priors = "table_4_3"', 'priors = "table_4_3"\nstart = { kp = -1000.0, ti = 0.01 }'), "unstable"),
+        (good.replace("burn_in = 750", "burn_in = 1500"), "burn_in"),
+        (good.replace("n_chains = 16", "n_chains = 1"), "n_chains"),
+        (good.replace("[evidence]", '[evidence]\nmethods = ["nested"]'), "evidence.methods"),
+        (good.replace('condition = "occupied"\npriors = "table_4_3"', 'condition = "seated"\npriors = "table_4_3"'), "seated"),
+        (good.replace('[frf.overrides.empty]', '[frf.overrides.emtpy]'), "emtpy"),
+        (good.replace('virtual_lab = { configuration = "A", seed = 3 }',
+                      '[[data.records]]\ncondition = "empty"\nrole = "D1"\npath = "missing.csv"\nforce_column = 1\n'
+                      'response_columns = [2]\ntime_column = 0'), "no records for condition"),
+    ]
+    # Record files: missing, wrong columns, NaN samples.
+    header = "time_s,force_N,acceleration_m/s^2\n"
+    t = np.arange(0, 2.0, 1 / 150)
+    (tmp / "nan.csv").write_text(header + "\n".join(f"{x},{'nan' if i == 5 else 0.0},{0.0}" for i, x in enumerate(t)))
+    (tmp / "ok.csv").write_text(header + "\n".join(f"{x},0.0,0.0" for x in t))
+
+    def records(path: str, columns: str = "force_column = 1\nresponse_columns = [2]\ntime_column = 0") -> str:
+        entries = "".join(f'[[data.records]]\ncondition = "{c}"\nrole = "{r}"\npath = "{path}"\n{columns}\n\n'
+                          for c in ("empty", "occupied") for r in ("D1", "D2", "D3"))
+        return good.replace('[data]\nvirtual_lab = { configuration = "A", seed = 3 }', "[data]\n" + entries.replace("[data]\n", ""))
+
+    cases += [
+        (records("missing.csv"), "file not found"),
+        (records("ok.csv", "force_column = 1\nresponse_columns = [7]\ntime_column = 0"), "column"),
+        (records("nan.csv"), "must hold finite samples"),
+        (records("ok.csv", "force_column = 1\nresponse_columns = [2]"), "exactly one of 'time_column' and 'sampling_rate_hz'"),
+    ]
+    out = []
+    for i, (text, expect) in enumerate(cases):
+        path = tmp / f"bad{i}.toml"
+        path.write_text(text)
+        out.append((["run", str(path), "--out", str(tmp / f"out{i}"), "--quiet"], expect))
+    out += [
+        (["run", str(tmp / "nowhere.toml"), "--out", str(tmp / "outx")], "study file not found"),
+        (["run", str(tmp / "bad0.toml"), "--out", str(tmp / "outy"), "--resum"], "--resum"),
+        (["simulate", str(EXAMPLES / "configuration_a.toml"), "--out", str(tmp / "outz"), "--format", "xlsx"], "xlsx"),
+    ]
+    return out
+
+
+def test_malformed_inputs_exit_2_with_one_line_and_no_output(tmp_path, capsys):
+    cases = _bad_cases(tmp_path)
+    assert len(cases) >= 20
+    for argv, expect in cases:
+        code = main(argv)
+        err = capsys.readouterr().err
+        lines = err.strip().splitlines()
+        assert code == 2, (argv, err)
+        assert len(lines) == 1 and lines[0].startswith("hsiloop: error:"), (argv, err)
+        assert expect in lines[0], (expect, lines[0])
+        out = Path(argv[argv.index("--out") + 1])
+        assert not out.exists() or not any(out.iterdir()), (argv, list(out.iterdir()))
+
+
+def test_a_folder_that_is_not_an_hsiloop_run_is_refused(tmp_path, capsys):
+    out = tmp_path / "mine"
+    out.mkdir()
+    (out / "thesis.docx").write_text("keep me")
+    assert main(["run", str(EXAMPLES / "configuration_a.toml"), "--out", str(out), "--quiet"]) == 2
+    assert "not empty" in capsys.readouterr().err
+    assert sorted(p.name for p in out.iterdir()) == ["thesis.docx"]
+
+
+def test_parse_study_reports_toml_position():
+    with pytest.raises(HsiloopError, match=r"inline.toml: not valid TOML: .*line 2"):
+        parse_study("[study]\nname = \n", "inline.toml")
