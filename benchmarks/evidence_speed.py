@@ -1,15 +1,15 @@
 """Evidence cost per model: Vegas and transitional MCMC to a log-Z error of 0.05, and the thesis' setting.
 
-Models 1-4 of Table 2.3 (PID, PI, PD, SDOF body) on configuration A occupied
-by the PI person (virtual lab). Each model is calibrated first (not timed);
+Models 1-5 of Table 2.3 (PID, PI, PD, SDOF body, two-DOF body) on
+configuration A occupied by the PI person (virtual lab). Each model is calibrated first (not timed);
 then, from its posterior samples, Vegas' evaluations per iteration and
 TMCMC's population are doubled until the reported log-Z error is at most
 0.05, and Vegas is run once with the thesis' setting (20 iterations of 1e5
 evaluations, after 10 adaptation iterations). The integration error is what
-is timed, so the prior is not renormalised here (the thesis' reading): the
-stable mass of a +-1e4 PD or PID box, estimated by subset simulation, adds an
-error of its own (about 1 in log Z). Model 5 (two-DOF body) is left out: see
-benchmarks/README.md. Run from the repository root:
+is timed under the thesis' reading of the prior (not renormalised); the cost
+of the renormalisation (the prior's stable and constrained mass, by importance
+sampling or Vegas) is timed on its own in the last column. Run from the
+repository root:
 
     python benchmarks/evidence_speed.py
 """
@@ -22,7 +22,7 @@ import time
 
 import numpy as np
 
-from hsiloop import PD, PI, PID, SDOF, ClosedLoop, HsiloopError, SDOFBody
+from hsiloop import PD, PI, PID, SDOF, ClosedLoop, HsiloopError, SDOFBody, TwoDOFBody
 from hsiloop.configurations import configuration_a
 from hsiloop.evidence import tmcmc_evidence, vegas_evidence
 from hsiloop.inference import Target, calibrate, structure_prior_from, thesis_priors
@@ -49,10 +49,11 @@ def main() -> None:
         "2 PI": (PI(), thesis_priors("table_4_3", "occupant1", ["kp", "ti"])),
         "3 PD": (PD(), thesis_priors("table_4_3", "occupant1", ["kp", "td"])),
         "4 SDOF": (SDOFBody(), thesis_priors("table_4_6", "occupant1")),
+        "5 2DOF": (TwoDOFBody(), thesis_priors("table_4_8", "occupant1")),
     }
     print(f"machine: {platform.machine()}, python {platform.python_version()}, numpy {np.__version__}")
     print(f"{'model':8} {'method':22} {'log Z':>10} {'error':>7} {'evaluations':>12} {'wall s':>7}")
-    total = {"vegas": 0.0, "tmcmc": 0.0, "thesis": 0.0}
+    total = {"vegas": 0.0, "tmcmc": 0.0, "thesis": 0.0, "mass": 0.0}
     for name, (occupant, prior) in models.items():
         result = calibrate(ClosedLoop(SDOF(), [occupant]), structure.merged(prior), *data, seed=2)
         target = Target(result.prior, result.likelihood)
@@ -82,8 +83,11 @@ def main() -> None:
         th, t = _timed(lambda: vegas_evidence(target, samples, 6, neval=100_000, n_repeats=20, normalisation="thesis"))
         total["thesis"] += t
         print(f"{name:8} {'vegas, thesis 20x1e5':22} {th.log_evidence:10.3f} {th.error:7.4f} {th.n_evaluations:12,} {t:7.2f}")
-    print(f"four-model comparison: Vegas to 0.05 {total['vegas']:.1f} s, TMCMC to 0.05 {total['tmcmc']:.1f} s, "
-          f"thesis setting {total['thesis']:.1f} s")
+        (mass, mass_error), t = _timed(lambda: result.prior.log_normaliser(np.random.default_rng(7)))
+        total["mass"] += t
+        print(f"{name:8} {'prior mass (renorm.)':22} {mass:10.3f} {mass_error:7.4f} {'':>12} {t:7.2f}")
+    print(f"five-model comparison: Vegas to 0.05 {total['vegas']:.1f} s, TMCMC to 0.05 {total['tmcmc']:.1f} s, "
+          f"thesis setting {total['thesis']:.1f} s; renormalisation adds {total['mass']:.1f} s")
 
 
 if __name__ == "__main__":

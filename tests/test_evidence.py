@@ -257,10 +257,6 @@ def test_model_selection_recovers_a_pi_occupant():
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason=(
-    "known defect (issue #5): Vegas under-reports its error on PID's posterior, which the stability "
-    "boundary truncates along ti-td; at 20,000 evaluations per iteration its log Z is up to ~0.2-0.7 low "
-    "and this 2 ln K change comes out 6.1 instead of 4.6"))
 def test_prior_width_sensitivity_matches_the_box_volume():
     """Under the thesis' normalisation a uniform box scaled by s changes log Z by -n ln s (posterior inside)."""
     from hsiloop import PI, PID, SDOF, ClosedLoop
@@ -281,3 +277,48 @@ def test_prior_width_sensitivity_matches_the_box_volume():
     # PI has two controller parameters, PID three: 2 ln K(PI / PID) grows by 2 ln 10.
     assert change["PI"]["PID"] == pytest.approx(2 * np.log(10.0), abs=0.3)
     assert study[10.0]["scaled"]["PID"] == ["occupant1.kp", "occupant1.td", "occupant1.ti"]
+
+
+def test_pd_stable_prior_mass_matches_its_closed_form():
+    """The renormalisation's stable mass for a PD on an SDOF structure, against an exact integral.
+
+    With m s^2 + c s + k and a PD apparent mass kp (1 + td s), the loop's
+    denominator is kp td s^3 + (m + kp) s^2 + c s + k; Routh-Hurwitz: kp > -m,
+    kp td > 0 and (m + kp) c > kp td k. In (kp, td) the stable set is the strip
+    0 < kp td < (m + kp) c / k, whose area in the +-W box has the closed form
+    below (a td band that widens as 1/kp near kp = 0 and saturates at W).
+    """
+    from hsiloop import PD, SDOF, ClosedLoop
+    from hsiloop.inference import JointPrior, Normal, Uniform
+
+    m, c, k, width = 350.9, 28.9, 383245.2, 1e4
+    a, b = m * c / k, c / k
+    kp0 = a / (width - b)
+    positive = width * kp0 + a * np.log(width / kp0) + b * (width - kp0)
+    u0 = a / (width + b)
+    negative = width * u0 + a * np.log(m / u0) - b * (m - u0)
+    exact = np.log((positive + negative) / (2 * width) ** 2)  # -19.187
+    loop = ClosedLoop(SDOF(), [PD()])
+    blocks = {"structure.m": Normal(m, 1e-9 * m), "structure.c": Normal(c, 1e-9 * c), "structure.k": Normal(k, 1e-9 * k),
+              "occupant1.kp": Uniform(-width, width), "occupant1.td": Uniform(-width, width)}
+    prior = JointPrior(loop.parameter_names, blocks, stability_model=loop)
+    estimate, error = prior.log_normaliser(np.random.default_rng(0))
+    assert 0 < error < 0.05
+    assert abs(estimate - exact) < 4 * error, (estimate, error, exact)
+
+
+def test_convergence_study_errors_shrink_with_evaluations_and_cover_the_truth():
+    """The data of Figure 4.20: log Z against evaluations per iteration, on an analytic problem."""
+    from hsiloop.evidence import convergence_study
+
+    rng = np.random.default_rng(7)
+    target, samples, true = correlated_gaussian_in_a_box(6, rng)
+    study = convergence_study(target, samples, seed=3, nevals=(1000, 4000, 16000), n_repeats=10)
+    errors = [e.error for e in study]
+    assert [e.details["neval"] for e in study] == [1000, 4000, 16000]
+    # Monte Carlo: error ~ 1 / sqrt(evaluations); 4x the evaluations halves it (within the
+    # error's own sampling noise over 10 iterations, about 25 %).
+    for before, after in zip(errors, errors[1:]):
+        assert 0.3 < after / before < 0.8
+    for e in study:
+        assert abs(e.log_evidence - true) < 4 * e.error

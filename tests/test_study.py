@@ -239,14 +239,16 @@ def test_resume_after_an_interruption_gives_the_same_summary(small_run, tmp_path
         return original(prepared, name, result)
 
     monkeypatch.setattr(pipeline_module, "_evidence", interrupted)
-    assert main(["run", str(study), "--out", str(out), "--quiet"]) == 130
+    # In this process (--workers 1) so that the patched stage runs; the fixture's
+    # run used worker processes: the numbers must not depend on the schedule.
+    assert main(["run", str(study), "--out", str(out), "--quiet", "--workers", "1"]) == 130
     assert not (out / "summary.json").exists()
     done = sorted(p.name for p in (out / ".hsiloop" / "checkpoints" / "small_A").iterdir())
     assert done == ["evidence_PI.pkl", "model_PI.pkl", "model_SDOF_body.pkl", "structure.pkl"]
     monkeypatch.setattr(pipeline_module, "_evidence", original)
     calls = []
     monkeypatch.setattr(pipeline_module, "_calibrate_structure", lambda p: calls.append(p) or pytest.fail("re-ran"))
-    assert main(["run", str(study), "--out", str(out), "--quiet", "--resume"]) == 0
+    assert main(["run", str(study), "--out", str(out), "--quiet", "--resume", "--workers", "1"]) == 0
     resumed = json.loads((out / "summary.json").read_text())
     assert _strip_times(resumed) | {"studies": None} == _strip_times(a) | {"studies": None}
     strip = _strip_times(resumed)["studies"]["small A"], _strip_times(a)["studies"]["small A"]

@@ -47,11 +47,13 @@ def _finish(summary: dict, out: str) -> None:
     click.echo(f"\nReport: {report.resolve()}\nNumbers: {(Path(out) / 'summary.json').resolve()}")
 
 
-@cli.command()
+@cli.command(short_help="The thesis end to end on simulated records: configurations A and B.")
 @click.option("--out", "out_dir", default="hsiloop-demo", show_default=True, type=click.Path(file_okay=False), help=_OUT_HELP)
 @click.option("--resume", is_flag=True, help="Continue an interrupted demo from its last completed stage.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
-def demo(out_dir: str, resume: bool, quiet: bool) -> None:
+@click.option("-j", "--workers", type=click.IntRange(min=1), default=None,
+              help="Stages run at a time, each in its own process.  [default: the number of cores, at most 4]")
+def demo(out_dir: str, resume: bool, quiet: bool, workers: int | None) -> None:
     """Run the thesis end to end on the virtual laboratory: configurations A and B.
 
     Simulates impact tests of configuration A (empty, one person) and B (empty,
@@ -64,17 +66,20 @@ def demo(out_dir: str, resume: bool, quiet: bool) -> None:
     """
     from .demo import run_demo
 
-    summary = run_demo(out_dir, resume=resume, progress=not quiet)
+    summary = run_demo(out_dir, resume=resume, progress=not quiet, workers=workers)
     _finish(summary, out_dir)
 
 
-@cli.command()
+@cli.command(short_help="Run a study file: calibration, evidence, groups, report.")
 @click.argument("study", type=click.Path(dir_okay=False))
 @click.option("--out", "out_dir", default=None, type=click.Path(file_okay=False),
               help=_OUT_HELP + "  [default: results-<study file name>]")
 @click.option("--resume", is_flag=True, help="Continue an interrupted run from its last completed stage.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
-def run(study: str, out_dir: str | None, resume: bool, quiet: bool) -> None:
+@click.option("-j", "--workers", type=click.IntRange(min=1), default=None,
+              help="Stages run at a time, each in its own process; the numbers do not depend on it.  "
+                   "[default: the number of cores, at most 4]")
+def run(study: str, out_dir: str | None, resume: bool, quiet: bool, workers: int | None) -> None:
     """Run the study described by the file STUDY (TOML).
 
     Stages: empty structure (fit on D1, calibration on D2, check on D3); each
@@ -84,11 +89,11 @@ def run(study: str, out_dir: str | None, resume: bool, quiet: bool) -> None:
     from .study import run_studies
 
     out = out_dir or f"results-{Path(study).stem}"
-    summary = run_studies([study], out, resume=resume, progress=not quiet)
+    summary = run_studies([study], out, resume=resume, progress=not quiet, workers=workers)
     _finish(summary, out)
 
 
-@cli.command()
+@cli.command(short_help="Validate a study file and its records; run nothing.")
 @click.argument("study", type=click.Path(dir_okay=False))
 def check(study: str) -> None:
     """Check the study file STUDY and its records without running anything."""
@@ -103,7 +108,7 @@ def check(study: str) -> None:
                + (f"; groups: {', '.join(g.name for g in s.groups)}" if s.groups else ""))
 
 
-@cli.command()
+@cli.command(short_help="Write a virtual-lab study's records as files, with a study that reads them.")
 @click.argument("study", type=click.Path(dir_okay=False))
 @click.option("--out", "out_dir", required=True, type=click.Path(file_okay=False), help="A new or empty folder.")
 @click.option("--format", "fmt", type=click.Choice(["csv", "uff58"]), default="csv", show_default=True,
@@ -121,7 +126,7 @@ def simulate(study: str, out_dir: str, fmt: str) -> None:
     click.echo(f"Wrote {len(files) - 1} records and {files[-1]} (run it with: hsiloop run {files[-1]})")
 
 
-@cli.command()
+@cli.command(short_help="Write the windowed FRF of every record of a study.")
 @click.argument("study", type=click.Path(dir_okay=False))
 @click.option("--out", "out_dir", required=True, type=click.Path(file_okay=False), help="A new or empty folder.")
 @click.option("--format", "fmt", type=click.Choice(["csv", "uff58"]), default="csv", show_default=True,

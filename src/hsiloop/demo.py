@@ -22,9 +22,9 @@ def example_study(name: str) -> Study:
     return parse_study(text, f"examples/{name}")
 
 
-def run_demo(out_dir: str | os.PathLike, *, resume: bool = False, progress: bool = True) -> dict:
+def run_demo(out_dir: str | os.PathLike, *, resume: bool = False, progress: bool = True, workers: int | None = None) -> dict:
     """Run both example studies into ``out_dir``; returns the summary (as in ``summary.json``)."""
-    return run_studies([example_study(n) for n in EXAMPLES], out_dir, resume=resume, progress=progress)
+    return run_studies([example_study(n) for n in EXAMPLES], out_dir, resume=resume, progress=progress, workers=workers)
 
 
 def demo_text(summary: dict) -> str:

@@ -77,7 +77,7 @@ def metropolis(
     proposal_covariance: NDArray | None = None,
     adapt: bool = True,
     adapt_every: int = 100,
-    differential_evolution: float = 0.5,
+    differential_evolution: float = 0.3,
     progress: bool = False,
 ) -> MCMCResult:
     """Run parallel random-walk Metropolis chains.

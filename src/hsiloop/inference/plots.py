@@ -47,14 +47,19 @@ def pair_plot(samples: NDArray, names: Sequence[str], *, max_points: int = 3000,
                 ax.plot(shown[:, j], shown[:, i], ".", ms=1.5, alpha=0.4, color="C0")
             else:
                 ax.axis("off")
+            # Tick labels only on the outer row and column, three per axis: a 10 x 10
+            # grid laid out by tight_layout spent seconds measuring inner labels.
+            ax.locator_params(nbins=3)
+            ax.ticklabel_format(useOffset=False)
+            ax.tick_params(labelsize=6, labelbottom=i == d - 1, labelleft=j == 0 and i > 0)
             if i == d - 1:
                 ax.set_xlabel(names[j], fontsize=8)
             if j == 0 and i > 0:
                 ax.set_ylabel(names[i], fontsize=8)
-            ax.tick_params(labelsize=6)
     if title:
         fig.suptitle(title)
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.9 / (2.0 * d + 1), bottom=0.8 / (2.0 * d + 1), right=0.98, top=1 - 0.6 / (2.0 * d + 1),
+                        wspace=0.12, hspace=0.12)
     return _png(fig)
 
 

@@ -68,8 +68,28 @@ class UpdateResult:
     convergence: Convergence
     correlation: NDArray[np.float64]
     predictive: PredictiveCheck
-    idata: object
+    prior_draws: NDArray[np.float64]
+    idata_attrs: dict
     likelihood: FRFLikelihood | None = None
+
+    @property
+    def idata(self):
+        """The ArviZ InferenceData (posterior, sample stats, log-likelihood, prior, observed data).
+
+        Built on first use and not pickled: its pointwise log-likelihood is most
+        of a result's size (50 MB for 128,000 draws at 50 points), and a
+        study's checkpoints and worker processes carry results by pickle.
+        """
+        cached = self.__dict__.get("_idata")
+        if cached is None:
+            cached = to_inference_data(self.mcmc, self.likelihood, self.prior_draws, attrs=self.idata_attrs)
+            object.__setattr__(self, "_idata", cached)
+        return cached
+
+    def __getstate__(self) -> dict:
+        state = dict(self.__dict__)
+        state.pop("_idata", None)
+        return state
 
     def summary(self, name: str) -> ParameterSummary:
         """The summary of one parameter."""
@@ -227,13 +247,11 @@ def calibrate(
     except HsiloopError:
         prior_draws = joint.sample_blocks(rng, 2000)
         prior_note = "block priors only: the constraints leave too little mass for rejection sampling"
-    idata = to_inference_data(
-        chains, l2, prior_draws,
-        attrs={"seed": int(seed), "tmcmc_log_evidence": pilot.log_evidence, "converged": int(convergence.converged),
-               "sigma_prior": f"InverseGamma(alpha={settings.sigma_alpha:g}, beta={beta:.6g})",
-               "stability_constraint": int(stability), "prior_group": prior_note},
-    )
-    return UpdateResult(model, joint.names, fit, joint, pilot, chains, summaries, convergence, corr, check, idata, l2)
+    attrs = {"seed": int(seed), "tmcmc_log_evidence": pilot.log_evidence, "converged": int(convergence.converged),
+             "sigma_prior": f"InverseGamma(alpha={settings.sigma_alpha:g}, beta={beta:.6g})",
+             "stability_constraint": int(stability), "prior_group": prior_note}
+    return UpdateResult(model, joint.names, fit, joint, pilot, chains, summaries, convergence, corr, check, prior_draws,
+                        attrs, l2)
 
 
 def structure_prior_from(result: UpdateResult, *, correlated: bool = True) -> PriorSpec:

@@ -1,7 +1,7 @@
 """Studies: a TOML file describing a whole thesis-style study, its pipeline, outputs and report."""
 
 from .config import Study, load_study, parse_study
-from .pipeline import Checkpoints, GroupPrediction, StudyResult, run_pipeline, stage_seed
+from .pipeline import Checkpoints, GroupPrediction, StudyResult, run_pipeline, run_pipelines, stage_seed
 from .prepare import PreparedStudy, prepare
 from .runner import run_studies
 from .summary import SCHEMA_VERSION, study_summary
@@ -17,6 +17,7 @@ __all__ = [
     "parse_study",
     "prepare",
     "run_pipeline",
+    "run_pipelines",
     "run_studies",
     "stage_seed",
     "study_summary",

@@ -79,13 +79,16 @@ def _tables(summary: dict, result: StudyResult) -> dict[str, Table]:
                                                             m["parameters"])
     rows = []
     for name, m in summary["models"].items():
-        if m["status"] != "ok":
-            rows.append([name, m["condition"], "failed", "", "", "", ""])
+        if m["status"] != "ok" or not m.get("log_evidence"):
+            rows.append([name, m["condition"], "failed", "", "", "", "", ""])
             continue
         for method, e in m["log_evidence"].items():
-            rows.append([name, m["condition"], method, e["value"], e["error"], e["n_evaluations"], e["normalisation"]])
-    tables["evidence"] = Table("Log-evidence of each candidate (the layout of Table 4.11)",
-                               ["model", "condition", "method", "ln Z", "error", "evaluations", "normalisation"], rows)
+            rows.append([name, m["condition"], method, e["value"], e["error"], e["log_prior_mass"],
+                         e["value_thesis_normalisation"], e["n_evaluations"]])
+    tables["evidence"] = Table(
+        f"Log-evidence of each candidate (the layout of Table 4.11; prior {summary['evidence_normalisation']})",
+        ["model", "condition", "method", "ln Z", "error", "ln prior mass (stable, constrained)", "ln Z, thesis' reading",
+         "evaluations"], rows)
     for condition, sel in summary["model_selection"].items():
         order = sel["order"]
         if len(order) < 2:
@@ -179,6 +182,13 @@ def _apparent_mass_figure(result: StudyResult, condition: str) -> bytes | None:
     measured = 1.0 / obs.values - 1.0 / g
     top.plot(omega, np.abs(measured), "k.", ms=4, label="measured (D2): 1/TF - 1/G")
     bottom.plot(omega, np.degrees(np.angle(measured)), "k.", ms=4)
+    # Axes around the measured apparent mass: a candidate that cannot reach it
+    # (a PD, whose phase is that of a mass plus a damper of either sign) shows as
+    # a band off the chart.
+    magnitude, phase = np.abs(measured), np.degrees(np.angle(measured))
+    top.set_yscale("log")
+    top.set_ylim(0.3 * magnitude.min(), 3.0 * magnitude.max())
+    bottom.set_ylim(phase.min() - 45.0, phase.max() + 45.0)
     top.set_ylabel("|H| [kg]")
     bottom.set_ylabel("phase of H [deg]")
     bottom.set_xlabel("s = iω (+ 1/τ); ω [rad/s]")

@@ -1,4 +1,4 @@
-"""The study pipeline of Figures 2.6–2.7, one checkpointed stage at a time.
+"""The study pipeline of Figures 2.6–2.7 as a graph of checkpointed stages, run in parallel.
 
 1. the empty structure: fit on D1, calibrate on D2, check on D3;
 2. each candidate occupant model with the structure's posterior as prior (eq. 2.11);
@@ -8,7 +8,8 @@
 
 Every stage draws its random numbers from a seed derived from the study's seed
 and the stage's name alone, so a stage gives the same numbers whether the run
-went straight through or was resumed from a checkpoint.
+went straight through, was resumed from a checkpoint, or ran in another order
+or process.
 """
 
 from __future__ import annotations
@@ -34,9 +35,13 @@ from ..models import ClosedLoop
 from .config import GroupSpec
 from .prepare import PreparedStudy, build_occupant
 
-__all__ = ["Checkpoints", "GroupPrediction", "StudyResult", "run_pipeline", "stage_seed"]
+__all__ = ["Checkpoints", "GroupPrediction", "StudyResult", "predict_group", "run_pipeline", "run_pipelines", "stage_seed"]
 
 logger = logging.getLogger(__name__)
+
+
+#: Environment variables that cap a worker's BLAS / OpenMP threads.
+_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 
 
 def stage_seed(seed: int, stage: str) -> int:
@@ -65,29 +70,33 @@ class Checkpoints:
     def __init__(self, folder: str | os.PathLike, fingerprint: str, resume: bool) -> None:
         self.folder, self.fingerprint, self.resume = Path(folder), fingerprint, resume
 
-    def run(self, stage: str, compute: Callable[[], Any]) -> tuple[Any, float, bool]:
-        """The stage's value (loaded or computed), its wall time when computed [s], and whether it was loaded."""
-        path = self.folder / f"{_slug(stage)}.pkl"
-        if self.resume and path.exists():
-            try:
-                with open(path, "rb") as handle:
-                    fingerprint, value, seconds = pickle.load(handle)
-            except Exception as exc:  # a checkpoint from another hsiloop version, say
-                raise HsiloopError(f"{path}: cannot read this checkpoint ({exc}); run without --resume") from None
-            if fingerprint != self.fingerprint:
-                raise HsiloopError(f"{path}: checkpoint of a different study file; run without --resume or use another --out")
-            logger.info("%s: resumed from its checkpoint", stage)
-            return value, seconds, True
-        start = time.perf_counter()
-        value = compute()
-        seconds = time.perf_counter() - start
+    def _path(self, stage: str) -> Path:
+        return self.folder / f"{_slug(stage)}.pkl"
+
+    def load(self, stage: str) -> tuple[Any, float] | None:
+        """The stage's value and wall time from its checkpoint, or None (not resuming, or not done)."""
+        path = self._path(stage)
+        if not (self.resume and path.exists()):
+            return None
+        try:
+            with open(path, "rb") as handle:
+                fingerprint, value, seconds = pickle.load(handle)
+        except Exception as exc:  # a checkpoint from another hsiloop version, say
+            raise HsiloopError(f"{path}: cannot read this checkpoint ({exc}); run without --resume") from None
+        if fingerprint != self.fingerprint:
+            raise HsiloopError(f"{path}: checkpoint of a different study file; run without --resume or use another --out")
+        logger.info("%s: resumed from its checkpoint", stage)
+        return value, seconds
+
+    def store(self, stage: str, value: Any, seconds: float) -> Any:
+        """Write the stage's checkpoint atomically; return the value as a resumed run would load it."""
         self.folder.mkdir(parents=True, exist_ok=True)
         data = pickle.dumps((self.fingerprint, value, seconds), protocol=pickle.HIGHEST_PROTOCOL)
-        atomic_write_bytes(path, data)
-        # Later stages get the value as a resumed run would: the unpickled copy.
-        # Memory layout (a view vs a contiguous copy) changes summation order in
-        # the last bit, and a last bit can move a draw across a constraint.
-        return pickle.loads(data)[1], seconds, False
+        atomic_write_bytes(self._path(stage), data)
+        # Later stages get the unpickled copy, resumed or not: memory layout (a
+        # view vs a contiguous copy) changes summation order in the last bit,
+        # and a last bit can move a draw across a constraint.
+        return pickle.loads(data)[1]
 
 
 @dataclass(frozen=True)
@@ -178,62 +187,174 @@ def predict_group(prepared: PreparedStudy, group: GroupSpec, structure: UpdateRe
     return GroupPrediction(group.name, group.members, check, n)
 
 
-def run_pipeline(prepared: PreparedStudy, checkpoints: Checkpoints, progress: Callable[[str], None] | None = None) -> StudyResult:
-    """Run (or resume) every stage of a prepared study.
+def _run_stage(prepared: PreparedStudy, stage: str, inputs: dict[str, Any]) -> tuple[Any, float]:
+    """One stage's work (in a worker process or in this one) and its wall time.
 
-    A candidate whose calibration fails (no valid start, say) is recorded in
-    ``failures`` with the reason and left out of the evidence and the groups;
-    the other candidates go on.
+    A calibration or evidence that fails on the data (no valid start, Vegas'
+    chi-square test failed three times) returns its reason as a string; the
+    study goes on without that model.
     """
-    study = prepared.study
-    tell = progress or (lambda stage: None)
+    start = time.perf_counter()
+    kind, _, name = stage.partition("/")
+    if kind == "structure":
+        value: Any = _calibrate_structure(prepared)
+    elif kind == "model":
+        try:
+            value = _calibrate_model(prepared, name, inputs["structure"])
+        except HsiloopError as exc:
+            logger.warning("%s: calibration failed: %s", name, exc)
+            value = str(exc)
+    elif kind == "evidence":
+        try:
+            value = _evidence(prepared, name, inputs[f"model/{name}"])
+        except HsiloopError as exc:
+            logger.warning("%s: evidence failed: %s", name, exc)
+            value = str(exc)
+    else:
+        group = next(g for g in prepared.study.groups if g.name == name)
+        members = {m: inputs[f"model/{m}"] for m in group.members}
+        value = predict_group(prepared, group, inputs["structure"], members, stage_seed(prepared.study.seed, stage),
+                              prepared.study.sampler.n_predictive)
+    return value, time.perf_counter() - start
 
-    tell("structure")
-    structure, seconds, _ = checkpoints.run("structure", lambda: _calibrate_structure(prepared))
-    result = StudyResult(prepared, structure, seconds={"structure": seconds})
+
+def _stages(prepared: PreparedStudy) -> dict[str, tuple[str, ...]]:
+    """Every stage of a study and the stages it needs."""
+    out: dict[str, tuple[str, ...]] = {"structure": ()}
     for name in prepared.models:
-        tell(f"model {name}")
+        out[f"model/{name}"] = ("structure",)
+    for name in prepared.models:
+        out[f"evidence/{name}"] = (f"model/{name}",)
+    for group in prepared.study.groups:
+        out[f"group/{group.name}"] = ("structure", *(f"model/{m}" for m in group.members))
+    return out
 
-        def attempt(name=name):
-            try:
-                return _calibrate_model(prepared, name, structure)
-            except HsiloopError as exc:
-                logger.warning("%s: calibration failed: %s", name, exc)
-                return str(exc)
 
-        value, seconds, _ = checkpoints.run(f"model/{name}", attempt)
-        result.seconds[f"model/{name}"] = seconds
-        if isinstance(value, str):
-            result.failures[name] = value
-        else:
-            result.models[name] = value
-    for name, calibrated in result.models.items():
-        tell(f"evidence {name}")
-
-        def evidence(name=name, calibrated=calibrated):
-            try:
-                return _evidence(prepared, name, calibrated)
-            except HsiloopError as exc:
-                logger.warning("%s: evidence failed: %s", name, exc)
-                return str(exc)
-
-        value, seconds, _ = checkpoints.run(f"evidence/{name}", evidence)
-        result.seconds[f"evidence/{name}"] = seconds
-        if isinstance(value, str):
-            result.failures[f"evidence {name}"] = value
-        else:
-            result.evidence[name] = value
-    for group in study.groups:
-        tell(f"group {group.name}")
-        missing = [m for m in group.members if m not in result.models]
-        if missing:
-            result.failures[f"group {group.name}"] = f"member(s) {', '.join(missing)} failed to calibrate"
+def _collect(prepared: PreparedStudy, values: dict[str, Any], seconds: dict[str, float]) -> StudyResult:
+    result = StudyResult(prepared, values["structure"], seconds=dict(seconds))
+    for stage, value in values.items():
+        kind, _, name = stage.partition("/")
+        if kind == "structure":
             continue
-        value, seconds, _ = checkpoints.run(
-            f"group/{group.name}",
-            lambda: predict_group(prepared, group, structure, result.models, stage_seed(study.seed, f"group/{group.name}"),
-                                  study.sampler.n_predictive),
-        )
-        result.groups[group.name] = value
-        result.seconds[f"group/{group.name}"] = seconds
+        if isinstance(value, str):
+            result.failures[name if kind == "model" else f"{kind} {name}"] = value
+        elif kind == "model":
+            result.models[name] = value
+        elif kind == "evidence":
+            result.evidence[name] = value
+        else:
+            result.groups[name] = value
+    order = list(_stages(prepared))
+    result.models = {k: result.models[k] for k in prepared.models if k in result.models}
+    result.seconds = {k: result.seconds[k] for k in order if k in result.seconds}
     return result
+
+
+def run_pipelines(
+    prepared: list[PreparedStudy],
+    checkpoints: list[Checkpoints],
+    *,
+    workers: int = 1,
+    progress: Callable[[str, str], None] | None = None,
+) -> list[StudyResult]:
+    """Run (or resume) every stage of several prepared studies, ``workers`` stages at a time.
+
+    Stages form a graph (structure -> each model -> its evidence; structure and
+    members -> each group); a stage starts as soon as what it needs is done, in
+    a worker process when ``workers > 1``. Every stage's numbers depend only on
+    the study's seed and the stage's name, so the schedule does not change
+    them. ``progress(study, stage)`` is called as each stage finishes. A stage
+    that needs a failed model is recorded as failed without running.
+    """
+    if len(prepared) != len(checkpoints):
+        raise HsiloopError("run_pipelines: one Checkpoints per study is needed")
+    graphs = [_stages(p) for p in prepared]
+    values: list[dict[str, Any]] = [{} for _ in prepared]
+    seconds: list[dict[str, float]] = [{} for _ in prepared]
+    tell = progress or (lambda study, stage: None)
+    for i, graph in enumerate(graphs):
+        for stage in graph:
+            loaded = checkpoints[i].load(stage)
+            if loaded is not None:
+                values[i][stage], seconds[i][stage] = loaded
+                tell(prepared[i].study.name, stage)
+    pending = {(i, s) for i, g in enumerate(graphs) for s in g if s not in values[i]}
+    running: dict = {}
+
+    def ready() -> list[tuple[int, str]]:
+        out = []
+        for i, stage in sorted(pending, key=lambda x: (x[0], list(graphs[x[0]]).index(x[1]))):
+            needs = graphs[i][stage]
+            if all(n in values[i] for n in needs):
+                out.append((i, stage))
+        return out
+
+    def finish(i: int, stage: str, value: Any, elapsed: float) -> None:
+        values[i][stage], seconds[i][stage] = checkpoints[i].store(stage, value, elapsed), elapsed
+        tell(prepared[i].study.name, stage)
+
+    def start(i: int, stage: str, submit) -> None:
+        pending.discard((i, stage))
+        failed = [n for n in graphs[i][stage] if isinstance(values[i][n], str)]
+        if failed:
+            finish(i, stage, f"needs {', '.join(failed)}, which failed", 0.0)
+            return
+        inputs = {n: values[i][n] for n in graphs[i][stage]}
+        submit(i, stage, inputs)
+
+    if workers <= 1:
+        def run_here(i, stage, inputs):
+            finish(i, stage, *_run_stage(prepared[i], stage, inputs))
+
+        while pending:
+            for i, stage in ready()[:1]:
+                start(i, stage, run_here)
+    else:
+        # Fresh interpreters with single-threaded BLAS: workers with OpenBLAS'
+        # default thread pool ran each stage 3-4x slower, two of them on two cores.
+        # The pool starts its processes on demand, so the variables stay set
+        # until it is shut down.
+        saved = {k: os.environ.get(k) for k in _THREAD_VARIABLES}
+        os.environ.update({k: "1" for k in _THREAD_VARIABLES})
+        try:
+            _run_pool(prepared, workers, pending, running, ready, start, finish)
+        finally:
+            for k, v in saved.items():
+                if v is None:
+                    os.environ.pop(k, None)
+                else:
+                    os.environ[k] = v
+    return [_collect(p, v, s) for p, v, s in zip(prepared, values, seconds)]
+
+
+def _run_pool(prepared, workers, pending, running, ready, start, finish) -> None:
+    """The scheduling loop with a pool of ``workers`` spawned processes."""
+    import multiprocessing
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+
+    with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+        def submit(i, stage, inputs):
+            running[pool.submit(_run_stage, prepared[i], stage, inputs)] = (i, stage)
+
+        try:
+            while pending or running:
+                for i, stage in ready():
+                    if len(running) >= workers:
+                        break
+                    start(i, stage, submit)
+                if not running:
+                    continue
+                done, _ = wait(list(running), return_when=FIRST_COMPLETED)
+                for future in done:
+                    i, stage = running.pop(future)
+                    finish(i, stage, *future.result())
+        except BaseException:
+            for future in running:
+                future.cancel()
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
+
+
+def run_pipeline(prepared: PreparedStudy, checkpoints: Checkpoints, *, workers: int = 1) -> StudyResult:
+    """Run (or resume) every stage of one prepared study; see :func:`run_pipelines`."""
+    return run_pipelines([prepared], [checkpoints], workers=workers)[0]

@@ -51,7 +51,16 @@ def _verdict(name: str, summary: dict) -> str:
         parts.append(f"On condition <b>{_esc(condition)}</b> the best model is <b>{_esc(sel['best'])}</b>: "
                      f"2 ln K = {b['two_ln_k']:.1f} over the runner-up {_esc(sel['order'][1])} "
                      f"(<i>{_esc(b['label'])}</i> on the Kass–Raftery scale); posterior probability {p:.3f} "
-                     f"with equal prior probabilities ({_esc(sel['method'])} evidence).")
+                     f"with equal prior probabilities ({_esc(sel['method'])} evidence, prior renormalised over the "
+                     "stable region)." if summary["evidence_normalisation"] == "renormalised" else
+                     f"with equal prior probabilities ({_esc(sel['method'])} evidence, the thesis' normalisation).")
+        other = sel.get("other_normalisation")
+        if other:
+            ob = other["best_over_next"]
+            parts.append(f"&nbsp;&nbsp;Under the thesis' reading of the stability constraint (prior not renormalised) "
+                         f"the order is {_esc(' > '.join(other['order']))}: {_esc(other['order'][0])} by 2 ln K = "
+                         f"{ob['two_ln_k']:.1f} (<i>{_esc(ob['label'])}</i>). The two readings differ by the log "
+                         "prior mass of each model's stable region (table of evidences).")
     if not parts:
         return ""
     return '<p class="verdict">' + "<br>".join(parts) + "</p>"
@@ -68,6 +77,9 @@ def _warnings(summary: dict) -> str:
         if m.get("evidence_methods_agree") is False:
             values = ", ".join(f"{k} {v['value']:.2f} ± {v['error']:.2g}" for k, v in m["log_evidence"].items())
             items.append(f"{_esc(name)}: the two evidence methods disagree ({_esc(values)})")
+    for stage, reason in summary["failures"].items():
+        if stage.startswith(("evidence ", "group ")):  # a model's own failure is listed above
+            items.append(f"{_esc(stage)} failed: {_esc(reason)}")
     if not summary["structure"]["diagnostics"]["converged"]:
         items.append("empty structure: chains not converged (" + _esc("; ".join(summary["structure"]["diagnostics"]["reasons"])) + ")")
     if not items:

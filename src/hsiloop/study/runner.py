@@ -28,12 +28,12 @@ from ..errors import HsiloopError
 from ..io import atomic_write_text
 from .config import Study, load_study
 from .outputs import StudyFiles, write_study_outputs
-from .pipeline import Checkpoints, StudyResult, run_pipeline
+from .pipeline import Checkpoints, StudyResult, run_pipelines
 from .prepare import PreparedStudy, prepare
 from .report import render_report
 from .summary import SCHEMA_VERSION, software_versions, study_summary
 
-__all__ = ["MARKER", "run_studies", "study_folder_name"]
+__all__ = ["MARKER", "default_workers", "run_studies", "study_folder_name"]
 
 logger = logging.getLogger(__name__)
 
@@ -62,6 +62,11 @@ def _progress(total: int, enabled: bool):
                 bar_format="{desc}: {n}/{total} stages |{bar}| {elapsed} elapsed, ~{remaining} left  {postfix}")
 
 
+def default_workers() -> int:
+    """One worker process per core, at most 4 (stages are single-threaded numpy)."""
+    return max(1, min(4, os.cpu_count() or 1))
+
+
 def _n_stages(study: Study) -> int:
     return 1 + 2 * len(study.models) + len(study.groups)
 
@@ -72,6 +77,7 @@ def run_studies(
     *,
     resume: bool = False,
     progress: bool = True,
+    workers: int | None = None,
 ) -> dict:
     """Run studies (objects or study-file paths) into ``out_dir`` and return the summary.
 
@@ -85,6 +91,10 @@ def run_studies(
         study files; completed stages are not run again.
     progress : bool
         Show a progress bar on stderr.
+    workers : int, optional
+        Stages run at a time, each in its own process (default: the number of
+        cores, at most 4); 1 runs everything in this process. The numbers do
+        not depend on it.
     """
     loaded = [s if isinstance(s, Study) else load_study(s) for s in studies]
     names = [s.name for s in loaded]
@@ -96,17 +106,20 @@ def run_studies(
     out.mkdir(parents=True, exist_ok=True)
     (out / MARKER).mkdir(exist_ok=True)
     started = time.perf_counter()
-    results: list[StudyResult] = []
+    folders = [out / MARKER / "checkpoints" / study_folder_name(p.study) for p in prepared]
+    for folder in folders:
+        if not resume and folder.exists():
+            shutil.rmtree(folder)
     bar = _progress(sum(_n_stages(s) for s in loaded), progress)
-    try:
-        for p in prepared:
-            folder = out / MARKER / "checkpoints" / study_folder_name(p.study)
-            if not resume and folder.exists():
-                shutil.rmtree(folder)
 
-            ticker = _Ticker(bar, p.study.name)
-            results.append(run_pipeline(p, Checkpoints(folder, p.study.fingerprint, resume), ticker))
-            ticker.finish()
+    def tick(study: str, stage: str) -> None:
+        bar.set_postfix_str(f"{study}: {stage} done", refresh=False)
+        bar.update(1)
+
+    try:
+        results: list[StudyResult] = run_pipelines(
+            prepared, [Checkpoints(f, p.study.fingerprint, resume) for f, p in zip(folders, prepared)],
+            workers=default_workers() if workers is None else workers, progress=tick)
     finally:
         bar.close()
     summary: dict = {"schema_version": SCHEMA_VERSION, "studies": {}, "software": software_versions()}
@@ -122,25 +135,6 @@ def run_studies(
     atomic_write_text(out / "summary.json", json.dumps(summary, indent=2, allow_nan=False, default=_json_default))
     atomic_write_text(out / "report.html", render_report(out, summary, files))
     return summary
-
-
-class _Ticker:
-    """Advances the progress bar once per finished stage."""
-
-    def __init__(self, bar, study: str) -> None:
-        self.bar, self.study, self.started = bar, study, False
-
-    def __call__(self, stage: str) -> None:
-        if self.started:
-            self.bar.update(1)
-        self.started = True
-        self.bar.set_postfix_str(f"{self.study}: {stage}")
-
-    def finish(self) -> None:
-        """Count the study's last stage."""
-        if self.started:
-            self.bar.update(1)
-        self.started = False
 
 
 def _json_default(value):
