@@ -27,8 +27,11 @@ def main() -> None:
         for stage, seconds in study["run_times_s"].items():
             stage_total += seconds
             print(f"| {name} | {stage} | {seconds:.1f} |")
-    print(f"\nstages: {stage_total:.1f} s; outputs (tables, figures, netCDF, report) and data preparation: "
-          f"{total - stage_total:.1f} s; total: {total:.1f} s (target: 180 s)")
+    phases = summary["phase_times_s"]
+    print(f"\nsum of stage times: {stage_total:.1f} s, run in {phases['stages']:.1f} s of wall time by "
+          f"{summary['workers']} worker processes; simulating the records, FRFs and input checks: "
+          f"{phases['prepare']:.1f} s; tables, figures, netCDF and report: {phases['outputs']:.1f} s; "
+          f"total: {total:.1f} s (target: 180 s)")
 
 
 if __name__ == "__main__":

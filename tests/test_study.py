@@ -221,7 +221,8 @@ def test_report_renders_in_headless_chromium_with_every_figure(small_run, tmp_pa
 
 def _strip_times(summary: dict) -> dict:
     summary = json.loads(json.dumps(summary))
-    summary.pop("total_run_time_s")
+    for key in ("total_run_time_s", "phase_times_s", "workers"):
+        summary.pop(key)
     for s in summary["studies"].values():
         s.pop("run_times_s")
     return summary

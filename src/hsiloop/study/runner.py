@@ -102,7 +102,9 @@ def run_studies(
         raise HsiloopError(f"study names must differ (and give different folder names), received {names}")
     out = Path(out_dir)
     _check_output_folder(out, resume)
+    began = time.perf_counter()
     prepared: list[PreparedStudy] = [prepare(s) for s in loaded]  # all input checks, before any output
+    phases = {"prepare": time.perf_counter() - began}
     out.mkdir(parents=True, exist_ok=True)
     (out / MARKER).mkdir(exist_ok=True)
     started = time.perf_counter()
@@ -117,11 +119,14 @@ def run_studies(
         bar.update(1)
 
     try:
+        workers = default_workers() if workers is None else workers
         results: list[StudyResult] = run_pipelines(
             prepared, [Checkpoints(f, p.study.fingerprint, resume) for f, p in zip(folders, prepared)],
-            workers=default_workers() if workers is None else workers, progress=tick)
+            workers=workers, progress=tick)
     finally:
         bar.close()
+    phases["stages"] = time.perf_counter() - started
+    writing = time.perf_counter()
     summary: dict = {"schema_version": SCHEMA_VERSION, "studies": {}, "software": software_versions()}
     files: dict[str, StudyFiles] = {}
     for r in results:
@@ -131,7 +136,10 @@ def run_studies(
         files[name] = write_study_outputs(r, s, out / study_folder_name(r.prepared.study), out)
         s["files"] = {"tables": sorted(f for f in files[name].written if "/tables/" in f),
                       "figures": files[name].figures, "posteriors": files[name].posteriors}
-    summary["total_run_time_s"] = time.perf_counter() - started
+    phases["outputs"] = time.perf_counter() - writing
+    summary["phase_times_s"] = phases
+    summary["workers"] = workers
+    summary["total_run_time_s"] = time.perf_counter() - began
     atomic_write_text(out / "summary.json", json.dumps(summary, indent=2, allow_nan=False, default=_json_default))
     atomic_write_text(out / "report.html", render_report(out, summary, files))
     return summary
