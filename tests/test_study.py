@@ -34,6 +34,7 @@ neval = 2000
 n_repeats = 6
 tmcmc_runs = 2
 tmcmc_samples = 500
+prior_sensitivity = [10.0]
 """
 
 STUDY_A = """
@@ -167,6 +168,10 @@ def test_summary_has_the_documented_shape(small_run):
     assert pi_mode["frequency_hz"]["hdi_95"][0] - 0.005 <= 5.023 <= pi_mode["frequency_hz"]["hdi_95"][1] + 0.005
     assert abs(pi_mode["damping_ratio"]["mean"] - 0.0398) < 0.003
     assert study["structure"]["modes"][0]["frequency_hz"]["mean"] == pytest.approx(5.259, abs=0.005)
+    # Table 4.3's boxes 10x wider: PI's two controller parameters cost it ln 100 of
+    # evidence against the SDOF body, which has none (its stable fraction barely moves).
+    change = study["model_selection"]["occupied"]["prior_sensitivity"]["10"]["change_2lnK"]["PI"]["SDOF body"]
+    assert change == pytest.approx(-2 * np.log(100.0), abs=0.6)
     group = b["studies"]["small B"]["groups"]["P1+P2"]
     assert group["members"] == ["P1", "P2"] and group["ppc_coverage"] >= 0.8
 
@@ -311,6 +316,9 @@ def _bad_cases(tmp: Path) -> list[tuple[list[str], str]]:
         (good.replace('priors = "table_4_3"', 'priors = { table = "table_4_3", xx = { distribution = "Normal", mu = 1.0, sigma = 1.0 } }'),
          "not a parameter"),
         (good.replace('priors = "table_4_3"', 'priors = "table_4_3"\nstart = { kp = -1000.0, ti = 0.01 }'), "unstable"),
+        (good.replace('priors = "table_4_6"', 'priors = "table_4_8"').replace('occupant = "SDOFBody"', 'occupant = "TwoDOFBody"')
+         .replace('priors = "table_4_8"', 'priors = { table = "table_4_8", c1 = { distribution = "Uniform", lower = 1.0e5, upper = 1.1e5 } }'),
+         "contradict each other"),
         (good.replace("burn_in = 750", "burn_in = 1500"), "burn_in"),
         (good.replace("n_chains = 16", "n_chains = 1"), "n_chains"),
         (good.replace("[evidence]", '[evidence]\nmethods = ["nested"]'), "evidence.methods"),

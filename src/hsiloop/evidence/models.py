@@ -114,8 +114,10 @@ def prior_sensitivity(
     The posterior is unchanged while the box still contains it, so the same
     samples fix the Vegas map; each model's evidence is recomputed under the
     scaled prior. Returns ``{"base": table, factor: {"table": ..., "change": ...,
-    "scaled": {...}}}`` with the Bayes-factor tables and the change of every
-    2 ln K from the base.
+    "scaled": {...}, "cut": [...]}}`` with the Bayes-factor tables and the change
+    of every 2 ln K from the base. A model whose posterior the scaled box would
+    cut (a narrower box than its draws) is listed in ``cut``; its changes are
+    None (the same samples cannot tell) and the others go on.
     """
     rng = np.random.default_rng(seed)
     base = {name: vegas_evidence(_target(r), _samples(r, rng), int(rng.integers(2**31)), neval=neval,
@@ -125,17 +127,20 @@ def prior_sensitivity(
     for factor in factors:
         if not factor > 0:
             raise HsiloopError(f"prior_sensitivity: factors must be > 0, received {factor!r}")
-        values, scaled = {}, {}
+        values, scaled, cut = {}, {}, []
         for name, r in results.items():
             prior, keys = _scaled(r.prior, factor)
             scaled[name] = keys
             samples = _samples(r, rng)
             inside = np.isfinite(prior.block_log_density(samples))
             if not np.all(inside):
-                raise HsiloopError(f"prior_sensitivity: scaling by {factor:g} cuts into the posterior of {name}")
+                logger.info("prior_sensitivity: scaling by %g cuts into the posterior of %s", factor, name)
+                cut.append(name)
+                continue
             values[name] = vegas_evidence(_target(r, prior), samples, int(rng.integers(2**31)), neval=neval,
                                           normalisation=normalisation).log_evidence
-        table = bayes_factor_table(values)
-        change = {a: {b: table.two_ln_k[a][b] - base_table.two_ln_k[a][b] for b in base_table.models} for a in base_table.models}
-        out[factor] = {"table": table, "change": change, "scaled": scaled}
+        table = bayes_factor_table(values) if len(values) >= 2 else None
+        change = {a: {b: (table.two_ln_k[a][b] - base_table.two_ln_k[a][b]) if a in values and b in values else None
+                      for b in base_table.models} for a in base_table.models}
+        out[factor] = {"table": table, "change": change, "scaled": scaled, "cut": cut}
     return out

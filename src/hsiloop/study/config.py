@@ -135,6 +135,7 @@ class EvidenceSpec:
     n_repeats: int = 20
     tmcmc_runs: int = 5
     tmcmc_samples: int = 2000
+    prior_sensitivity: tuple[float, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -445,7 +446,8 @@ def _sampler(w: Where, value: Any) -> UpdateSettings:
 
 
 def _evidence(w: Where, value: Any) -> EvidenceSpec:
-    value = w.table(value, ("methods", "normalisation", "neval", "n_repeats", "tmcmc_runs", "tmcmc_samples"))
+    value = w.table(value, ("methods", "normalisation", "neval", "n_repeats", "tmcmc_runs", "tmcmc_samples",
+                            "prior_sensitivity"))
     values: dict = {}
     if "methods" in value:
         values["methods"] = tuple((w / "methods").strings(value["methods"], METHODS))
@@ -454,6 +456,13 @@ def _evidence(w: Where, value: Any) -> EvidenceSpec:
     for key, minimum in (("neval", 1000), ("n_repeats", 2), ("tmcmc_runs", 2), ("tmcmc_samples", 200)):
         if key in value:
             values[key] = (w / key).integer(value[key], minimum=minimum)
+    if "prior_sensitivity" in value:
+        factors = value["prior_sensitivity"]
+        s = w / "prior_sensitivity"
+        if not isinstance(factors, list):
+            raise s.error(f"expected a list of factors for the controllers' uniform prior widths, e.g. [0.1, 10.0], "
+                          f"received {factors!r}")
+        values["prior_sensitivity"] = tuple((s / i).number(f, positive=True) for i, f in enumerate(factors))
     return EvidenceSpec(**values)
 
 

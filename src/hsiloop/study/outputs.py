@@ -40,6 +40,8 @@ class Table:
 
 
 def _cell(v) -> str:
+    if v is None:  # not computable (a prior-sensitivity change whose posterior the box cuts)
+        return "–"
     if isinstance(v, float):
         if not np.isfinite(v):
             return str(v)
@@ -102,6 +104,18 @@ def _tables(summary: dict, result: StudyResult) -> dict[str, Table]:
             f"Kass-Raftery reading, condition {condition} (the layout of Table 4.13)",
             ["numerator", "denominator", "2 ln K", "evidence against the denominator"],
             [[x["numerator"], x["denominator"], x["two_ln_k"], x["label"]] for x in sel["interpretation"]])
+    for condition, sel in summary["model_selection"].items():
+        sensitivity = sel.get("prior_sensitivity")
+        if not sensitivity:
+            continue
+        factors = list(sensitivity)
+        tables[f"prior_sensitivity_{condition}"] = Table(
+            f"Change of 2 ln K when the controllers' uniform prior widths (Table 4.3) are scaled, condition {condition} "
+            "(– where the scaled box would cut a model's posterior)",
+            ["numerator", "denominator", "2 ln K", *(f"change at x{f}" for f in factors)],
+            [[x["numerator"], x["denominator"], x["two_ln_k"],
+              *(sensitivity[f]["change_2lnK"][x["numerator"]][x["denominator"]] for f in factors)]
+             for x in sel["interpretation"]])
     rows = []
     for i, mode in enumerate(summary["structure"]["modes"]):
         rows.append(["empty", i + 1, mode["frequency_hz"]["mean"], mode["frequency_hz"]["hdi_95"],
@@ -192,7 +206,7 @@ def _apparent_mass_figure(result: StudyResult, condition: str) -> bytes | None:
     top.set_ylabel("|H| [kg]")
     bottom.set_ylabel("phase of H [deg]")
     bottom.set_xlabel("s = iω (+ 1/τ); ω [rad/s]")
-    top.set_title(f"Apparent mass of each candidate, condition {condition} (95 % posterior band)")
+    top.set_title(f"Apparent mass of each candidate (95 % band), {condition}", fontsize=10)
     top.legend(fontsize=7)
     for ax in (top, bottom):
         ax.grid(alpha=0.3)

@@ -4,6 +4,7 @@
 2. each candidate occupant model with the structure's posterior as prior (eq. 2.11);
 3. the evidence of every candidate by Vegas and by transitional MCMC;
 4. groups of people predicted from their individual posteriors (eq. 4.2);
+   optionally, how each 2 ln K moves when the controllers' prior widths are scaled;
 5. the occupied structure's modes (computed from the posteriors when writing outputs).
 
 Every stage draws its random numbers from a seed derived from the study's seed
@@ -28,14 +29,14 @@ from typing import Any
 import numpy as np
 
 from ..errors import HsiloopError
-from ..evidence import EvidenceEstimate, model_evidence
+from ..evidence import EvidenceEstimate, model_evidence, prior_sensitivity
 from ..inference import FRFLikelihood, PredictiveCheck, UpdateResult, calibrate, posterior_predictive, structure_prior_from
 from ..io import atomic_write_bytes
 from ..models import ClosedLoop
 from .config import GroupSpec
 from .prepare import PreparedStudy, build_occupant
 
-__all__ = ["Checkpoints", "GroupPrediction", "StudyResult", "predict_group", "run_pipeline", "run_pipelines", "stage_seed"]
+__all__ = ["Checkpoints", "GroupPrediction", "StudyResult", "predict_group", "run_pipeline", "run_pipelines", "stage_graph", "stage_seed"]
 
 logger = logging.getLogger(__name__)
 
@@ -119,6 +120,7 @@ class StudyResult:
     failures: dict[str, str] = field(default_factory=dict)
     evidence: dict[str, dict[str, EvidenceEstimate]] = field(default_factory=dict)
     groups: dict[str, GroupPrediction] = field(default_factory=dict)
+    sensitivity: dict[str, dict] = field(default_factory=dict)
     seconds: dict[str, float] = field(default_factory=dict)
 
 
@@ -210,6 +212,15 @@ def _run_stage(prepared: PreparedStudy, stage: str, inputs: dict[str, Any]) -> t
         except HsiloopError as exc:
             logger.warning("%s: evidence failed: %s", name, exc)
             value = str(exc)
+    elif kind == "sensitivity":
+        e = prepared.study.evidence
+        results = {m: inputs[f"model/{m}"] for m in _candidates(prepared, name)}
+        try:
+            value = prior_sensitivity(results, stage_seed(prepared.study.seed, stage), factors=e.prior_sensitivity,
+                                      normalisation=e.normalisation, neval=e.neval)
+        except HsiloopError as exc:
+            logger.warning("prior sensitivity on %s failed: %s", name, exc)
+            value = str(exc)
     else:
         group = next(g for g in prepared.study.groups if g.name == name)
         members = {m: inputs[f"model/{m}"] for m in group.members}
@@ -218,7 +229,7 @@ def _run_stage(prepared: PreparedStudy, stage: str, inputs: dict[str, Any]) -> t
     return value, time.perf_counter() - start
 
 
-def _stages(prepared: PreparedStudy) -> dict[str, tuple[str, ...]]:
+def stage_graph(prepared: PreparedStudy) -> dict[str, tuple[str, ...]]:
     """Every stage of a study and the stages it needs."""
     out: dict[str, tuple[str, ...]] = {"structure": ()}
     for name in prepared.models:
@@ -227,7 +238,15 @@ def _stages(prepared: PreparedStudy) -> dict[str, tuple[str, ...]]:
         out[f"evidence/{name}"] = (f"model/{name}",)
     for group in prepared.study.groups:
         out[f"group/{group.name}"] = ("structure", *(f"model/{m}" for m in group.members))
+    if prepared.study.evidence.prior_sensitivity:
+        for condition in dict.fromkeys(m.condition for m in prepared.study.models):
+            if len(_candidates(prepared, condition)) > 1:
+                out[f"sensitivity/{condition}"] = tuple(f"model/{m}" for m in _candidates(prepared, condition))
     return out
+
+
+def _candidates(prepared: PreparedStudy, condition: str) -> list[str]:
+    return [m.name for m in prepared.study.models if m.condition == condition]
 
 
 def _collect(prepared: PreparedStudy, values: dict[str, Any], seconds: dict[str, float]) -> StudyResult:
@@ -242,9 +261,11 @@ def _collect(prepared: PreparedStudy, values: dict[str, Any], seconds: dict[str,
             result.models[name] = value
         elif kind == "evidence":
             result.evidence[name] = value
+        elif kind == "sensitivity":
+            result.sensitivity[name] = value
         else:
             result.groups[name] = value
-    order = list(_stages(prepared))
+    order = list(stage_graph(prepared))
     result.models = {k: result.models[k] for k in prepared.models if k in result.models}
     result.seconds = {k: result.seconds[k] for k in order if k in result.seconds}
     return result
@@ -268,7 +289,7 @@ def run_pipelines(
     """
     if len(prepared) != len(checkpoints):
         raise HsiloopError("run_pipelines: one Checkpoints per study is needed")
-    graphs = [_stages(p) for p in prepared]
+    graphs = [stage_graph(p) for p in prepared]
     values: list[dict[str, Any]] = [{} for _ in prepared]
     seconds: list[dict[str, float]] = [{} for _ in prepared]
     tell = progress or (lambda study, stage: None)

@@ -200,10 +200,14 @@ def _prior_means(prior: PriorSpec, names: tuple[str, ...]) -> np.ndarray:
 
 def _check_prior(prior: PriorSpec, names: tuple[str, ...], where: str) -> None:
     joint = JointPrior(names, prior.blocks, prior.derived, prior.constraints)
-    draws = joint.sample_blocks(np.random.default_rng(0), 4000)
-    if not np.any(np.isfinite(joint.log_density(draws))):
-        raise HsiloopError(f"{where}: no draw of 4000 from the priors satisfies their derived priors and constraints; "
-                           "the priors contradict each other")
+    if not prior.derived and not prior.constraints:
+        return
+    rng = np.random.default_rng(0)
+    for _ in range(10):  # a thin constraint may need many draws (Table 4.8's admits about half)
+        if np.any(np.isfinite(joint.log_density(joint.sample_blocks(rng, 10_000)))):
+            return
+    raise HsiloopError(f"{where}: none of 100,000 draws from the priors satisfies their derived priors and "
+                       "constraints; the priors contradict each other")
 
 
 def prepare(study: Study) -> PreparedStudy:

@@ -109,7 +109,7 @@ def _study_section(out_dir: Path, name: str, summary: dict, files: StudyFiles) -
            f"parameters (eq. 2.11). Evidence normalisation: {_esc(summary['evidence_normalisation_note'])}.</p>",
            _table(t["evidence"])]
     for key in t:
-        if key.startswith("bayes_factors_") or key.startswith("interpretation_"):
+        if key.startswith(("bayes_factors_", "interpretation_", "prior_sensitivity_")):
             out.append(_table(t[key]))
     out.append(_figure(out_dir, f.get("bayes_factors"), "2 ln K of the best model over each candidate"))
     for key in f:

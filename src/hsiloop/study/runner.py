@@ -28,7 +28,7 @@ from ..errors import HsiloopError
 from ..io import atomic_write_text
 from .config import Study, load_study
 from .outputs import StudyFiles, write_study_outputs
-from .pipeline import Checkpoints, StudyResult, run_pipelines
+from .pipeline import Checkpoints, StudyResult, run_pipelines, stage_graph
 from .prepare import PreparedStudy, prepare
 from .report import render_report
 from .summary import SCHEMA_VERSION, software_versions, study_summary
@@ -65,10 +65,6 @@ def _progress(total: int, enabled: bool):
 def default_workers() -> int:
     """One worker process per core, at most 4 (stages are single-threaded numpy)."""
     return max(1, min(4, os.cpu_count() or 1))
-
-
-def _n_stages(study: Study) -> int:
-    return 1 + 2 * len(study.models) + len(study.groups)
 
 
 def run_studies(
@@ -112,7 +108,7 @@ def run_studies(
     for folder in folders:
         if not resume and folder.exists():
             shutil.rmtree(folder)
-    bar = _progress(sum(_n_stages(s) for s in loaded), progress)
+    bar = _progress(sum(len(stage_graph(p)) for p in prepared), progress)
 
     def tick(study: str, stage: str) -> None:
         bar.set_postfix_str(f"{study}: {stage} done", refresh=False)

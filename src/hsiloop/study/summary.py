@@ -161,6 +161,12 @@ def study_summary(result: StudyResult) -> dict:
                                    "label": kass_raftery(other_table.two_ln_k[other_table.models[0]][other_table.models[1]])},
             },
         }
+    for condition, value in result.sensitivity.items():
+        if condition in selection:
+            selection[condition]["prior_sensitivity"] = {
+                f"{factor:g}": {"change_2lnK": value[factor]["change"], "scaled_parameters": value[factor]["scaled"],
+                                "posterior_cut": value[factor]["cut"]}
+                for factor in value if factor != "base"}
     groups = {name: {"members": list(g.members), "ppc_coverage": float(g.check.coverage), "n_points": int(g.check.inside.size),
                      "n_draws": g.n_draws} for name, g in result.groups.items()}
     observations = {c: {"n_points": int(sum(o.values.size for o in cond.observations) // 3),
