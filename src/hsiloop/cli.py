@@ -29,7 +29,7 @@ def cli(verbose: bool) -> None:
 
     \b
     Start here:
-      hsiloop demo                          the thesis end to end on simulated records (~3 min)
+      hsiloop demo                          the thesis end to end on simulated records (~2 min)
       hsiloop run examples/configuration_a.toml --out results
     A study file (TOML) describes the records, the models, their priors and the
     settings; examples/configuration_a.toml documents every key.
