@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import scipy.stats as st
-from scipy.special import gammaln
 
 from hsiloop import HsiloopError
 from hsiloop.evidence import agreement, bayes_factor_table, kass_raftery, tmcmc_evidence, vegas_evidence

@@ -15,7 +15,7 @@ import pytest
 
 from hsiloop.cli import main
 from hsiloop.errors import HsiloopError
-from hsiloop.study import load_study, parse_study, prepare, run_studies
+from hsiloop.study import load_study, parse_study, prepare
 from hsiloop.study import pipeline as pipeline_module
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"

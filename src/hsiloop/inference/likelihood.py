@@ -149,7 +149,7 @@ class FRFLikelihood:
         for block, chol, _ in self._blocks:
             out[:, block] = z[:, block] @ chol.T
         if self.error == "complex":  # back from per-record blocks to [re..., im...]
-            half, start, res, ims = self.n_points // 2, 0, [], []
+            start, res, ims = 0, [], []
             for o in self.observations:
                 m = o.values.size
                 res.append(out[:, 2 * start : 2 * start + m])

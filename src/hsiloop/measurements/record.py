@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 from math import gcd
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import NDArray
 from scipy.signal import resample_poly
 
 from ..errors import HsiloopError

@@ -169,7 +169,7 @@ def study_summary(result: StudyResult) -> dict:
                 for factor in value if factor != "base"}
     groups = {name: {"members": list(g.members), "ppc_coverage": float(g.check.coverage), "n_points": int(g.check.inside.size),
                      "n_draws": g.n_draws} for name, g in result.groups.items()}
-    observations = {c: {"n_points": int(sum(o.values.size for o in cond.observations) // 3),
+    observations = {c: {"n_points": int(cond.observations[0].values.size),
                         "band_rad_s": [float(cond.observations[0].omega_rad_s.min()), float(cond.observations[0].omega_rad_s.max())],
                         "exponential_tau_s": cond.settings.exponential_tau_s,
                         "sources": [r.source for r in cond.records]}
