@@ -140,8 +140,25 @@ def frf(study: str, out_dir: str, fmt: str) -> None:
     click.echo(f"Wrote {len(files)} FRF files to {out_dir}/")
 
 
+def _terminated(signum, frame) -> None:
+    raise KeyboardInterrupt  # a kill ends like Ctrl-C: pool shut down, message, exit 130
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point: run the CLI, turning bad input into one line and exit status 2."""
+    import signal
+
+    previous = signal.getsignal(signal.SIGTERM) if _in_main_thread() else None
+    if previous is not None:
+        signal.signal(signal.SIGTERM, _terminated)
+    try:
+        return _main(argv)
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _main(argv: list[str] | None) -> int:
     try:
         cli.main(args=argv, prog_name="hsiloop", standalone_mode=False)
     except HsiloopError as exc:
@@ -157,6 +174,13 @@ def main(argv: list[str] | None = None) -> int:
         click.echo("hsiloop: interrupted; completed stages are checkpointed, continue with --resume", err=True)
         return 130
     return 0
+
+
+def _in_main_thread() -> bool:
+    """Signal handlers can only be set from the main thread (not when embedded in a worker thread)."""
+    import threading
+
+    return threading.current_thread() is threading.main_thread()
 
 
 def _one_line(text: str) -> str:

@@ -25,7 +25,10 @@ class Target:
         (n, dim) -> (n,), -inf for impossible draws (an :class:`FRFLikelihood`
         or any function, e.g. an analytic test problem).
     n_evaluations : int
-        Likelihood evaluations so far (draws, not calls).
+        Draws evaluated so far (not calls): the prior at every draw, the
+        likelihood where the prior is positive. Counting every draw keeps the
+        count reproducible: whether a far-tail draw an ulp from a constraint
+        is inside can differ between runs, with no effect on any result.
     """
 
     prior: JointPrior
@@ -50,7 +53,7 @@ class Target:
         log_prior = self.prior.log_density(theta)
         log_like = np.full(theta.shape[0], -np.inf)
         live = np.isfinite(log_prior)
+        self.n_evaluations += int(theta.shape[0])
         if np.any(live):
             log_like[live] = self.log_likelihood(theta[live])
-            self.n_evaluations += int(live.sum())
         return log_prior, log_like

@@ -348,12 +348,30 @@ def run_pipelines(
     return [_collect(p, v, s) for p, v, s in zip(prepared, values, seconds)]
 
 
+def _worker_setup(parent: int, log_level: int) -> None:
+    """In a worker: log as the study's process does; exit as soon as it is gone (killed), not at the stage's end."""
+    import threading
+
+    logging.basicConfig(level=log_level, format="%(levelname)s %(name)s: %(message)s")
+    logging.getLogger("hsiloop").setLevel(log_level)
+
+    def watch() -> None:
+        while True:
+            if os.getppid() != parent:
+                os._exit(1)
+            time.sleep(0.5)
+
+    threading.Thread(target=watch, daemon=True).start()
+
+
 def _run_pool(prepared, workers, pending, running, ready, start, finish) -> None:
     """The scheduling loop with a pool of ``workers`` spawned processes."""
     import multiprocessing
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
-    with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+    with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
+                             initializer=_worker_setup,
+                             initargs=(os.getpid(), logging.getLogger("hsiloop").getEffectiveLevel())) as pool:
         def submit(i, stage, inputs):
             running[pool.submit(_run_stage, prepared[i], stage, inputs)] = (i, stage)
 

@@ -103,6 +103,8 @@ def run_studies(
     phases = {"prepare": time.perf_counter() - began}
     out.mkdir(parents=True, exist_ok=True)
     (out / MARKER).mkdir(exist_ok=True)
+    for stale in out.rglob(".*.tmp"):  # a run killed in the middle of a write leaves its temporary file
+        stale.unlink(missing_ok=True)
     started = time.perf_counter()
     folders = [out / MARKER / "checkpoints" / study_folder_name(p.study) for p in prepared]
     for folder in folders:
