@@ -384,3 +384,56 @@ def test_a_folder_that_is_not_an_hsiloop_run_is_refused(tmp_path, capsys):
 def test_parse_study_reports_toml_position():
     with pytest.raises(HsiloopError, match=r"inline.toml: not valid TOML: .*line 2"):
         parse_study("[study]\nname = \n", "inline.toml")
+
+
+@pytest.mark.slow
+def test_a_run_killed_by_sigterm_resumes_to_the_same_summary(small_run, tmp_path):
+    """The parallel path, killed for real: a subprocess, SIGTERM once a model is checkpointed, then --resume."""
+    import signal
+    import sys
+    import time
+
+    folder, a, _ = small_run
+    out = tmp_path / "killed"
+    command = [sys.executable, "-m", "hsiloop.cli", "run", str(folder / "a.toml"), "--out", str(out), "--quiet",
+               "--workers", "2"]
+    proc = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    checkpoints = out / ".hsiloop" / "checkpoints" / "small_A"
+    deadline = time.monotonic() + 300
+    while not list(checkpoints.glob("model_*.pkl")) and time.monotonic() < deadline and proc.poll() is None:
+        time.sleep(0.2)
+    assert proc.poll() is None, "the run ended before it could be killed"
+    workers = [p for p in _children_of(proc.pid) if "spawn_main" in _command_line(p)]
+    assert len(workers) == 2
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and "--resume" in err.strip().splitlines()[-1]
+    assert not (out / "summary.json").exists()
+    time.sleep(1.5)  # the workers watch their parent every 0.5 s
+    assert [w for w in workers if "spawn_main" in _command_line(w)] == []
+    assert subprocess.run([*command, "--resume"], capture_output=True, text=True).returncode == 0
+    resumed = json.loads((out / "summary.json").read_text())
+    x, y = _strip_times(resumed)["studies"]["small A"], _strip_times(a)["studies"]["small A"]
+    x.pop("source"), y.pop("source")
+    assert _differences(x, y) == []
+
+
+def _command_line(pid: int) -> str:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode()
+    except OSError:
+        return ""
+
+
+def _children_of(pid: int) -> set[int]:
+    """Processes whose parent is ``pid``."""
+    out = set()
+    for status in Path("/proc").glob("[0-9]*/status"):
+        try:
+            text = status.read_text()
+        except OSError:
+            continue
+        ppid = re.search(r"^PPid:\s+(\d+)", text, re.M)
+        if ppid and int(ppid.group(1)) == pid:
+            out.add(int(status.parent.name))
+    return out

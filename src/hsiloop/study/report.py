@@ -14,7 +14,7 @@ _STYLE = """
 body{font-family:system-ui,-apple-system,Segoe UI,Roboto,sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;color:#222;line-height:1.45}
 h1{border-bottom:2px solid #2a6;padding-bottom:.2em}h2{margin-top:2em;border-bottom:1px solid #ccc}
 table{border-collapse:collapse;margin:.6em 0 1.4em;font-size:.88em}th,td{border:1px solid #ccc;padding:.25em .6em;text-align:right}
-th{background:#f2f2f2}td:first-child,th:first-child{text-align:left}caption{text-align:left;font-weight:600;padding:.3em 0}
+th{background:#f2f2f2}td.t{text-align:left}td:first-child,th:first-child{text-align:left}caption{text-align:left;font-weight:600;padding:.3em 0}
 figure{margin:1em 0}figure img{max-width:100%;border:1px solid #ddd}figcaption{font-size:.85em;color:#555}
 .verdict{background:#eef8f1;border-left:4px solid #2a6;padding:.6em 1em}.warn{background:#fff4e5;border-left:4px solid #e90;padding:.6em 1em}
 code{background:#f4f4f4;padding:0 .2em}
@@ -29,7 +29,13 @@ def _table(t: Table) -> str:
     from .outputs import _cell
 
     head = "".join(f"<th>{_esc(h)}</th>" for h in t.header)
-    body = "".join("<tr>" + "".join(f"<td>{_esc(_cell(v))}</td>" for v in row) + "</tr>" for row in t.rows)
+
+    def cell(v) -> str:
+        text = _cell(v)
+        numeric = isinstance(v, (int, float)) or (isinstance(v, (list, tuple)) and all(isinstance(x, (int, float)) for x in v))
+        return f"<td>{_esc(text)}</td>" if numeric else f'<td class="t">{_esc(text)}</td>'
+
+    body = "".join("<tr>" + "".join(cell(v) for v in row) + "</tr>" for row in t.rows)
     return f"<table><caption>{_esc(t.title)}</caption><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
 
 
@@ -92,7 +98,7 @@ def _study_section(out_dir: Path, name: str, summary: dict, files: StudyFiles) -
     conditions = "".join(
         f"<tr><td>{_esc(c)}</td><td>{v['n_points']}</td><td>{v['band_rad_s'][0]:.2f}–{v['band_rad_s'][1]:.2f}</td>"
         f"<td>{_esc(v['exponential_tau_s'] if v['exponential_tau_s'] is not None else 'none')}</td>"
-        f"<td>{_esc('; '.join(v['sources']))}</td></tr>" for c, v in summary["conditions"].items())
+        f"<td class=\"t\">{_esc('; '.join(v['sources']))}</td></tr>" for c, v in summary["conditions"].items())
     out = [f"<h2>Study: {_esc(name)}</h2>", f"<p>{_esc(summary['description'])}</p>" if summary["description"] else "",
            _verdict(name, summary), _warnings(summary),
            "<h3>What was measured</h3>",
