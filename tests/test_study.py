@@ -437,3 +437,11 @@ def _children_of(pid: int) -> set[int]:
         if ppid and int(ppid.group(1)) == pid:
             out.add(int(status.parent.name))
     return out
+
+
+def test_the_readme_study_snippet_is_a_valid_study():
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    block = text.split("## The study file and the command line")[1].split("```toml")[1].split("```")[0]
+    study = parse_study(block, "README.md snippet")
+    assert study.name == "configuration A" and [m.name for m in study.models] == ["PI"]
+    assert study.frf.for_condition("empty").exponential_tau_s == 1.0
