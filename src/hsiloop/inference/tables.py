@@ -8,6 +8,9 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from importlib import resources
 
+import numpy as np
+from numpy.typing import NDArray
+
 from ..errors import HsiloopError
 from .distributions import Distribution, Gamma, InverseGamma, LogNormal, Normal, TruncatedNormal, Uniform
 from .prior import Constraint, DerivedPrior, body_damping_constraint, natural_frequency_prior, total_mass_prior
@@ -69,6 +72,18 @@ class PriorSpec:
     derived: list[DerivedPrior] = field(default_factory=list)
     constraints: list[Constraint] = field(default_factory=list)
     description: str = ""
+
+    def means(self, names: Sequence[str]) -> NDArray[np.float64]:
+        """The blocks' means, in the order of ``names`` (a multivariate block gives each of its names)."""
+        means = {}
+        for key, dist in self.blocks.items():
+            keys = (key,) if isinstance(key, str) else key
+            for k, m in zip(keys, np.atleast_1d(dist.mean)):
+                means[k] = float(m)
+        missing = [n for n in names if n not in means]
+        if missing:
+            raise HsiloopError(f"PriorSpec: no prior for {', '.join(missing)}")
+        return np.array([means[n] for n in names])
 
     def merged(self, other: "PriorSpec") -> "PriorSpec":
         """Both specs together (names must not overlap)."""

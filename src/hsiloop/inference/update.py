@@ -103,15 +103,6 @@ class UpdateResult:
         return self.mcmc.flat()
 
 
-def _prior_means(spec: PriorSpec, names: Sequence[str]) -> NDArray:
-    means = {}
-    for key, dist in spec.blocks.items():
-        keys = (key,) if isinstance(key, str) else key
-        for k, m in zip(keys, np.atleast_1d(dist.mean)):
-            means[k] = float(m)
-    return np.array([means[n] for n in names])
-
-
 def _support(spec: PriorSpec, name: str) -> tuple[float, float]:
     for key, dist in spec.blocks.items():
         keys = (key,) if isinstance(key, str) else key
@@ -175,7 +166,7 @@ def calibrate(
     scale = _prior_scales(prior, names)
     base = JointPrior(names, prior.blocks, prior.derived, prior.constraints, model if stability else None)
     if start is None:
-        means = _prior_means(prior, names)
+        means = prior.means(names)
         # Draws of the block priors alone: the stability constraint of a +-1e4
         # controller box can leave too little mass for rejection sampling.
         candidates = np.vstack([means, base.sample_blocks(rng, settings.n_start_candidates)])

@@ -17,15 +17,12 @@ from ..io import atomic_write_text
 from ..measurements import write_frf_csv, write_record_csv
 from .config import Study
 from .prepare import PreparedStudy, _virtual_lab
+from .schema import file_name
 
 __all__ = ["FILE_FORMATS", "write_frfs", "write_simulated_study"]
 
 #: File formats of ``simulate`` and ``frf``.
 FILE_FORMATS = ("csv", "uff58")
-
-
-def _slug(text: str) -> str:
-    return re.sub(r"[^A-Za-z0-9_.-]+", "_", text).strip("_")
 
 
 def _without_data_table(text: str, source: str) -> str:
@@ -80,12 +77,12 @@ def write_simulated_study(study: Study, text: str, out_dir: str | os.PathLike, f
     for condition in wanted:
         for role, record in zip(("D1", "D2", "D3"), records[condition]):
             if fmt == "csv":
-                path = write_record_csv(record, out / f"{_slug(condition)}_{role}.csv")
+                path = write_record_csv(record, out / f"{file_name(condition)}_{role}.csv")
                 options = "format = \"delimited\"\ntime_column = 0\nforce_column = 1\nresponse_columns = [2]\n"
             else:
                 from ..measurements.uff import write_uff58_record
 
-                path = write_uff58_record(record, out / f"{_slug(condition)}_{role}.uff")
+                path = write_uff58_record(record, out / f"{file_name(condition)}_{role}.uff")
                 options = "format = \"uff58\"\n"
             written.append(path)
             entries.append(f"[[data.records]]\ncondition = \"{condition}\"\nrole = \"{role}\"\npath = \"{path.name}\"\n{options}")
@@ -104,9 +101,9 @@ def write_frfs(prepared: PreparedStudy, out_dir: str | os.PathLike, fmt: str = "
     for condition, cond in prepared.conditions.items():
         for role, frf in zip(("D1", "D2", "D3"), cond.frfs):
             if fmt == "csv":
-                written.append(write_frf_csv(frf, out / f"frf_{_slug(condition)}_{role}.csv"))
+                written.append(write_frf_csv(frf, out / f"frf_{file_name(condition)}_{role}.csv"))
             else:
                 from ..measurements.uff import write_uff58_frf
 
-                written.append(write_uff58_frf(frf, out / f"frf_{_slug(condition)}_{role}.uff"))
+                written.append(write_uff58_frf(frf, out / f"frf_{file_name(condition)}_{role}.uff"))
     return written

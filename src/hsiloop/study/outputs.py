@@ -14,6 +14,7 @@ from ..inference import save_netcdf
 from ..inference.plots import _png, _pyplot, geweke_plot, pair_plot, predictive_plot
 from ..io import atomic_write_bytes, atomic_write_text
 from .pipeline import StudyResult
+from .schema import file_name
 
 __all__ = ["StudyFiles", "Table", "write_study_outputs"]
 
@@ -247,7 +248,7 @@ def write_study_outputs(result: StudyResult, summary: dict, folder: Path, relati
     files.tables = _tables(summary, result)
     for key, table in files.tables.items():
         for suffix, text in (("csv", table.csv()), ("md", table.markdown())):
-            path = folder / "tables" / f"{_name(key)}.{suffix}"
+            path = folder / "tables" / f"{file_name(key)}.{suffix}"
             atomic_write_text(path, text)
             rel(path)
     best = {c: s["order"][0] for c, s in summary["model_selection"].items()}
@@ -267,20 +268,14 @@ def write_study_outputs(result: StudyResult, summary: dict, folder: Path, relati
     for key, png in figures.items():
         if png is None:
             continue
-        path = folder / "figures" / f"{_name(key)}.png"
+        path = folder / "figures" / f"{file_name(key)}.png"
         atomic_write_bytes(path, png)
         files.figures[key] = rel(path)
     for name, r in fits.items():
-        path = folder / "posteriors" / f"{_name(name)}.nc"
+        path = folder / "posteriors" / f"{file_name(name)}.nc"
         save_netcdf(r.idata, path)
         files.posteriors[name] = rel(path)
     return files
-
-
-def _name(text: str) -> str:
-    import re
-
-    return re.sub(r"[^A-Za-z0-9_.-]+", "_", text).strip("_")
 
 
 def table_markdown(tables: Sequence[Table]) -> str:

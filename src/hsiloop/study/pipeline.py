@@ -18,7 +18,6 @@ from __future__ import annotations
 import logging
 import os
 import pickle
-import re
 import time
 import zlib
 from collections.abc import Callable
@@ -35,6 +34,7 @@ from ..io import atomic_write_bytes
 from ..models import ClosedLoop
 from .config import GroupSpec
 from .prepare import PreparedStudy, build_occupant
+from .schema import file_name
 
 __all__ = ["Checkpoints", "GroupPrediction", "StudyResult", "predict_group", "run_pipeline", "run_pipelines", "stage_graph", "stage_seed"]
 
@@ -48,10 +48,6 @@ _THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS
 def stage_seed(seed: int, stage: str) -> int:
     """The seed of one stage: a function of the study's seed and the stage's name only."""
     return int(np.random.SeedSequence([seed, zlib.crc32(stage.encode())]).generate_state(1)[0])
-
-
-def _slug(text: str) -> str:
-    return re.sub(r"[^A-Za-z0-9_.-]+", "_", text).strip("_") or "x"
 
 
 class Checkpoints:
@@ -72,7 +68,7 @@ class Checkpoints:
         self.folder, self.fingerprint, self.resume = Path(folder), fingerprint, resume
 
     def _path(self, stage: str) -> Path:
-        return self.folder / f"{_slug(stage)}.pkl"
+        return self.folder / f"{file_name(stage)}.pkl"
 
     def load(self, stage: str) -> tuple[Any, float] | None:
         """The stage's value and wall time from its checkpoint, or None (not resuming, or not done)."""

@@ -189,15 +189,6 @@ def _check_start(model: ClosedLoop, prior: PriorSpec, theta: np.ndarray, where: 
         raise HsiloopError(f"{where}: the start has zero prior density (outside a prior's support or a constraint)")
 
 
-def _prior_means(prior: PriorSpec, names: tuple[str, ...]) -> np.ndarray:
-    means = {}
-    for key, dist in prior.blocks.items():
-        keys = (key,) if isinstance(key, str) else key
-        for k, m in zip(keys, np.atleast_1d(dist.mean)):
-            means[k] = float(m)
-    return np.array([means[n] for n in names])
-
-
 def _check_prior(prior: PriorSpec, names: tuple[str, ...], where: str) -> None:
     joint = JointPrior(names, prior.blocks, prior.derived, prior.constraints)
     if not prior.derived and not prior.constraints:
@@ -224,7 +215,7 @@ def prepare(study: Study) -> PreparedStudy:
         if unknown or len(s.start) != len(names):
             raise HsiloopError(f"{study.source}: structure.start: expected values for {', '.join(names)}, received {', '.join(s.start)}")
         _check_start(empty, structure_prior, np.array([s.start[n] for n in names]), f"{study.source}: structure.start")
-    structure_means = _prior_means(structure_prior, empty.parameter_names)
+    structure_means = structure_prior.means(empty.parameter_names)
     models = {}
     for m in study.models:
         occupant = build_occupant(m.occupant)

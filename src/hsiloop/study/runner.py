@@ -18,7 +18,6 @@ from __future__ import annotations
 import json
 import logging
 import os
-import re
 import shutil
 import time
 from collections.abc import Sequence
@@ -31,6 +30,7 @@ from .outputs import StudyFiles, write_study_outputs
 from .pipeline import Checkpoints, StudyResult, run_pipelines, stage_graph
 from .prepare import PreparedStudy, prepare
 from .report import render_report
+from .schema import file_name
 from .summary import SCHEMA_VERSION, software_versions, study_summary
 
 __all__ = ["MARKER", "default_workers", "run_studies", "study_folder_name"]
@@ -43,7 +43,7 @@ MARKER = ".hsiloop"
 
 def study_folder_name(study: Study) -> str:
     """The study's sub-folder: its name with anything but letters, digits, '-', '_' and '.' replaced."""
-    return re.sub(r"[^A-Za-z0-9_.-]+", "_", study.name).strip("_") or "study"
+    return file_name(study.name, "study")
 
 
 def _check_output_folder(out: Path, resume: bool) -> None:

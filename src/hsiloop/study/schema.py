@@ -15,7 +15,7 @@ from typing import Any
 
 from ..errors import HsiloopError
 
-__all__ = ["LineIndex", "Where"]
+__all__ = ["LineIndex", "Where", "file_name"]
 
 _HEADER = re.compile(r"^\s*(\[\[?)\s*([^\]]+?)\s*\]\]?")
 _KEY = re.compile(r"^\s*([A-Za-z0-9_\-\"'. ]+?)\s*=")
@@ -156,3 +156,8 @@ def _show(value: Any) -> str:
         return f"a list of {len(value)}"
     text = repr(value)
     return text if len(text) <= 60 else text[:57] + "..."
+
+
+def file_name(text: str, fallback: str = "x") -> str:
+    """``text`` as a file or folder name: anything but letters, digits, '-', '_' and '.' becomes '_'."""
+    return re.sub(r"[^A-Za-z0-9_.-]+", "_", text).strip("_") or fallback

@@ -11,6 +11,7 @@ from numpy.typing import NDArray
 
 from ..evidence import bayes_factor_table, kass_raftery
 from ..inference import UpdateResult
+from ..inference.diagnostics import _arviz
 from ..models import TransferModel
 from .pipeline import StudyResult
 
@@ -23,9 +24,7 @@ SCHEMA_VERSION = 1
 def _hdi(x: NDArray, prob: float = 0.95) -> list[float]:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        import arviz as az
-
-        lo, hi = az.hdi(np.asarray(x, dtype=float), hdi_prob=prob)
+        lo, hi = _arviz().hdi(np.asarray(x, dtype=float), hdi_prob=prob)
     return [float(lo), float(hi)]
 
 
