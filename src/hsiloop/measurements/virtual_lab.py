@@ -10,7 +10,7 @@ form over a step and run as a first-order recursive filter; no Euler loop.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -20,7 +20,7 @@ from ..errors import HsiloopError
 from ..models import Occupant, TransferModel
 from .record import ANTI_ALIAS_WINDOW, Record, resample
 
-__all__ = ["ImpactTest", "simulate_impact", "simulate_hits", "thesis_conditions"]
+__all__ = ["ImpactTest", "MEASURED_LIKE", "measured_like", "simulate_impact", "simulate_hits", "thesis_conditions"]
 
 
 @dataclass(frozen=True)
@@ -52,6 +52,28 @@ class ImpactTest:
         acquisition module (NI 9234) does; 1 samples the exact response
         directly (and then aliasing of the hammer pulse's wide spectrum biases
         H1 by ~1e-4 near resonance).
+    gain_scatter : float
+        Between-hit variability: each hit's response is multiplied by a gain
+        drawn from Normal(1, gain_scatter) (0.08: the 8 % a real floor shows
+        from hit to hit, from hammer-tip placement, sensor seating and the
+        structure's support conditions).
+    frequency_drift : float
+        Relative standard deviation of a per-hit scaling of every pole and zero
+        of the model (H(s) becomes H(s / (1 + delta)); frequencies move, the
+        damping ratios stay).
+    damping_drift : float
+        Relative standard deviation of a per-hit scaling of every pole's decay
+        rate (the damping ratios move, the frequencies almost not).
+    delay_s : float
+        The response channel lags the force channel by this much (a channel
+        delay of a few ms: filters, a sensor's phase).
+    zero_before_impact_s : float or None
+        The records are pre-cleaned: both channels exact zeros up to this long
+        before the impact (no pre-trigger noise left to estimate from).
+    cutoff_s : float or None
+        Both channels exact zeros from this time on (a record cleaned after a
+        cut-off); with a lightly damped structure the response is then cut
+        while still ringing, as it is with a short ``duration_s``.
     """
 
     sampling_rate_hz: float = 1652.0
@@ -66,6 +88,12 @@ class ImpactTest:
     double_hit_fraction: float = 0.5
     clip_response_at: float | None = None
     oversampling: int = 8
+    gain_scatter: float = 0.0
+    frequency_drift: float = 0.0
+    damping_drift: float = 0.0
+    delay_s: float = 0.0
+    zero_before_impact_s: float | None = None
+    cutoff_s: float | None = None
 
     def __post_init__(self) -> None:
         if not (isinstance(self.oversampling, int) and self.oversampling >= 1):
@@ -74,7 +102,8 @@ class ImpactTest:
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0):
                 raise HsiloopError(f"ImpactTest: {name} must be a finite number > 0, received {value!r}")
-        for name in ("pretrigger_s", "force_noise_n", "response_noise"):
+        for name in ("pretrigger_s", "force_noise_n", "response_noise", "gain_scatter", "frequency_drift", "damping_drift",
+                     "delay_s"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0):
                 raise HsiloopError(f"ImpactTest: {name} must be a finite number >= 0, received {value!r}")
@@ -83,10 +112,52 @@ class ImpactTest:
                 f"ImpactTest: the pulse ({self.pretrigger_s:g} s + {self.pulse_duration_s:g} s) must end before "
                 f"the record does ({self.duration_s:g} s)"
             )
+        for name in ("gain_scatter", "frequency_drift", "damping_drift"):
+            if getattr(self, name) > 0.3:
+                raise HsiloopError(f"ImpactTest: {name} is a relative standard deviation of at most 0.3, "
+                                   f"received {getattr(self, name)!r}")
+        if self.zero_before_impact_s is not None and not (0 <= self.zero_before_impact_s <= self.pretrigger_s):
+            raise HsiloopError(f"ImpactTest: zero_before_impact_s must be in [0, pretrigger_s = {self.pretrigger_s:g}], "
+                               f"received {self.zero_before_impact_s!r}")
+        if self.cutoff_s is not None and not (self.pretrigger_s + self.pulse_duration_s < self.cutoff_s <= self.duration_s):
+            raise HsiloopError(f"ImpactTest: cutoff_s must lie after the pulse and within the record "
+                               f"({self.pretrigger_s + self.pulse_duration_s:g} s to {self.duration_s:g} s), received {self.cutoff_s!r}")
         if self.resample_to_hz is not None and not (0 < self.resample_to_hz <= self.sampling_rate_hz):
             raise HsiloopError(
                 f"ImpactTest: resample_to_hz must be in (0, {self.sampling_rate_hz:g}] or None, received {self.resample_to_hz!r}"
             )
+
+
+#: The realism of measured records, as the "measured-like" preset: what a real floor's
+#: impact-hammer records showed (issue 10). 8 % gain scatter between hits (the
+#: driving-point gain 1/K ranged 477-515 kg over a handful of hits), frequencies
+#: drifting by 0.2 % and damping by 5 % from hit to hit, a 3 ms channel delay,
+#: 0.5 N force noise (a hammer with a noisier conditioner), files cleaned to exact
+#: zeros up to 50 ms before the impact (no pre-trigger noise left) and after 16 s
+#: (a lightly damped structure is cut while still ringing).
+MEASURED_LIKE = {
+    "gain_scatter": 0.08,
+    "frequency_drift": 0.002,
+    "damping_drift": 0.05,
+    "delay_s": 0.003,
+    "force_noise_n": 0.5,
+    "zero_before_impact_s": 0.05,
+    "cutoff_s": 16.0,
+}
+
+
+def measured_like(**overrides) -> ImpactTest:
+    """An :class:`ImpactTest` with the realism of measured records (:data:`MEASURED_LIKE`), ``overrides`` applied.
+
+    Examples
+    --------
+    >>> measured_like(gain_scatter=0.03).gain_scatter
+    0.03
+    """
+    unknown = [k for k in overrides if k not in ImpactTest.__dataclass_fields__]
+    if unknown:
+        raise HsiloopError(f"measured_like: ImpactTest has no setting {unknown[0]!r}")
+    return ImpactTest(**{**MEASURED_LIKE, **overrides})
 
 
 def _force(test: ImpactTest, rate_hz: float) -> np.ndarray:
@@ -129,6 +200,26 @@ def _foh_response(num: np.ndarray, den: np.ndarray, force: np.ndarray, dt: float
     return response
 
 
+def _drifted(num: np.ndarray, den: np.ndarray, frequency_factor: float, decay_factor: float) -> tuple[np.ndarray, np.ndarray]:
+    """The polynomials with every root's frequency scaled, then every root's decay rate scaled.
+
+    H(s / a) scales every pole and zero by a and keeps the damping ratios and
+    the high-frequency gain; then the real parts of the non-zero roots are
+    scaled by ``decay_factor`` (roots at s = 0, an accelerance's, stay).
+    """
+    out = []
+    for p in (num, den):
+        p = np.trim_zeros(np.asarray(p, dtype=float), "f")
+        degree = p.size - 1
+        p = p * frequency_factor ** -(degree - np.arange(p.size, dtype=float))
+        if decay_factor != 1.0 and degree > 0:
+            roots = np.roots(p)
+            roots = np.where(np.abs(roots) > 1e-9 * np.max(np.abs(roots)), roots.real * decay_factor + 1j * roots.imag, roots)
+            p = p[0] * np.real(np.poly(roots))
+        out.append(p)
+    return out[0], out[1]
+
+
 def simulate_impact(
     model: TransferModel,
     seed: int | np.random.Generator,
@@ -156,21 +247,51 @@ def simulate_impact(
     num, den = model.polynomials(theta)
     if int(model.stability(theta)) != 0:
         raise HsiloopError(f"simulate_impact: the {model.kind} model is not stable; an impact test would diverge")
+    n_samples = int(round(test.duration_s * test.sampling_rate_hz))
+    # Noise first, then the hit's own variability: a test without scatter gives
+    # the same records as before these settings existed.
+    force_noise = rng.normal(0.0, test.force_noise_n, n_samples)
+    response_noise = rng.normal(0.0, test.response_noise, n_samples)
+    gain = 1.0 + test.gain_scatter * rng.standard_normal() if test.gain_scatter > 0 else 1.0
+    if test.frequency_drift > 0 or test.damping_drift > 0:
+        delta = test.frequency_drift * rng.standard_normal() if test.frequency_drift > 0 else 0.0
+        eps = test.damping_drift * rng.standard_normal() if test.damping_drift > 0 else 0.0
+        num, den = _drifted(num, den, 1.0 + delta, 1.0 + eps)
     internal_rate = test.sampling_rate_hz * test.oversampling
     force = _force(test, internal_rate)
-    response = _foh_response(num, den, force, 1.0 / internal_rate)
+    response = gain * _foh_response(num, den, force, 1.0 / internal_rate)
+    lag = int(round(test.delay_s * internal_rate))
+    if lag > 0:  # the response channel lags the force channel
+        response = np.concatenate([np.zeros(lag), response[:-lag]])
     if test.oversampling > 1:  # the acquisition's anti-aliasing filter and decimation
         force = signal.resample_poly(force, 1, test.oversampling, window=ANTI_ALIAS_WINDOW)
         response = signal.resample_poly(response, 1, test.oversampling, window=ANTI_ALIAS_WINDOW)
-    measured_force = force + rng.normal(0.0, test.force_noise_n, force.size)
-    measured_response = response + rng.normal(0.0, test.response_noise, force.size)
+    measured_force = force + force_noise
+    measured_response = response + response_noise
     if test.clip_response_at is not None:  # the acquisition saturates, noise included
         measured_response = np.clip(measured_response, -test.clip_response_at, test.clip_response_at)
     record = Record(
         measured_force, measured_response[None, :], test.sampling_rate_hz, ("acceleration",), "N", "m/s^2", source,
-        {"model": repr(model), "impact_time_s": test.pretrigger_s},
+        {"model": repr(model), "impact_time_s": test.pretrigger_s, "gain": gain},
     )
-    return record if test.resample_to_hz is None else resample(record, test.resample_to_hz)
+    record = record if test.resample_to_hz is None else resample(record, test.resample_to_hz)
+    return _cleaned(record, test)
+
+
+def _cleaned(record: Record, test: ImpactTest) -> Record:
+    """The record as a cleaned file holds it: exact zeros before the impact's margin and after the cut-off."""
+    if test.zero_before_impact_s is None and test.cutoff_s is None:
+        return record
+    t = np.arange(record.force.size) / record.sampling_rate_hz
+    cleaned = np.zeros(t.size, dtype=bool)
+    if test.zero_before_impact_s is not None:
+        cleaned |= t < test.pretrigger_s - test.zero_before_impact_s
+    if test.cutoff_s is not None:
+        cleaned |= t >= test.cutoff_s
+    force, responses = record.force.copy(), record.responses.copy()
+    force[cleaned] = 0.0
+    responses[:, cleaned] = 0.0
+    return replace(record, force=force, responses=responses)
 
 
 def simulate_hits(
@@ -198,8 +319,9 @@ def thesis_conditions(
     *,
     occupant: Occupant | None | str = "default",
     test: ImpactTest | None = None,
+    n_hits: int = 3,
 ) -> dict[str, list[Record]]:
-    """The thesis' test conditions, three hits (D1, D2, D3) each.
+    """The thesis' test conditions, ``n_hits`` hits each (D1, D2, D3 for three).
 
     Parameters
     ----------
@@ -209,6 +331,11 @@ def thesis_conditions(
         and the pairs P1+P2, P1+P3, P2+P3 (Table 4.15's PI means).
     seed : int
         Every condition gets its own stream spawned from it.
+    test : ImpactTest, optional
+        The test's settings (e.g. :func:`measured_like`).
+    n_hits : int
+        Hits per condition; the first three of a condition are the same
+        records whatever ``n_hits`` is.
 
     Returns
     -------
@@ -226,6 +353,6 @@ def thesis_conditions(
         raise HsiloopError(f"thesis_conditions: configuration must be 'A' or 'B', received {configuration!r}")
     seeds = np.random.SeedSequence(seed).spawn(len(models))
     return {
-        name: simulate_hits(model, int(s.generate_state(1)[0]), test=test, label=f"configuration {configuration} {name}")
+        name: simulate_hits(model, int(s.generate_state(1)[0]), n_hits, test=test, label=f"configuration {configuration} {name}")
         for (name, model), s in zip(models.items(), seeds)
     }
