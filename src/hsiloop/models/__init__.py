@@ -6,6 +6,7 @@ from .modal import ModalProperties, modal_properties
 from .occupants import PD, PI, PID, Mass, RationalOccupant, SDOFBody, TwoDOFBody
 from .rational import RationalBatch
 from .structures import MDOF, SDOF, PolesZeros
+from .tracking import TrackedModes, track_modes
 
 __all__ = [
     "ClosedLoop",
@@ -23,7 +24,9 @@ __all__ = [
     "SDOF",
     "SDOFBody",
     "Structure",
+    "TrackedModes",
     "TransferModel",
     "TwoDOFBody",
     "modal_properties",
+    "track_modes",
 ]
