@@ -12,6 +12,7 @@ from scipy.linalg import solve_triangular
 from ..errors import HsiloopError
 from ..measurements.frf import Observation
 from ..models import TransferModel
+from .distributions import Distribution
 
 __all__ = ["FRFLikelihood", "ErrorForm"]
 
@@ -21,7 +22,7 @@ _LOG_2PI = np.log(2.0 * np.pi)
 
 
 class FRFLikelihood:
-    """Independent Gaussian errors on the selected FRF points of one or more records.
+    """Gaussian errors on the selected FRF points of one or more records (hits), with optional scatter between hits.
 
     The residual is ``|H_obs| - |H_model(s)|`` (``"magnitude"``, the thesis'
     choice), ``log|H_obs| - log|H_model(s)|`` (``"log_magnitude"``), or the
@@ -47,6 +48,33 @@ class FRFLikelihood:
         record, R normalised to a unit mean diagonal, so sigma stays the
         typical error size. False gives the thesis' independent errors. None
         (default) uses the correlation when every observation carries it.
+    gain_scatter : Distribution, optional
+        Model the variability between hits: hit h's FRF is g_h H_model(s)
+        with an unknown gain g_h ~ Normal(1, tau**2), independent between
+        hits, and tau (the gain scatter, a fraction) drawn from this prior
+        (e.g. half-normal, ``TruncatedNormal(0, 0.1, 0, 0.5)``). The gains are
+        integrated out exactly: the errors of hit h are then
+        N(0, sigma**2 R_h + tau**2 c_h c_h^T), with c_h the model's values
+        (|H| for magnitude errors, [Re H, Im H] for complex errors, ones for
+        log-magnitude errors, where a gain is an offset); tau is integrated
+        out by quadrature on ``n_scatter_nodes`` quantiles of its prior. A
+        posterior on several hits then describes the structure's typical
+        (population) value, and a held-out hit is predicted with a gain of its
+        own. None (the thesis): every hit is the same structure.
+    n_scatter_nodes : int
+        Quadrature nodes of the gain scatter's prior.
+
+    Notes
+    -----
+    Given tau, the log-likelihood of one hit is, whitened by R_h's Cholesky
+    factor L (w = L^-1 r, v = L^-1 c, m points),
+    -1/2 [m log(2 pi sigma^2) + 2 log|L| + log(1 + tau^2 |v|^2 / sigma^2)
+    + (|w|^2 - tau^2 (w.v)^2 / (sigma^2 + tau^2 |v|^2)) / sigma^2]
+    (matrix determinant lemma and Sherman-Morrison): the model and the
+    whitening are computed once per draw, every node costs a few scalars.
+    Integrating tau out here, rather than sampling it, keeps the posterior of
+    the model's parameters free of the funnel that a scale parameter and the
+    common gain it governs form (random-walk chains crawl in it).
     """
 
     def __init__(
@@ -56,6 +84,8 @@ class FRFLikelihood:
         error: ErrorForm = "magnitude",
         require_stable: bool = True,
         correlated: bool | None = None,
+        gain_scatter: Distribution | None = None,
+        n_scatter_nodes: int = 64,
     ) -> None:
         obs = [observations] if isinstance(observations, Observation) else list(observations)
         if not obs:
@@ -75,6 +105,17 @@ class FRFLikelihood:
         self.observations = obs
         self.error = error
         self.require_stable = require_stable
+        self.gain_scatter = gain_scatter
+        self.scatter = gain_scatter is not None
+        if self.scatter:
+            if not (isinstance(n_scatter_nodes, int) and n_scatter_nodes >= 2):
+                raise HsiloopError(f"FRFLikelihood: n_scatter_nodes must be an integer >= 2, received {n_scatter_nodes!r}")
+            lo, hi = gain_scatter.support
+            if gain_scatter.dim != 1 or lo[0] < 0:
+                raise HsiloopError("FRFLikelihood: the gain scatter's prior must be one-dimensional on tau >= 0")
+            #: Quantile cells of the prior, equal mass each: node g is the cell's median.
+            self._cells = np.linspace(0.0, 1.0, n_scatter_nodes + 1)
+            self._nodes = np.asarray(gain_scatter.ppf(0.5 * (self._cells[:-1] + self._cells[1:])), dtype=float)
         self._s = np.concatenate([o.s for o in obs])
         values = np.concatenate([o.values for o in obs])
         if error == "log_magnitude" and np.any(values == 0):
@@ -87,6 +128,10 @@ class FRFLikelihood:
         self._blocks: list[tuple[slice, NDArray, NDArray]] = []
         if self.correlated:
             self._blocks = self._whitening_blocks()
+        width = 2 if error == "complex" else 1
+        edges = np.cumsum([0] + [width * o.values.size for o in obs])
+        #: Each hit's residual columns in the whitened layout (complex: per-hit [re, im] blocks).
+        self._hits = [slice(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:])]
 
     def _whitening_blocks(self) -> list[tuple[slice, NDArray, NDArray]]:
         """Cholesky factors of each record's error correlation, in the error form's residuals."""
@@ -160,8 +205,46 @@ class FRFLikelihood:
 
     @property
     def names(self) -> tuple[str, ...]:
-        """Parameter names: the model's, then ``"sigma"``."""
+        """Parameter names: the model's, then ``"sigma"`` (the gain scatter is integrated out, not a parameter)."""
         return (*self.model.parameter_names, "sigma")
+
+    @property
+    def observation_s(self) -> NDArray:
+        """The Laplace variable of every observation point, i omega + 1/tau, (n_points,) (complex)."""
+        return self._s
+
+    @property
+    def observed(self) -> NDArray:
+        """The observed values in the error form's transform (|H| for magnitude errors), (n_points,)."""
+        return self._observed
+
+    def _scatter_columns(self, predicted: NDArray) -> NDArray:
+        """c_h of every hit, (n, n_points): the direction in which a hit's gain moves the residuals."""
+        if self.error == "log_magnitude":
+            return np.ones_like(predicted)
+        return predicted
+
+    def gain_draws(self, rng: np.random.Generator, tau: NDArray) -> NDArray:
+        """One gain per draw and hit, Normal(1, tau), expanded to the points, (n, n_points)."""
+        gains = 1.0 + tau[:, None] * rng.standard_normal((tau.size, len(self.observations)))
+        sizes = [o.values.size for o in self.observations]
+        per_point = np.repeat(gains, sizes, axis=1)
+        return np.concatenate([per_point, per_point], axis=1) if self.error == "complex" else per_point
+
+    def predictive_draws(self, rng: np.random.Generator, theta: NDArray, gain_scatter: NDArray | None = None) -> NDArray:
+        """Replicated data at the observation points, (n, n_points): the model, each hit's gain, the noise.
+
+        ``gain_scatter`` (n,) gives each draw's tau (e.g. from
+        :meth:`scatter_draws` of the calibration's likelihood); without it,
+        tau is drawn from its prior.
+        """
+        theta_model, sigma = self._split(theta)
+        predicted = self.predict(theta_model)
+        if self.scatter:
+            tau = gain_scatter if gain_scatter is not None else self.gain_scatter.sample(rng, sigma.size)[:, 0]
+            gains = self.gain_draws(rng, np.asarray(tau, dtype=float).reshape(-1))
+            predicted = predicted + (gains - 1.0) if self.error == "log_magnitude" else predicted * gains
+        return predicted + self.correlated_noise(rng, sigma)
 
     @property
     def n_points(self) -> int:
@@ -207,21 +290,124 @@ class FRFLikelihood:
             )
         return theta[:, :-1], theta[:, -1]
 
-    def pointwise(self, theta: NDArray) -> NDArray:
-        """Log-likelihood of each residual, (n, n_points); -inf rows for invalid draws."""
+    def _whitened(self, theta: NDArray) -> tuple[NDArray, NDArray | None, float, NDArray]:
+        """Whitened residuals w, whitened scatter columns v (None without scatter), log|L| and sigma."""
         theta_model, sigma = self._split(theta)
-        r, logdet = self.whiten(self.residuals(theta_model))
-        with np.errstate(divide="ignore", invalid="ignore"):
-            out = -0.5 * (r / sigma[:, None]) ** 2 - np.log(sigma)[:, None] - 0.5 * _LOG_2PI - logdet / self.n_points
+        residuals = self.residuals(theta_model)
+        w, logdet = self.whiten(residuals)
+        v = None
+        if self.scatter:
+            columns = np.full_like(residuals, np.nan)
+            ok = np.isfinite(residuals).all(axis=1)
+            if np.any(ok):
+                columns[ok] = self._scatter_columns(self._observed - residuals[ok])
+            v, _ = self.whiten(columns)
+            if not self.correlated:  # hits as contiguous blocks, as the whitened layout has them
+                w, v = self._layout(w), self._layout(v)
+        return w, v, logdet, sigma
+
+    def _hit_sums(self, w: NDArray, v: NDArray) -> tuple[NDArray, NDArray]:
+        """|v|^2 and w.v per draw and hit, (n, n_hits) each."""
+        vv = np.stack([np.sum(v[:, h] ** 2, axis=1) for h in self._hits], axis=1)
+        vw = np.stack([np.sum(v[:, h] * w[:, h], axis=1) for h in self._hits], axis=1)
+        return vv, vw
+
+    @staticmethod
+    def _scatter_terms(vv: NDArray, vw: NDArray, sigma: NDArray, t2: NDArray) -> NDArray:
+        """What the hits' gains add to the log-likelihood; ``t2`` (n, G) squared gain scatters -> (n, G).
+
+        Per hit, with a = |v|^2 / sigma^2 and b = (w.v)^2 / sigma^4:
+        -1/2 log(1 + tau^2 a) + 1/2 tau^2 b / (1 + tau^2 a).
+        """
+        s2 = (sigma**2)[:, None]
+        a, b = (vv / s2)[:, None, :], (vw**2 / s2**2)[:, None, :]
+        x = t2[:, :, None] * a
+        return np.sum(0.5 * t2[:, :, None] * b / (1.0 + x) - 0.5 * np.log1p(x), axis=2)
+
+    def _on_nodes(self, vv: NDArray, vw: NDArray, sigma: NDArray) -> NDArray:
+        """The scatter terms at every quadrature node, (n, G)."""
+        return self._scatter_terms(vv, vw, sigma, np.broadcast_to(self._nodes**2, (sigma.size, self._nodes.size)))
+
+    def _base(self, w: NDArray, logdet: float, sigma: NDArray) -> NDArray:
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            return -0.5 * np.sum(w * w, axis=1) / sigma**2 - self.n_points * (np.log(sigma) + 0.5 * _LOG_2PI) - logdet
+
+    def scatter_draws(self, rng: np.random.Generator, theta: NDArray) -> NDArray:
+        """One draw of the gain scatter tau per row of ``theta``, from p(tau | theta, data), (n,).
+
+        The node is drawn with its posterior weight, then tau uniformly in
+        probability within the node's quantile cell of the prior.
+        """
+        if not self.scatter:
+            raise HsiloopError("FRFLikelihood.scatter_draws: this likelihood has no gain scatter")
+        w, v, _, sigma = self._whitened(theta)
+        vv, vw = self._hit_sums(w, v)
+        log_w = np.nan_to_num(self._on_nodes(vv, vw, sigma), nan=-np.inf)
+        log_w = log_w - np.max(log_w, axis=1, keepdims=True)
+        p = np.exp(log_w)
+        p = np.where(np.isfinite(p), p, 0.0)
+        total = p.sum(axis=1, keepdims=True)
+        p = np.where(total > 0, p / np.where(total > 0, total, 1.0), 1.0 / p.shape[1])
+        u = rng.uniform(size=(p.shape[0], 1))
+        node = np.minimum(np.sum(np.cumsum(p, axis=1) < u, axis=1), p.shape[1] - 1)
+        inside = self._cells[node] + rng.uniform(size=node.size) * (self._cells[node + 1] - self._cells[node])
+        return np.asarray(self.gain_scatter.ppf(inside), dtype=float)
+
+    def scatter_mean(self, theta: NDArray) -> NDArray:
+        """E[tau | theta, data] per row, (n,)."""
+        w, v, _, sigma = self._whitened(theta)
+        vv, vw = self._hit_sums(w, v)
+        log_w = np.nan_to_num(self._on_nodes(vv, vw, sigma), nan=-np.inf)
+        with np.errstate(invalid="ignore"):
+            p = np.exp(log_w - np.max(log_w, axis=1, keepdims=True))
+            out = p @ self._nodes / p.sum(axis=1)
+        return np.where(np.isfinite(out), out, float(np.mean(self._nodes)))
+
+    def conditional(self, theta: NDArray, gain_scatter: NDArray) -> NDArray:
+        """Total log-likelihood per draw with the gain scatter fixed at ``gain_scatter`` (n,)."""
+        w, v, logdet, sigma = self._whitened(theta)
+        out = self._base(w, logdet, sigma)
+        if self.scatter:
+            tau = np.asarray(gain_scatter, dtype=float).reshape(-1)
+            out = out + self._scatter_terms(*self._hit_sums(w, v), sigma, (tau**2)[:, None])[:, 0]
+        return np.where(np.isfinite(out) & (sigma > 0), out, -np.inf)
+
+    def pointwise(self, theta: NDArray, gain_scatter: NDArray | None = None) -> NDArray:
+        """Log-likelihood of each residual, (n, n_points); -inf rows for invalid draws.
+
+        With scatter, point k's term is its density given the points of its
+        hit before it (whitened order) at the gain scatter ``gain_scatter``
+        (default: its posterior mean given the draw), so the terms sum to
+        :meth:`conditional` at that tau.
+        """
+        w, v, logdet, sigma = self._whitened(theta)
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            var = np.broadcast_to((sigma**2)[:, None], w.shape).copy()
+            mean = np.zeros_like(w)
+            if v is not None:
+                tau = self.scatter_mean(theta) if gain_scatter is None else np.asarray(gain_scatter, dtype=float).reshape(-1)
+                t2 = (tau**2)[:, None]
+                for hit in self._hits:
+                    vv, vw = v[:, hit] ** 2 / var[:, hit], v[:, hit] * w[:, hit] / var[:, hit]
+                    a = np.cumsum(vv, axis=1) - vv  # information about the hit's gain from the points before
+                    b = np.cumsum(vw, axis=1) - vw
+                    mean[:, hit] = v[:, hit] * t2 * b / (1.0 + t2 * a)
+                    var[:, hit] = var[:, hit] + v[:, hit] ** 2 * t2 / (1.0 + t2 * a)
+            out = -0.5 * (w - mean) ** 2 / var - 0.5 * np.log(var) - 0.5 * _LOG_2PI - logdet / self.n_points
         bad = ~np.isfinite(out).all(axis=1) | ~(sigma > 0)
         out[bad] = -np.inf
         return out
 
     def __call__(self, theta: NDArray) -> NDArray:
-        """Total log-likelihood per draw, (n,); -inf (never nan, never an exception) for invalid draws."""
-        theta_model, sigma = self._split(theta)
-        r, logdet = self.whiten(self.residuals(theta_model))
-        with np.errstate(divide="ignore", invalid="ignore"):
-            ss = np.sum(r * r, axis=1)
-            out = -0.5 * ss / sigma**2 - self.n_points * (np.log(sigma) + 0.5 * _LOG_2PI) - logdet
+        """Total log-likelihood per draw, (n,); -inf (never nan, never an exception) for invalid draws.
+
+        With scatter, the gains and the gain scatter are integrated out.
+        """
+        w, v, logdet, sigma = self._whitened(theta)
+        out = self._base(w, logdet, sigma)
+        if v is not None:
+            nodes = np.nan_to_num(self._on_nodes(*self._hit_sums(w, v), sigma), nan=-np.inf)
+            with np.errstate(invalid="ignore"):
+                top = np.max(nodes, axis=1)
+                out = out + top + np.log(np.mean(np.exp(nodes - top[:, None]), axis=1))
         return np.where(np.isfinite(out) & (sigma > 0), out, -np.inf)

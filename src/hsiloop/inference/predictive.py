@@ -51,6 +51,7 @@ def posterior_predictive(
     *,
     n_draws: int = 4000,
     prob: float = 0.95,
+    gain_scatter: NDArray | None = None,
 ) -> PredictiveCheck:
     """Predict the held-out observation (D3) from posterior draws and count the points inside the band.
 
@@ -64,6 +65,9 @@ def posterior_predictive(
         Draws used (a random subset when there are more).
     prob : float
         Probability of the central band (0.95: the thesis' 95 % interval).
+    gain_scatter : ndarray, shape (n,), optional
+        With a likelihood that models scatter between hits: each draw's gain
+        scatter (the calibration's); every held-out hit gets a gain of its own.
     """
     if not 0 < prob < 1:
         raise HsiloopError(f"posterior_predictive: prob must be in (0, 1), received {prob!r}")
@@ -71,16 +75,21 @@ def posterior_predictive(
     if samples.shape[1] != len(likelihood.names):
         raise HsiloopError(f"posterior_predictive: samples must have {len(likelihood.names)} columns, received {samples.shape}")
     rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+    tau = None if gain_scatter is None else np.asarray(gain_scatter, dtype=float).reshape(-1)
+    if tau is not None and tau.size != samples.shape[0]:
+        raise HsiloopError(f"posterior_predictive: gain_scatter must hold one value per draw ({samples.shape[0]}), "
+                           f"received {tau.size}")
     if samples.shape[0] > n_draws:
-        samples = samples[rng.choice(samples.shape[0], n_draws, replace=False)]
+        pick = rng.choice(samples.shape[0], n_draws, replace=False)
+        samples, tau = samples[pick], (None if tau is None else tau[pick])
     valid = likelihood.valid(samples[:, :-1])
-    samples = samples[valid]
+    samples, tau = samples[valid], (None if tau is None else tau[valid])
     if samples.shape[0] < 10:
         raise HsiloopError("posterior_predictive: fewer than 10 valid posterior draws")
-    predicted = likelihood.predict(samples[:, :-1]) + likelihood.correlated_noise(rng, samples[:, -1])
+    predicted = likelihood.predictive_draws(rng, samples, tau)
     alpha = 0.5 * (1.0 - prob)
     lower, median, upper = np.quantile(predicted, [alpha, 0.5, 1.0 - alpha], axis=0)
-    observed = likelihood._observed
+    observed = likelihood.observed
     inside = (observed >= lower) & (observed <= upper)
     omega = np.concatenate([o.omega_rad_s for o in likelihood.observations])
     if likelihood.error == "complex":

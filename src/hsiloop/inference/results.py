@@ -22,6 +22,7 @@ def to_inference_data(
     likelihood: FRFLikelihood | None = None,
     prior_samples: NDArray | None = None,
     attrs: dict | None = None,
+    gain_scatter: NDArray | None = None,
 ):
     """An ``arviz.InferenceData`` with posterior, sample stats, log-likelihood, prior and observed data.
 
@@ -33,10 +34,16 @@ def to_inference_data(
     prior_samples : ndarray, shape (n, dim), optional
     attrs : dict, optional
         Extra attributes (e.g. the prior's description and the seed).
+    gain_scatter : ndarray, shape (n_chains, n_kept), optional
+        Draws of the between-hit gain scatter (integrated out by the sampler),
+        stored as the posterior variable ``gain_scatter``; the pointwise
+        log-likelihood is then conditional on them.
     """
     az = _arviz()
     names = list(result.names)
     posterior = {n: result.samples[:, :, i] for i, n in enumerate(names)}
+    if gain_scatter is not None:
+        posterior["gain_scatter"] = np.asarray(gain_scatter)
     sample_stats = {
         "lp": result.log_prior + result.log_likelihood,
         "log_likelihood_total": result.log_likelihood,
@@ -47,12 +54,13 @@ def to_inference_data(
         kwargs["prior"] = {n: np.asarray(prior_samples)[None, :, i] for i, n in enumerate(names)}
     if likelihood is not None:
         flat = result.flat()
-        pointwise = likelihood.pointwise(flat).reshape(result.n_chains, -1, likelihood.n_points)
+        tau = None if gain_scatter is None else np.asarray(gain_scatter).reshape(-1)
+        pointwise = likelihood.pointwise(flat, tau).reshape(result.n_chains, -1, likelihood.n_points)
         kwargs["log_likelihood"] = {"frf": pointwise}
         omega = np.concatenate([o.omega_rad_s for o in likelihood.observations])
         if likelihood.error == "complex":
             omega = np.concatenate([omega, omega])
-        kwargs["observed_data"] = {"frf": likelihood._observed}
+        kwargs["observed_data"] = {"frf": likelihood.observed}
         kwargs["coords"] = {"point": np.arange(likelihood.n_points)}
         kwargs["dims"] = {"frf": ["point"]}
         kwargs["constant_data"] = {"omega_rad_s": omega}

@@ -1,0 +1,131 @@
+"""Scatter between hits: the virtual lab's realism and the likelihood that integrates the hits' gains out."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy import integrate
+from scipy.stats import multivariate_normal
+
+from hsiloop import HsiloopError
+from hsiloop.configurations import configuration_a, configuration_b
+from hsiloop.inference import FRFLikelihood
+from hsiloop.inference.distributions import TruncatedNormal
+from hsiloop.measurements import ImpactTest, estimate_frf, measured_like, simulate_hits
+
+PRIOR = TruncatedNormal(0.0, 0.1, 0.0, 0.5)
+
+
+@pytest.fixture(scope="module")
+def two_hits():
+    hits = simulate_hits(configuration_a(None), 5, test=ImpactTest(gain_scatter=0.08))
+    return [estimate_frf([h], exponential_tau_s=1.0, force_window_s=0.2).select_peak(12) for h in hits[:2]]
+
+
+def test_without_scatter_the_virtual_lab_is_unchanged():
+    model = configuration_a(None)
+    plain = simulate_hits(model, 3)
+    zero = simulate_hits(model, 3, test=ImpactTest(gain_scatter=0.0, frequency_drift=0.0))
+    assert all(np.array_equal(a.responses, b.responses) and np.array_equal(a.force, b.force) for a, b in zip(plain, zero))
+
+
+def test_gain_scatter_scales_each_hit_and_drift_moves_its_peak():
+    model = configuration_b(["P1"])
+    hits = simulate_hits(model, 11, n_hits=40, test=ImpactTest(gain_scatter=0.08, response_noise=0.0, force_noise_n=0.0))
+    gains = np.array([h.metadata["gain"] for h in hits])
+    # 40 draws of Normal(1, 0.08): the sample sd within 25 % of 0.08 (chi distribution, 39 dof: sd/0.08 in ~[0.78, 1.22]).
+    assert abs(np.mean(gains) - 1.0) < 3 * 0.08 / np.sqrt(40)
+    assert 0.06 < np.std(gains, ddof=1) < 0.10
+    base = simulate_hits(model, 11, n_hits=2, test=ImpactTest(response_noise=0.0, force_noise_n=0.0))
+    scaled = simulate_hits(model, 11, n_hits=2, test=ImpactTest(gain_scatter=0.08, response_noise=0.0, force_noise_n=0.0))
+    for b, s in zip(base, scaled):
+        np.testing.assert_allclose(s.responses, s.metadata["gain"] * b.responses, rtol=1e-9, atol=1e-12)
+    drifted = simulate_hits(configuration_a(None), 2, n_hits=12,
+                            test=ImpactTest(frequency_drift=0.01, response_noise=0.0, force_noise_n=0.0))
+    peaks = []
+    for h in drifted:
+        frf = estimate_frf([h], exponential_tau_s=1.0)
+        peaks.append(frf.omega_rad_s[np.argmax(np.abs(frf.h1) * (frf.omega_rad_s < 60))])
+    # 1 % frequency drift of a 33 rad/s mode: peaks spread by ~0.33 rad/s (lines 0.05 rad/s apart at 20 s records).
+    assert 0.15 < np.std(peaks, ddof=1) < 0.6
+
+
+def test_measured_like_records_are_cleaned_delayed_and_cut():
+    test = measured_like()
+    assert test.gain_scatter == 0.08 and test.delay_s == 0.003
+    hit = simulate_hits(configuration_a(None), 4, n_hits=1, test=test)[0]
+    t = np.arange(hit.force.size) / hit.sampling_rate_hz
+    before = t < test.pretrigger_s - test.zero_before_impact_s
+    after = t >= test.cutoff_s
+    assert np.all(hit.force[before] == 0) and np.all(hit.responses[:, before] == 0)
+    assert np.all(hit.force[after] == 0) and np.all(hit.responses[:, after] == 0)
+    assert np.any(hit.responses[0, (t > test.cutoff_s - 1.0) & (t < test.cutoff_s)] != 0)  # cut while still ringing
+    # The delay is a phase lag omega * delay between the channels.
+    clean = ImpactTest(response_noise=0.0, force_noise_n=0.0)
+    plain = estimate_frf(simulate_hits(configuration_a(None), 4, n_hits=1, test=clean), exponential_tau_s=1.0)
+    lagged = estimate_frf(simulate_hits(configuration_a(None), 4, n_hits=1,
+                                        test=ImpactTest(response_noise=0.0, force_noise_n=0.0, delay_s=0.003)),
+                          exponential_tau_s=1.0)
+    band = (plain.omega_rad_s > 20) & (plain.omega_rad_s < 50)
+    phase = np.angle(lagged.h1[band] / plain.h1[band])
+    np.testing.assert_allclose(phase, -plain.omega_rad_s[band] * 0.003, atol=0.01)
+    with pytest.raises(HsiloopError, match="measured_like: ImpactTest has no setting 'gain'"):
+        measured_like(gain=0.1)
+    with pytest.raises(HsiloopError, match="gain_scatter is a relative standard deviation"):
+        ImpactTest(gain_scatter=0.5)
+
+
+def _dense(likelihood, theta, tau):
+    """log N(r; 0, sigma^2 R_h + tau^2 c_h c_h^T) summed over hits, from dense matrices."""
+    model_theta, sigma = theta[:-1], theta[-1]
+    r = likelihood._layout(likelihood.residuals(model_theta[None]))[0]
+    pred = likelihood._layout(likelihood.predict(model_theta[None]))[0]
+    c = np.ones_like(pred) if likelihood.error == "log_magnitude" else pred
+    total = 0.0
+    for k, hit in enumerate(likelihood._hits):
+        size = hit.stop - hit.start
+        R = likelihood._blocks[k][1] @ likelihood._blocks[k][1].T if likelihood.correlated else np.eye(size)
+        S = sigma**2 * R + tau**2 * np.outer(c[hit], c[hit])
+        if likelihood.correlated:  # near-singular window correlations: a dense Cholesky, not scipy's eigen-cutoff
+            chol = np.linalg.cholesky(S)
+            z = np.linalg.solve(chol, r[hit])
+            total += -0.5 * z @ z - np.sum(np.log(np.diag(chol))) - 0.5 * size * np.log(2 * np.pi)
+        else:
+            total += multivariate_normal(np.zeros(size), S).logpdf(r[hit])
+    return total
+
+
+@pytest.mark.parametrize("error", ["magnitude", "log_magnitude", "complex"])
+@pytest.mark.parametrize("correlated", [False, True])
+def test_scatter_likelihood_is_the_dense_gaussian_and_its_prior_integral(two_hits, error, correlated):
+    likelihood = FRFLikelihood(configuration_a(None), two_hits, error, correlated=correlated, gain_scatter=PRIOR)
+    sigma = 0.01 if error == "log_magnitude" else 2e-4
+    theta = np.array([350.8 * 1.01, 28.9, 383e3 * 1.01, sigma])
+    taus = np.array([0.05, 0.0])
+    rows = np.repeat(theta[None], 2, axis=0)
+    conditional = likelihood.conditional(rows, taus)
+    # Sherman-Morrison and the determinant lemma against dense matrices: the correlated case is
+    # limited by the window correlation's condition number (~1e8), the dense path's round-off.
+    dense = np.array([_dense(likelihood, theta, t) for t in taus])
+    np.testing.assert_allclose(conditional, dense, atol=1e-4 if correlated else 1e-9, rtol=0)
+    # The pointwise terms (sequential conditionals) sum to the total exactly.
+    np.testing.assert_allclose(likelihood.pointwise(rows, taus).sum(axis=1), conditional, atol=1e-9)
+    # The marginal over tau: 64 prior quantiles against adaptive quadrature of the prior integral.
+    marginal = likelihood(theta[None])[0]
+    peak = conditional[1]
+    value, _ = integrate.quad(lambda t: np.exp(likelihood.conditional(theta[None], np.array([t]))[0] - peak)
+                              * np.exp(PRIOR.log_pdf(np.array([t]))[0]), 0.0, 0.5, points=[0.01, 0.05, 0.1], limit=200)
+    assert abs(marginal - (peak + np.log(value))) < 2e-3
+
+
+def test_scatter_draws_follow_the_conditional_posterior(two_hits):
+    likelihood = FRFLikelihood(configuration_a(None), two_hits, gain_scatter=PRIOR, n_scatter_nodes=64)
+    theta = np.array([350.8, 28.9, 383e3, 2e-4])
+    grid = np.linspace(1e-5, 0.5, 20001)
+    log_post = likelihood.conditional(np.repeat(theta[None], grid.size, 0), grid) + PRIOR.log_pdf(grid)
+    weights = np.exp(log_post - log_post.max())
+    exact_mean = np.sum(grid * weights) / np.sum(weights)
+    draws = likelihood.scatter_draws(np.random.default_rng(3), np.repeat(theta[None], 20000, 0))
+    # Monte Carlo error of the mean of 20,000 draws is ~sd/141; the quantile cells add a little more.
+    assert abs(np.mean(draws) - exact_mean) < 0.05 * exact_mean
+    assert abs(likelihood.scatter_mean(theta[None])[0] - exact_mean) < 0.03 * exact_mean
