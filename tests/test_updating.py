@@ -8,7 +8,7 @@ import pytest
 from hsiloop import PI, SDOF, ClosedLoop
 from hsiloop.configurations import configuration_a
 from hsiloop.inference import UpdateSettings, calibrate, structure_prior_from, thesis_priors
-from hsiloop.measurements import estimate_frf, simulate_hits
+from hsiloop.measurements import ImpactTest, estimate_frf, simulate_hits
 
 # tau = 1 s: the empty structure (0.12 % damping) must have decayed to ~e-16 by
 # the record's end, or truncation leakage biases the windowed H1.
@@ -60,19 +60,65 @@ def test_occupied_pi_is_recovered_with_the_structure_posterior_as_prior(empty_re
 
 
 @pytest.mark.slow
-def test_interval_coverage_over_replicate_datasets():
-    """Each generating parameter inside its 95 % HPD interval in 88–100 % of 50 datasets."""
+@pytest.mark.parametrize("between_hits", ["gain", "none"])
+def test_interval_coverage_over_replicate_datasets(between_hits):
+    """Without scatter between hits, each parameter inside its 95 % HPD interval in 88–100 % of 50 datasets.
+
+    Both readings: the default between-hit gain model (two hits cannot rule
+    out a few per cent of scatter, so its intervals are wider) and the
+    thesis' one-hit path.
+    """
     model = configuration_a(None)
     truth = model.values
-    settings = UpdateSettings(n_tmcmc=1000, n_chains=16, n_iterations=3000, burn_in=1500)
+    settings = UpdateSettings(n_tmcmc=1000, n_chains=16, n_iterations=3000, burn_in=1500, between_hits=between_hits)
     inside = []
     for replicate in range(50):
         d1, d2, d3 = _datasets(model, 5000 + replicate, TAU_EMPTY_S)
         result = calibrate(ClosedLoop(SDOF()), thesis_priors("table_3_1", "structure"), d1, d2, d3, seed=replicate, settings=settings)
         inside.append([s.hdi_95[0] <= v <= s.hdi_95[1] for s, v in zip(result.summaries[:3], truth)])
     fraction = np.mean(inside, axis=0)
-    print("coverage of the 95 % HPD intervals (m, c, k):", fraction)
+    print(f"coverage of the 95 % HPD intervals (m, c, k), between_hits={between_hits}:", fraction)
     assert np.all(fraction >= 0.88), fraction
+
+
+def scatter_replicates(n_replicates: int, *, between_hits: str, gain_scatter: float = 0.08, n_d2: int = 3, n_d3: int = 3,
+                       first_seed: int = 0):
+    """Held-out coverage and parameter coverage over replicate datasets whose hits scatter in gain.
+
+    Each replicate's structure is drawn from Table 3.1's prior (m ~ N(377, 16) kg, c ~ N(31, 3.1) N s/m,
+    k ~ U(300, 500) kN/m): with 8 % scatter between hits, four calibration hits fix the structure's typical
+    gain to about 4 %, no better than that informative prior, so a fixed truth would test the prior's
+    centre (Table 3.1's 377 kg is 1.6 of its sds from the thesis' own posterior, 350.8 kg), not the
+    calibration. Returns (mean D3 coverage, per-parameter coverage).
+    """
+    prior = thesis_priors("table_3_1", "structure")
+    settings = UpdateSettings(n_tmcmc=1000, n_chains=16, n_iterations=3000, burn_in=1500, between_hits=between_hits)
+    held_out, inside = [], []
+    for replicate in range(first_seed, first_seed + n_replicates):
+        rng = np.random.default_rng(900 + replicate)
+        truth = np.array([rng.normal(377.0, 16.0), rng.normal(31.0, 3.1), rng.uniform(300e3, 500e3)])
+        hits = simulate_hits(ClosedLoop(SDOF(*truth)), seed=7000 + replicate, n_hits=1 + n_d2 + n_d3,
+                             test=ImpactTest(gain_scatter=gain_scatter))
+        obs = [estimate_frf([h], exponential_tau_s=TAU_EMPTY_S, force_window_s=FORCE_WINDOW_S).select_peak(25) for h in hits]
+        result = calibrate(ClosedLoop(SDOF()), prior, obs[0], obs[1 : 1 + n_d2], obs[1 + n_d2 :], seed=replicate,
+                           settings=settings)
+        held_out.append(result.predictive.coverage)
+        inside.append([s.hdi_95[0] <= v <= s.hdi_95[1] for s, v in zip(result.summaries[:3], truth)])
+    return float(np.mean(held_out)), np.mean(inside, axis=0)
+
+
+@pytest.mark.slow
+def test_scatter_between_hits_is_calibrated_over_replicate_datasets():
+    """8 % gain scatter between hits: held-out coverage 0.88–0.99 and parameter coverage 88–100 % (issue 10).
+
+    30 replicates, D2 and D3 three hits each: a hit's points share one gain, so
+    each hit is inside its band or not; 90 held-out hits make the mean a
+    binomial fraction whose 95 % range for a calibrated band is 0.90–0.99.
+    """
+    coverage, parameters = scatter_replicates(30, between_hits="gain")
+    print("gain model: mean D3 coverage", coverage, "parameter coverage (m, c, k)", parameters)
+    assert 0.88 <= coverage <= 0.99
+    assert np.all(parameters >= 0.88), parameters
 
 
 def test_figures_render(empty_result, tmp_path):

@@ -36,6 +36,23 @@ def _samples(result: UpdateResult, rng: np.random.Generator, n: int = 4000) -> n
     return flat[rng.choice(flat.shape[0], min(n, flat.shape[0]), replace=False)]
 
 
+def _vegas(target: Target, samples: np.ndarray, seed: int, *, neval: int, normalisation: str, label: str,
+           n_repeats: int = 20) -> EvidenceEstimate:
+    """Vegas, retried with twice the evaluations (and new random numbers) when its chi-square test fails.
+
+    Q < 0.05 also happens to 5 % of sound runs; three failures in a row are an error.
+    """
+    for attempt in range(2):
+        try:
+            return vegas_evidence(target, samples, seed + attempt, neval=neval * 2**attempt, n_repeats=n_repeats,
+                                  normalisation=normalisation)
+        except HsiloopError as exc:
+            if "chi-square" not in str(exc):
+                raise
+            logger.info("%s: %s; retrying with %d evaluations per iteration", label, exc, neval * 2 ** (attempt + 1))
+    return vegas_evidence(target, samples, seed + 2, neval=neval * 4, n_repeats=n_repeats, normalisation=normalisation)
+
+
 def model_evidence(
     result: UpdateResult,
     seed: int,
@@ -62,17 +79,8 @@ def model_evidence(
     vegas_seed, tmcmc_seed = (int(x) for x in rng.integers(2**31, size=2))
     out = {}
     if "vegas" in methods:
-        # Q < 0.05 also happens to 5 % of sound runs: retry with twice the evaluations
-        # (and new random numbers) before giving up.
-        for attempt in range(3):
-            try:
-                out["vegas"] = vegas_evidence(target, samples, vegas_seed + attempt, neval=neval * 2**attempt,
-                                              n_repeats=n_repeats, normalisation=normalisation)
-                break
-            except HsiloopError as exc:
-                if "chi-square" not in str(exc) or attempt == 2:
-                    raise
-                logger.info("%s: %s; retrying with %d evaluations per iteration", result.model.kind, exc, neval * 2 ** (attempt + 1))
+        out["vegas"] = _vegas(target, samples, vegas_seed, neval=neval, n_repeats=n_repeats, normalisation=normalisation,
+                              label=result.model.kind)
     if "tmcmc" in methods:
         out["tmcmc"] = tmcmc_evidence(target, samples, tmcmc_seed, n_runs=tmcmc_runs, n_samples=tmcmc_samples,
                                       normalisation=normalisation)
@@ -120,8 +128,8 @@ def prior_sensitivity(
     None (the same samples cannot tell) and the others go on.
     """
     rng = np.random.default_rng(seed)
-    base = {name: vegas_evidence(_target(r), _samples(r, rng), int(rng.integers(2**31)), neval=neval,
-                                 normalisation=normalisation).log_evidence for name, r in results.items()}
+    base = {name: _vegas(_target(r), _samples(r, rng), int(rng.integers(2**31)), neval=neval, normalisation=normalisation,
+                         label=name).log_evidence for name, r in results.items()}
     base_table = bayes_factor_table(base)
     out: dict = {"base": base_table}
     for factor in factors:
@@ -137,8 +145,8 @@ def prior_sensitivity(
                 logger.info("prior_sensitivity: scaling by %g cuts into the posterior of %s", factor, name)
                 cut.append(name)
                 continue
-            values[name] = vegas_evidence(_target(r, prior), samples, int(rng.integers(2**31)), neval=neval,
-                                          normalisation=normalisation).log_evidence
+            values[name] = _vegas(_target(r, prior), samples, int(rng.integers(2**31)), neval=neval,
+                                  normalisation=normalisation, label=name).log_evidence
         table = bayes_factor_table(values) if len(values) >= 2 else None
         change = {a: {b: (table.two_ln_k[a][b] - base_table.two_ln_k[a][b]) if a in values and b in values else None
                       for b in base_table.models} for a in base_table.models}

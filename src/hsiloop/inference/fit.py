@@ -85,7 +85,11 @@ def preliminary_fit(
         Typical size of each parameter (e.g. the prior standard deviations):
         the search runs in ``(theta - start) / scale``, so parameters of very
         different magnitudes (k ~ 4e5 N/m, ti ~ 0.04 s) move alike. Default:
-        10 % of |start|, or 1 where start is 0.
+        10 % of |start|, or 1 where start is 0. A (d, d) matrix A instead runs
+        the search in z with theta = start + A z: with A a Cholesky factor of
+        the prior's covariance (the empty structure's posterior, whose m and k
+        are tied almost perfectly), a unit step in z is a step the prior
+        allows, and the fit cannot move k by thousands of N/m with m held.
     """
     names = likelihood.model.parameter_names
     x0 = np.asarray(start, dtype=float).reshape(-1)
@@ -95,9 +99,17 @@ def preliminary_fit(
         raise HsiloopError(
             f"preliminary_fit: the start {dict(zip(names, x0.tolist()))} is outside the model's domain or unstable"
         )
-    s = np.where(x0 != 0, 0.1 * np.abs(x0), 1.0) if scale is None else np.asarray(scale, dtype=float).reshape(-1)
-    if s.size != x0.size or not np.all(np.isfinite(s) & (s > 0)):
-        raise HsiloopError(f"preliminary_fit: scale must hold {x0.size} finite positive values, received {s!r}")
+    s = np.where(x0 != 0, 0.1 * np.abs(x0), 1.0) if scale is None else np.asarray(scale, dtype=float)
+    if s.ndim == 2:
+        if s.shape != (x0.size, x0.size) or not np.all(np.isfinite(s)) or abs(np.linalg.det(s)) == 0:
+            raise HsiloopError(f"preliminary_fit: a scale matrix must be a finite, invertible {x0.size} x {x0.size} "
+                               f"matrix, received shape {s.shape}")
+        transform = s
+    else:
+        s = s.reshape(-1)
+        if s.size != x0.size or not np.all(np.isfinite(s) & (s > 0)):
+            raise HsiloopError(f"preliminary_fit: scale must hold {x0.size} finite positive values, received {s!r}")
+        transform = np.diag(s)
 
     n = likelihood.n_points
 
@@ -106,7 +118,7 @@ def preliminary_fit(
         return float(np.mean(r * r)) if np.all(np.isfinite(r)) else np.inf
 
     def mse(z: NDArray) -> float:
-        theta = x0 + z * s
+        theta = x0 + transform @ z
         value = mse_of(theta)
         if log_prior is None or not np.isfinite(value):
             return value
@@ -120,7 +132,7 @@ def preliminary_fit(
     z0 = np.zeros_like(x0)
     evaluations = 0
     for _ in range(2):
-        z0, used = _least_squares(likelihood, x0, s, z0, log_prior)
+        z0, used = _least_squares(likelihood, x0, transform, z0, log_prior)
         evaluations += used
     with np.errstate(invalid="ignore"):  # inf - inf in the simplex test where it touches zero prior density
         best = minimize(mse, z0, method="Nelder-Mead",
@@ -129,21 +141,21 @@ def preliminary_fit(
     evaluations += int(best.nfev)
     if not best.fun <= mse(z0):  # keep the least-squares point if the polish found nothing better
         best.x = z0
-    theta = x0 + best.x * s
+    theta = x0 + transform @ best.x
     value = mse_of(theta)
     if not np.isfinite(value):
         raise HsiloopError("preliminary_fit: no finite mean squared error found from the start")
     return PreliminaryFit(tuple(names), theta, value, float(np.sqrt(value)), evaluations, bool(best.success))
 
 
-def _least_squares(likelihood: FRFLikelihood, x0: NDArray, scale: NDArray, z0: NDArray, log_prior=None) -> tuple[NDArray, int]:
-    """Trust-region least squares in z = (theta - x0) / scale; batched central-difference Jacobian.
+def _least_squares(likelihood: FRFLikelihood, x0: NDArray, transform: NDArray, z0: NDArray, log_prior=None) -> tuple[NDArray, int]:
+    """Trust-region least squares in z, theta = x0 + transform @ z; batched central-difference Jacobian.
 
     Points of zero prior density (outside a support, a derived prior or a
     constraint) count as infinitely bad, so the step never leaves the prior.
     """
     d = x0.size
-    start = likelihood.residuals((x0 + z0 * scale)[None, :])[0]
+    start = likelihood.residuals((x0 + transform @ z0)[None, :])[0]
     if not np.all(np.isfinite(start)):
         return z0, 1
     # Data residuals in units of their current RMS; the pull keeps directions the
@@ -155,13 +167,13 @@ def _least_squares(likelihood: FRFLikelihood, x0: NDArray, scale: NDArray, z0: N
         return log_prior is None or bool(np.isfinite(log_prior(theta[None, :])[0]))
 
     def residuals(z: NDArray) -> NDArray:
-        theta = x0 + z * scale
+        theta = x0 + transform @ z
         r = likelihood.residuals(theta[None, :])[0]
         return np.concatenate([weight * r, z]) if np.all(np.isfinite(r)) and admissible(theta) else penalty
 
     def jacobian(z: NDArray) -> NDArray:
         h = 1e-6 * np.maximum(1.0, np.abs(z))
-        points = x0 + (z + np.concatenate([np.diag(h), -np.diag(h)])) * scale
+        points = x0 + (z + np.concatenate([np.diag(h), -np.diag(h)])) @ transform.T
         r = likelihood.residuals(points)
         jac = (r[:d] - r[d:]).T * weight / (2 * h)
         if not np.all(np.isfinite(jac)):  # a perturbed point left the stable region
@@ -196,6 +208,26 @@ def gauss_newton_covariance(likelihood: FRFLikelihood, theta: NDArray, sigma: fl
     info = jac.T @ jac / sigma**2 + np.diag(1.0 / s**2)
     cov = np.linalg.inv(info)
     return 0.5 * (cov + cov.T)
+
+
+def gain_direction(likelihood: FRFLikelihood, theta: NDArray) -> NDArray:
+    """The parameter change d that scales the model's FRF: H(theta + e d) ~ (1 + e) H(theta) for small e.
+
+    Least squares on the Jacobian of the complex model values at the
+    observation points (central differences, one batch). For an SDOF
+    accelerance d = -theta: a gain is m, c and k scaled together.
+    """
+    theta = np.asarray(theta, dtype=float).reshape(-1)
+    d = theta.size
+    step = 1e-5 * np.where(theta != 0, np.abs(theta), 1.0)
+    points = np.concatenate([theta + np.diag(step), theta - np.diag(step), theta[None, :]])
+    values = likelihood.model.evaluate(likelihood.observation_s, points, check=False)
+    jac = (values[:d] - values[d : 2 * d]).T / (2 * step)
+    a = np.vstack([jac.real, jac.imag])
+    b = np.concatenate([values[-1].real, values[-1].imag])
+    if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
+        return np.zeros(d)
+    return np.linalg.lstsq(a, b, rcond=None)[0]
 
 
 def occupant_start(
@@ -249,4 +281,4 @@ def occupant_start(
     return best
 
 
-__all__ += ["gauss_newton_covariance", "occupant_start"]
+__all__ += ["gain_direction", "gauss_newton_covariance", "occupant_start"]

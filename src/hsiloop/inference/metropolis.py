@@ -78,6 +78,7 @@ def metropolis(
     adapt: bool = True,
     adapt_every: int = 100,
     differential_evolution: float = 0.3,
+    reset_outliers: bool = True,
     progress: bool = False,
 ) -> MCMCResult:
     """Run parallel random-walk Metropolis chains.
@@ -112,6 +113,12 @@ def metropolis(
         Gaussian proposal crawls. gamma = 2.38 / sqrt(2 dim), and 1 every tenth
         move to jump between modes. 0 gives plain random-walk Metropolis; needs
         at least 6 chains.
+    reset_outliers : bool
+        Halfway through burn-in, restart chains whose log posterior lies far
+        below the others' (more than 20 nats, and 5 robust standard
+        deviations, under the median chain) from the states of randomly chosen
+        other chains; good chains of a d-dimensional posterior differ by about
+        sqrt(d / 2) nats.
     progress : bool
         Show a progress bar (tqdm).
     """
@@ -187,6 +194,17 @@ def metropolis(
             if it < burn_in and adapt:
                 window_accept += int(accept.sum())
                 window_moves = window_moves + n_chains
+        if it < burn_in and reset_outliers and it + 1 == burn_in // 2:
+            # Chains stuck far below the others (a poor local mode) restart from good chains' states
+            # halfway through burn-in, as DREAM's outlier test does (Vrugt et al. 2009).
+            lp_chain = log_prior + log_like
+            centre = np.median(lp_chain)
+            spread = 1.4826 * np.median(np.abs(lp_chain - centre))
+            lost = lp_chain < centre - max(20.0, 5.0 * spread)
+            if np.any(lost) and not np.all(lost):
+                good = np.flatnonzero(~lost)
+                donors = good[rng.integers(good.size, size=int(lost.sum()))]
+                theta[lost], log_prior[lost], log_like[lost] = theta[donors], log_prior[donors], log_like[donors]
         if it < burn_in:
             if adapt:
                 window.append(theta.copy())

@@ -28,6 +28,8 @@ __all__ = [
     "DerivedPrior",
     "Constraint",
     "JointPrior",
+    "damping_ratio_prior",
+    "natural_frequency_hz_prior",
     "natural_frequency_prior",
     "total_mass_prior",
     "body_damping_constraint",
@@ -48,21 +50,26 @@ class DerivedPrior:
         Maps ``{name: (n,) array}`` to the (n,) derived values.
     distribution : Distribution
         Univariate density of the derived value.
+    key : str
+        Its name in a prior table (``natural_frequency``), by which a study
+        file replaces or removes it; empty when built directly.
     """
 
     label: str
     parameters: tuple[str, ...]
     function: Callable[[dict[str, NDArray]], NDArray]
     distribution: Distribution
+    key: str = ""
 
 
 @dataclass(frozen=True)
 class Constraint:
-    """An indicator: prior density zero where ``function`` is False."""
+    """An indicator: prior density zero where ``function`` is False (``key``: its name in a prior table)."""
 
     label: str
     parameters: tuple[str, ...]
     function: Callable[[dict[str, NDArray]], NDArray]
+    key: str = ""
 
 
 def natural_frequency_prior(stiffness: str, mass: str, distribution: Distribution) -> DerivedPrior:
@@ -84,6 +91,37 @@ class _SquareRootRatio:
 
     def __call__(self, p: dict[str, NDArray]) -> NDArray:
         return np.sqrt(np.clip(p[self.numerator], 0, None) / p[self.denominator])
+
+
+@dataclass(frozen=True)
+class _FrequencyHz:
+    stiffness: str
+    mass: str
+
+    def __call__(self, p: dict[str, NDArray]) -> NDArray:
+        return np.sqrt(np.clip(p[self.stiffness], 0, None) / p[self.mass]) / (2.0 * np.pi)
+
+
+@dataclass(frozen=True)
+class _DampingRatio:
+    damping: str
+    stiffness: str
+    mass: str
+
+    def __call__(self, p: dict[str, NDArray]) -> NDArray:
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return p[self.damping] / (2.0 * np.sqrt(np.clip(p[self.stiffness] * p[self.mass], 0, None)))
+
+
+def natural_frequency_hz_prior(stiffness: str, mass: str, distribution: Distribution) -> DerivedPrior:
+    """Prior on sqrt(k / m) / (2 pi) [Hz], a body's natural frequency."""
+    return DerivedPrior(f"sqrt({stiffness} / {mass}) / (2 pi)", (stiffness, mass), _FrequencyHz(stiffness, mass), distribution)
+
+
+def damping_ratio_prior(damping: str, stiffness: str, mass: str, distribution: Distribution) -> DerivedPrior:
+    """Prior on c / (2 sqrt(k m)), a body's damping ratio (a fraction)."""
+    return DerivedPrior(f"{damping} / (2 sqrt({stiffness} {mass}))", (damping, stiffness, mass),
+                        _DampingRatio(damping, stiffness, mass), distribution)
 
 
 @dataclass(frozen=True)
@@ -129,7 +167,8 @@ def body_damping_constraint(prefix: str, lower: float = 0.1, upper: float = 0.6)
         raise HsiloopError(f"body_damping_constraint: need 0 <= lower < upper, received {lower!r}, {upper!r}")
     names = tuple(f"{prefix}.{n}" for n in ("m1", "c1", "k1", "m2", "c2", "k2"))
 
-    return Constraint(f"modal damping ratios of {prefix} in [{lower:g}, {upper:g}]", names, _BodyDampingWithin(names, lower, upper))
+    return Constraint(f"modal damping ratios of {prefix} in [{lower:g}, {upper:g}]", names, _BodyDampingWithin(names, lower, upper),
+                      "damping_ratios")
 
 
 @dataclass

@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import difflib
+import re
 import tomllib
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from importlib import resources
 
 import numpy as np
@@ -13,9 +14,18 @@ from numpy.typing import NDArray
 
 from ..errors import HsiloopError
 from .distributions import Distribution, Gamma, InverseGamma, LogNormal, Normal, TruncatedNormal, Uniform
-from .prior import Constraint, DerivedPrior, body_damping_constraint, natural_frequency_prior, total_mass_prior
+from .prior import (
+    Constraint,
+    DerivedPrior,
+    body_damping_constraint,
+    damping_ratio_prior,
+    natural_frequency_hz_prior,
+    natural_frequency_prior,
+    total_mass_prior,
+)
 
-__all__ = ["DISTRIBUTIONS", "PriorSpec", "distribution_from_spec", "thesis_priors", "thesis_table_names"]
+__all__ = ["DERIVED_QUANTITIES", "DISTRIBUTIONS", "PriorSpec", "derived_prior", "distribution_from_spec", "table_parameters",
+           "thesis_priors", "thesis_table_names"]
 
 #: Distribution name -> (class, its parameter names).
 DISTRIBUTIONS: dict[str, tuple[type[Distribution], tuple[str, ...]]] = {
@@ -94,13 +104,57 @@ class PriorSpec:
                          [*self.constraints, *other.constraints], "; ".join(filter(None, [self.description, other.description])))
 
 
+#: The shipped prior tables: the thesis' as printed, and body priors grounded in the literature.
+_TABLE_FILES = ("thesis_priors.toml", "literature_priors.toml")
+
+
 def _tables() -> dict:
-    return tomllib.loads(resources.files("hsiloop.data").joinpath("thesis_priors.toml").read_text())
+    out: dict = {}
+    for name in _TABLE_FILES:
+        out.update(tomllib.loads(resources.files("hsiloop.data").joinpath(name).read_text(encoding="utf-8")))
+    return out
+
+
+def table_parameters(table: str) -> set[str]:
+    """The parameters a shipped table has priors for (sigma, derived priors and constraints aside)."""
+    return {k for k in _tables()[table] if k not in ("description", "derived", "constraints", "sigma")}
 
 
 def thesis_table_names() -> list[str]:
-    """The shipped tables: table_3_1, table_3_2, table_4_2, table_4_3, table_4_6, table_4_8."""
+    """The shipped tables: the thesis' table_3_1, table_3_2, table_4_2, table_4_3, table_4_6, table_4_8, and the
+    literature's body_sdof_literature, body_2dof_literature."""
     return list(_tables())
+
+
+_SQRT_RATIO = re.compile(r"^sqrt\(\s*(\w+)\s*/\s*(\w+)\s*\)$")
+_SQRT_RATIO_HZ = re.compile(r"^sqrt\(\s*(\w+)\s*/\s*(\w+)\s*\)\s*/\s*\(\s*2\s*pi\s*\)$")
+_DAMPING_RATIO = re.compile(r"^(\w+)\s*/\s*\(\s*2\s*sqrt\(\s*(\w+)\s+(\w+)\s*\)\s*\)$")
+_SUM = re.compile(r"^\w+(\s*\+\s*\w+)+$")
+
+#: The quantities a derived prior can be on, as written in a table or a study file.
+DERIVED_QUANTITIES = ("sqrt(k / m)  [rad/s]", "sqrt(k / m) / (2 pi)  [Hz]", "c / (2 sqrt(k m))  [damping ratio]",
+                      "m1 + m2  [a sum]")
+
+
+def derived_prior(key: str, entry: Mapping, prefix: str, where: str) -> DerivedPrior:
+    """A derived prior from a table or study-file entry ``{quantity = "...", distribution = ..., ...}``."""
+    if not isinstance(entry, Mapping) or "quantity" not in entry:
+        raise HsiloopError(f"{where}: expected a table with 'quantity' and a distribution, or \"none\" to remove it, "
+                           f"received {entry!r}")
+    dist = distribution_from_spec(entry, where)
+    quantity = str(entry["quantity"]).strip()
+    name = lambda x: f"{prefix}.{x}"  # noqa: E731
+    if m := _SQRT_RATIO_HZ.match(quantity):
+        out = natural_frequency_hz_prior(name(m[1]), name(m[2]), dist)
+    elif m := _SQRT_RATIO.match(quantity):
+        out = natural_frequency_prior(name(m[1]), name(m[2]), dist)
+    elif m := _DAMPING_RATIO.match(quantity):
+        out = damping_ratio_prior(name(m[1]), name(m[2]), name(m[3]), dist)
+    elif _SUM.match(quantity):
+        out = total_mass_prior([name(x.strip()) for x in quantity.split("+")], dist)
+    else:
+        raise HsiloopError(f"{where}: cannot read the quantity {quantity!r}; expected one of: {'; '.join(DERIVED_QUANTITIES)}")
+    return replace(out, key=key)
 
 
 def thesis_priors(table: str, prefix: str, parameters: Sequence[str] | None = None, *, include_sigma: bool = False) -> PriorSpec:
@@ -137,13 +191,7 @@ def thesis_priors(table: str, prefix: str, parameters: Sequence[str] | None = No
         if wanted is None or name in wanted:
             spec.blocks[f"{prefix}.{name}"] = distribution_from_spec(entry, f"{table}.{name}")
     for label, entry in derived.items():
-        dist = distribution_from_spec(entry, f"{table}.derived.{label}")
-        quantity = entry["quantity"]
-        if quantity.startswith("sqrt("):
-            k, m = (x.strip() for x in quantity[5:-1].split("/"))
-            spec.derived.append(natural_frequency_prior(f"{prefix}.{k}", f"{prefix}.{m}", dist))
-        else:
-            spec.derived.append(total_mass_prior([f"{prefix}.{x.strip()}" for x in quantity.split("+")], dist))
+        spec.derived.append(derived_prior(label, entry, prefix, f"{table}.derived.{label}"))
     if "damping_ratios" in constraints:
         c = constraints["damping_ratios"]
         spec.constraints.append(body_damping_constraint(prefix, c["lower"], c["upper"]))

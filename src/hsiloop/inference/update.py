@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -13,18 +13,21 @@ from ..errors import HsiloopError
 from ..measurements.frf import Observation
 from ..models import TransferModel
 from .diagnostics import Convergence, ParameterSummary, summarize
-from .distributions import InverseGamma, MultivariateNormal
-from .fit import PreliminaryFit, gauss_newton_covariance, occupant_start, preliminary_fit
+from .distributions import InverseGamma, MultivariateNormal, TruncatedNormal
+from .fit import PreliminaryFit, gain_direction, gauss_newton_covariance, occupant_start, preliminary_fit
 from .likelihood import ErrorForm, FRFLikelihood
 from .metropolis import MCMCResult, metropolis
 from .predictive import PredictiveCheck, posterior_predictive
 from .prior import JointPrior
 from .results import to_inference_data
 from .tables import PriorSpec
-from .target import Target
+from .target import Reparameterised, Target
 from .tmcmc import TMCMCResult, tmcmc
 
-__all__ = ["UpdateSettings", "UpdateResult", "calibrate"]
+__all__ = ["BETWEEN_HITS", "MAX_FIT_MISFIT", "UpdateSettings", "UpdateResult", "calibrate", "fit_failure", "fit_misfit"]
+
+#: Models of the variability between impact tests (see :class:`UpdateSettings`).
+BETWEEN_HITS = ("gain", "none")
 
 logger = logging.getLogger(__name__)
 
@@ -39,6 +42,21 @@ class UpdateSettings:
     (Gauss–Newton covariance, standard deviations inflated by
     ``reference_inflation``) instead of the prior; ``"prior"`` is the
     textbook start, hopeless for Table 4.3's +-1e4 controller priors.
+
+    ``max_iterations`` caps the iterations per chain when a run that has
+    not converged is extended (see :func:`calibrate`); None is 8 times
+    ``n_iterations``; an extended run keeps at most ``max_kept`` draws per
+    chain (thinned by two each time it would exceed it).
+
+    ``between_hits`` is the model of the variability between impact tests.
+    ``"gain"`` (default): every hit has a gain of its own, Normal(1, tau)
+    with tau (``gain_scatter``) unknown, half-normal with scale
+    ``gain_scatter_scale`` a priori; the gains are integrated out (see
+    :class:`FRFLikelihood`), and since scatter can only be learnt from
+    several hits, D1's hits join D2's in the calibration (D1 alone still
+    gives the preliminary fit and sigma's prior). ``"none"``: the thesis'
+    reading, the posterior on D2 alone with every hit the same structure
+    (over-confident when hits scatter; for reproducing the thesis).
     """
 
     n_tmcmc: int = 2000
@@ -52,11 +70,37 @@ class UpdateSettings:
     reference: str = "fit"
     reference_inflation: float = 3.0
     progress: bool = False
+    between_hits: str = "gain"
+    gain_scatter_scale: float = 0.1
+    max_iterations: int | None = None
+    max_kept: int = 2000
+
+    @property
+    def iteration_cap(self) -> int:
+        """Iterations per chain at most, extensions included."""
+        return self.max_iterations if self.max_iterations is not None else 8 * self.n_iterations
+
+    def __post_init__(self) -> None:
+        if self.between_hits not in BETWEEN_HITS:
+            raise HsiloopError(f"UpdateSettings: between_hits must be one of {', '.join(BETWEEN_HITS)}, "
+                               f"received {self.between_hits!r}")
+        if self.max_iterations is not None and self.max_iterations < self.n_iterations:
+            raise HsiloopError(f"UpdateSettings: max_iterations ({self.max_iterations}) must be at least n_iterations "
+                               f"({self.n_iterations})")
+        if not (np.isfinite(self.gain_scatter_scale) and 0 < self.gain_scatter_scale <= 0.5):
+            raise HsiloopError(f"UpdateSettings: gain_scatter_scale must be in (0, 0.5], received {self.gain_scatter_scale!r}")
 
 
 @dataclass(frozen=True)
 class UpdateResult:
-    """Everything one calibration produced."""
+    """Everything one calibration produced.
+
+    ``names`` are the sampled parameters (the model's, then sigma). With the
+    between-hit gain model, ``gain_scatter`` holds a draw of tau per kept
+    draw, (n_chains, n_kept), from its conditional posterior (the sampler
+    integrates it out); ``summaries`` and ``correlation`` then include it,
+    last.
+    """
 
     model: TransferModel
     names: tuple[str, ...]
@@ -71,6 +115,7 @@ class UpdateResult:
     prior_draws: NDArray[np.float64]
     idata_attrs: dict
     likelihood: FRFLikelihood | None = None
+    gain_scatter: NDArray[np.float64] | None = None
 
     @property
     def idata(self):
@@ -82,7 +127,8 @@ class UpdateResult:
         """
         cached = self.__dict__.get("_idata")
         if cached is None:
-            cached = to_inference_data(self.mcmc, self.likelihood, self.prior_draws, attrs=self.idata_attrs)
+            cached = to_inference_data(self.mcmc, self.likelihood, self.prior_draws, attrs=self.idata_attrs,
+                                       gain_scatter=self.gain_scatter)
             object.__setattr__(self, "_idata", cached)
         return cached
 
@@ -101,6 +147,19 @@ class UpdateResult:
     def samples(self) -> NDArray[np.float64]:
         """All kept posterior draws, (n, dim)."""
         return self.mcmc.flat()
+
+    @property
+    def model_names(self) -> tuple[str, ...]:
+        """The model's parameters: :attr:`names` without sigma."""
+        return tuple(self.model.parameter_names)
+
+    def model_samples(self) -> NDArray[np.float64]:
+        """Posterior draws of the model's parameters only, (n, n_model_params)."""
+        return self.samples()[:, : self.model.n_params]
+
+    def model_means(self) -> NDArray[np.float64]:
+        """Posterior means of the model's parameters."""
+        return np.array([self.summary(n).mean for n in self.model_names])
 
 
 def _support(spec: PriorSpec, name: str) -> tuple[float, float]:
@@ -122,6 +181,57 @@ def _prior_scales(spec: PriorSpec, names: Sequence[str]) -> NDArray:
     return np.array([scales[n] for n in names])
 
 
+#: A preliminary fit whose RMS error exceeds this fraction of the measured FRF's RMS, with its peak
+#: away from the measured one (or twice this fraction wherever its peak), is a failed fit.
+MAX_FIT_MISFIT = 0.5
+
+
+def fit_misfit(likelihood: FRFLikelihood, fit: PreliminaryFit) -> float:
+    """The fit's RMS error relative to the measured values' RMS (in log units for log-magnitude errors)."""
+    if likelihood.error == "log_magnitude":
+        return float(fit.rmse)
+    return float(fit.rmse / np.sqrt(np.mean(likelihood.observed**2)))
+
+
+def fit_failure(likelihood: FRFLikelihood, fit: PreliminaryFit) -> str | None:
+    """Why a preliminary fit cannot be passed to the sampler, or None.
+
+    A fit fails when its RMS error exceeds twice :data:`MAX_FIT_MISFIT` of the
+    measured FRF's RMS (it explains nothing), or exceeds it while the model's
+    largest response lies more than a quarter of the selected lines from the
+    measured one (it fits another mode). A model that has the peak in the
+    right place but the wrong height (a mass-only occupant) is not a failed
+    fit: it is a poor model, for the evidence to rank.
+    """
+    misfit = fit_misfit(likelihood, fit)
+    observed = np.abs(np.concatenate([o.values for o in likelihood.observations]))
+    model = np.abs(likelihood.model.evaluate(likelihood.observation_s, fit.theta[None, :], check=False)[0])
+    gap = abs(int(np.argmax(model)) - int(np.argmax(observed)))
+    far = gap > max(2, observed.size // 4)
+    if misfit > 2 * MAX_FIT_MISFIT or (misfit > MAX_FIT_MISFIT and far):
+        where = f"; its peak is {gap} lines from the measured one" if far else ""
+        return (f"the preliminary fit on D1 failed: its RMS error is {100 * misfit:.0f} % of the measured FRF's{where}; "
+                "the model cannot follow the record from these starts, so it is not passed to the sampler")
+    return None
+
+
+def _prior_transform(spec: PriorSpec, names: Sequence[str]) -> NDArray:
+    """theta = start + A z for the preliminary fit: a Cholesky factor for correlated (multivariate normal) blocks,
+    the prior standard deviations elsewhere."""
+    index = {n: i for i, n in enumerate(names)}
+    a = np.diag(_prior_scales(spec, names))
+    for key, dist in spec.blocks.items():
+        if isinstance(dist, MultivariateNormal) and not isinstance(key, str):
+            rows = [index[k] for k in key]
+            cov = dist.covariance
+            try:
+                chol = np.linalg.cholesky(0.5 * (cov + cov.T))
+            except np.linalg.LinAlgError:
+                continue
+            a[np.ix_(rows, rows)] = chol
+    return a
+
+
 def calibrate(
     model: TransferModel,
     prior: PriorSpec,
@@ -134,6 +244,7 @@ def calibrate(
     start: NDArray | None = None,
     error: ErrorForm = "magnitude",
     stability: bool = True,
+    label: str | None = None,
 ) -> UpdateResult:
     """Update one model: preliminary fit on D1, posterior on D2, predictive check on D3.
 
@@ -152,17 +263,30 @@ def calibrate(
     error : {"magnitude", "log_magnitude", "complex"}
     stability : bool
         Prior density zero where the model is unstable (Appendix A).
+    label : str, optional
+        The model's name in log messages (default: its kind).
+
+    Notes
+    -----
+    The chains run ``settings.n_iterations``, then, until every parameter
+    has R-hat <= 1.01, bulk and tail ESS >= 400 and |Geweke z| within its
+    bound, are extended (the kept length doubled each round, the proposal
+    fixed) up to ``settings.max_iterations`` per chain; a result still not
+    converged at the cap says so (``convergence.converged`` False).
     """
     settings = settings or UpdateSettings()
+    label = label or model.kind
     rng = np.random.default_rng(seed)
     names = tuple(model.parameter_names)
     missing = [n for n in names if not any(n == k or (not isinstance(k, str) and n in k) for k in prior.blocks)]
     if missing:
         raise HsiloopError(f"calibrate: no prior for {', '.join(missing)}")
     # With the stability constraint in the prior the likelihood need not test it again.
+    d1, d2, d3 = (list(d) if isinstance(d, (list, tuple)) else [d] for d in (d1, d2, d3))
+    scatter = TruncatedNormal(0.0, settings.gain_scatter_scale, 0.0, 0.5) if settings.between_hits == "gain" else None
     l1 = FRFLikelihood(model, d1, error, require_stable=True)
-    l2 = FRFLikelihood(model, d2, error, require_stable=not stability)
-    l3 = FRFLikelihood(model, d3, error, require_stable=True)
+    l2 = FRFLikelihood(model, d1 + d2 if scatter is not None else d2, error, require_stable=not stability, gain_scatter=scatter)
+    l3 = FRFLikelihood(model, d3, error, require_stable=True, gain_scatter=scatter)
     scale = _prior_scales(prior, names)
     base = JointPrior(names, prior.blocks, prior.derived, prior.constraints, model if stability else None)
     if start is None:
@@ -174,7 +298,7 @@ def calibrate(
         if occupants:
             # Structure at its prior means; occupants matched to the measured apparent mass.
             n_struct = model.structure.n_params
-            first = d1[0] if isinstance(d1, (list, tuple)) else d1
+            first = d1[0]
             # Magnitudes spread log-uniformly over 1e-3..1e4 with both signs, inside the
             # block supports: a +-1e4 box drawn uniformly never proposes ti ~ 0.04 s.
             n_occ = len(names) - n_struct
@@ -192,27 +316,42 @@ def calibrate(
         r = l1.residuals(candidates[ok])
         objective = 0.5 * l1.n_points * np.log(np.mean(r * r, axis=1)) - base.log_density(candidates[ok])
         ranked = candidates[ok][np.argsort(objective)]
-        fits = [preliminary_fit(l1, c, scale, log_prior=base.log_density) for c in ranked[:2]]
-        fit = min(fits, key=lambda f: 0.5 * l1.n_points * np.log(f.mse) - base.log_density(f.theta[None, :])[0])
+        transform = _prior_transform(prior, names)
+        def objective_of(f: PreliminaryFit) -> float:
+            return float(0.5 * l1.n_points * np.log(f.mse) - base.log_density(f.theta[None, :])[0])
+
+        fits = [preliminary_fit(l1, c, transform, log_prior=base.log_density) for c in ranked[:3]]
+        fit = min(fits, key=objective_of)
+        if fit_failure(l1, fit) and ranked.shape[0] > 3:  # more starts before giving up
+            logger.info("%s: preliminary fit misses D1 by %.0f %%; trying more starts", label, 100 * fit_misfit(l1, fit))
+            fits += [preliminary_fit(l1, c, transform, log_prior=base.log_density) for c in ranked[3:10]]
+            fit = min(fits, key=objective_of)
     else:
         start = np.asarray(start, dtype=float).reshape(-1)
         base.check_point(start)
-        fit = preliminary_fit(l1, start, scale, log_prior=base.log_density)
+        fit = preliminary_fit(l1, start, _prior_transform(prior, names), log_prior=base.log_density)
+    failure = fit_failure(l1, fit)
+    if failure:
+        raise HsiloopError(f"calibrate: {label}: {failure}")
     beta = fit.sigma_beta(settings.sigma_alpha)
     logger.info("preliminary fit on D1: rmse %.4g, sigma prior InverseGamma(%g, %.4g)", fit.rmse, settings.sigma_alpha, beta)
+    error_priors: dict = {"sigma": InverseGamma(settings.sigma_alpha, beta)}
+    error_names = tuple(error_priors)
     joint = JointPrior(
-        (*names, "sigma"), {**prior.blocks, "sigma": InverseGamma(settings.sigma_alpha, beta)}, prior.derived,
-        prior.constraints, model if stability else None,
+        (*names, *error_names), {**prior.blocks, **error_priors}, prior.derived, prior.constraints,
+        model if stability else None,
     )
     target = Target(joint, l2)
     if settings.reference == "fit":
         # Start the tempering from a broad Gaussian around the fit (see tmcmc). A fit
         # on the edge of a thin stable region (a PD controller's) may need it narrower.
         base_cov = gauss_newton_covariance(l2, fit.theta, fit.rmse, scale)
+        if scatter:  # the hits' common gain is known only to about the scatter's size
+            direction = gain_direction(l1, fit.theta)
+            base_cov = base_cov + settings.gain_scatter_scale**2 * np.outer(direction, direction)
         for shrink in 10.0 ** -np.arange(0, 11, 0.5):
             cov = base_cov * (settings.reference_inflation * shrink) ** 2
-            reference = JointPrior((*names, "sigma"), {tuple(names): MultivariateNormal(fit.theta, cov),
-                                                        "sigma": InverseGamma(settings.sigma_alpha, beta)})
+            reference = JointPrior((*names, *error_names), {tuple(names): MultivariateNormal(fit.theta, cov), **error_priors})
             try:
                 pilot = tmcmc(target, rng, n_samples=settings.n_tmcmc, reference=reference, progress=settings.progress)
                 break
@@ -224,15 +363,23 @@ def calibrate(
         pilot = tmcmc(target, rng, n_samples=settings.n_tmcmc, progress=settings.progress)
     picks = rng.choice(pilot.samples.shape[0], settings.n_chains, replace=pilot.samples.shape[0] < settings.n_chains)
     dim = len(joint.names)
-    cov = np.cov(pilot.samples, rowvar=False).reshape(dim, dim) * 2.38**2 / dim
+    # Integral times are sampled as 1 / ti, where a PID's ridge is straight (see Reparameterised).
+    sampler = Reparameterised(target, [i for i, n in enumerate(joint.names) if n in _reciprocal_names(model)])
+    pilot_u = sampler.to_u(pilot.samples)
+    cov = np.cov(pilot_u, rowvar=False).reshape(dim, dim) * 2.38**2 / dim
     chains = metropolis(
-        target, pilot.samples[picks], rng, n_iterations=settings.n_iterations, burn_in=settings.burn_in,
+        sampler, pilot_u[picks], rng, n_iterations=settings.n_iterations, burn_in=settings.burn_in,
         thin=settings.thin, proposal_covariance=cov, progress=settings.progress,
     )
-    summaries, convergence, corr = summarize(chains.samples, chains.names)
+    scatter_rng = np.random.default_rng([seed, 1])  # the gain-scatter draws' own stream: extensions do not shift it
+    chains, (summaries, convergence, corr), gain_scatter = _until_converged(
+        sampler, chains, rng, settings, label, l2 if scatter is not None else None, scatter_rng)
+    chains = _in_theta(sampler, chains)
     if not convergence.converged:
-        logger.warning("NOT CONVERGED (%s): %s", model.kind, "; ".join(convergence.reasons))
-    check = posterior_predictive(l3, chains.flat(), rng, n_draws=settings.n_predictive)
+        logger.warning("%s: NOT CONVERGED after %d iterations per chain (the cap, sampler.max_iterations): %s", label,
+                       chains.n_iterations, "; ".join(convergence.reasons))
+    check = posterior_predictive(l3, chains.flat(), rng, n_draws=settings.n_predictive,
+                                 gain_scatter=None if gain_scatter is None else gain_scatter.reshape(-1))
     try:
         prior_draws, prior_note = joint.sample(rng, 2000, max_rounds=50), "joint prior"
     except HsiloopError:
@@ -240,16 +387,100 @@ def calibrate(
         prior_note = "block priors only: the constraints leave too little mass for rejection sampling"
     attrs = {"seed": int(seed), "tmcmc_log_evidence": pilot.log_evidence, "converged": int(convergence.converged),
              "sigma_prior": f"InverseGamma(alpha={settings.sigma_alpha:g}, beta={beta:.6g})",
-             "stability_constraint": int(stability), "prior_group": prior_note}
+             "stability_constraint": int(stability), "prior_group": prior_note,
+             "between_hits": settings.between_hits, "calibration_hits": len(l2.observations)}
     return UpdateResult(model, joint.names, fit, joint, pilot, chains, summaries, convergence, corr, check, prior_draws,
-                        attrs, l2)
+                        attrs, l2, gain_scatter)
+
+
+def _joined(first: MCMCResult, more: MCMCResult) -> MCMCResult:
+    """Two consecutive runs of the same chains as one."""
+    n1, n2 = first.samples.shape[1], more.samples.shape[1]
+    return MCMCResult(
+        first.names, np.concatenate([first.samples, more.samples], axis=1),
+        np.concatenate([first.log_likelihood, more.log_likelihood], axis=1),
+        np.concatenate([first.log_prior, more.log_prior], axis=1),
+        (first.acceptance_rate * n1 + more.acceptance_rate * n2) / (n1 + n2), first.n_iterations + more.n_iterations,
+        first.burn_in, first.thin, first.n_evaluations + more.n_evaluations, first.wall_time_s + more.wall_time_s,
+        more.proposal_covariance,
+    )
+
+
+def _thinned(chains: MCMCResult, max_kept: int) -> MCMCResult:
+    """Every second kept draw, thin doubled, until at most ``max_kept`` per chain (memory stays bounded)."""
+    while chains.samples.shape[1] > max_kept:
+        chains = replace(chains, samples=chains.samples[:, 1::2], log_likelihood=chains.log_likelihood[:, 1::2],
+                         log_prior=chains.log_prior[:, 1::2], thin=2 * chains.thin)
+    return chains
+
+
+def _dropped_first_half(chains: MCMCResult) -> MCMCResult:
+    """The chains with the first half of their kept draws counted as burn-in."""
+    half = chains.samples.shape[1] // 2
+    return replace(chains, samples=chains.samples[:, half:], log_likelihood=chains.log_likelihood[:, half:],
+                   log_prior=chains.log_prior[:, half:], burn_in=chains.burn_in + half * chains.thin)
+
+
+def _reciprocal_names(model: TransferModel) -> set[str]:
+    """Composed names of the integral times (``occupant1.ti``), sampled as reciprocals."""
+    return {n for n in model.parameter_names if n.rsplit(".", 1)[-1] == "ti"}
+
+
+def _in_theta(sampler: Reparameterised, chains: MCMCResult) -> MCMCResult:
+    """Chains run in the sampler's coordinates, as draws of theta (log prior without the Jacobian)."""
+    if not sampler.columns.size:
+        return chains
+    flat = chains.flat()
+    jac = sampler.log_jacobian(flat).reshape(chains.log_prior.shape)
+    return replace(chains, samples=sampler.to_theta(chains.samples), log_prior=chains.log_prior - jac)
+
+
+def _verdict(chains: MCMCResult, likelihood: FRFLikelihood | None, rng: np.random.Generator,
+             sampler: Reparameterised | None = None):
+    """Summaries, convergence and correlation of the chains (in theta), with a gain-scatter draw per kept draw when
+    modelled."""
+    if sampler is not None:
+        chains = _in_theta(sampler, chains)
+    if likelihood is None:
+        return summarize(chains.samples, chains.names), None
+    tau = likelihood.scatter_draws(rng, chains.flat()).reshape(chains.samples.shape[:2])
+    augmented = np.concatenate([chains.samples, tau[:, :, None]], axis=2)
+    return summarize(augmented, (*chains.names, "gain_scatter")), tau
+
+
+def _until_converged(target: Reparameterised, chains: MCMCResult, rng: np.random.Generator, settings: UpdateSettings, label: str,
+                     scatter: FRFLikelihood | None, scatter_rng: np.random.Generator) -> tuple[MCMCResult, tuple, NDArray | None]:
+    """Extend the chains, doubling their kept length, until converged or at ``settings.iteration_cap``.
+
+    After each extension the draws are judged whole and, if the early part
+    still drifts (Geweke), with their first half counted as burn-in; the
+    first verdict that converges is kept, else the whole. With a gain
+    scatter between hits, its draws (one per kept draw) are judged too.
+    """
+    cap = settings.iteration_cap
+    chains = _thinned(chains, settings.max_kept)
+    verdict, tau = _verdict(chains, scatter, scatter_rng, target)
+    while not verdict[1].converged and chains.n_iterations < cap:
+        extra = min(chains.samples.shape[1] * chains.thin, cap - chains.n_iterations)
+        logger.info("%s: not converged at %d iterations (%s); extending by %d", label, chains.n_iterations,
+                    "; ".join(verdict[1].reasons), extra)
+        more = metropolis(target, chains.samples[:, -1], rng, n_iterations=extra, burn_in=0, thin=chains.thin,
+                          proposal_covariance=chains.proposal_covariance, adapt=False, progress=settings.progress)
+        chains = _thinned(_joined(chains, more), settings.max_kept)
+        verdict, tau = _verdict(chains, scatter, scatter_rng, target)
+        if not verdict[1].converged:
+            trimmed = _dropped_first_half(chains)
+            trimmed_verdict, trimmed_tau = _verdict(trimmed, scatter, scatter_rng, target)
+            if trimmed_verdict[1].converged:
+                chains, verdict, tau = trimmed, trimmed_verdict, trimmed_tau
+    return chains, verdict, tau
 
 
 def structure_prior_from(result: UpdateResult, *, correlated: bool = True) -> PriorSpec:
     """The structure's posterior as the next step's prior (eq. 2.11, Table 4.2), moment-matched."""
     from .prior import posterior_to_prior
 
-    names = [n for n in result.names if n != "sigma"]
+    names = list(result.model_names)
     samples = result.samples()
     blocks = posterior_to_prior({n: samples[:, i] for i, n in enumerate(result.names)}, names, correlated=correlated)
     kind = "correlated Normal" if correlated and isinstance(next(iter(blocks.values())), MultivariateNormal) else "Normal"

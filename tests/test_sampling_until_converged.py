@@ -1,0 +1,88 @@
+"""Sampling until converged: reciprocal coordinates for integral times, lost chains restarted, extension to a cap,
+and a preliminary fit that fails loudly instead of being sampled."""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+import pytest
+import scipy.stats as st
+
+from hsiloop import PD, PI, SDOF, ClosedLoop
+from hsiloop.configurations import configuration_a
+from hsiloop.errors import HsiloopError
+from hsiloop.inference import JointPrior, Normal, Target, Uniform, UpdateSettings, calibrate, metropolis, thesis_priors
+from hsiloop.inference.target import Reparameterised
+from hsiloop.measurements import estimate_frf, simulate_hits
+
+
+def test_reciprocal_coordinates_keep_the_distribution():
+    """Uniform(0.5, 2) x Normal(0, 1) sampled with the first column as 1 / theta: the same distribution back."""
+    prior = JointPrior(["a", "b"], {"a": Uniform(0.5, 2.0), "b": Normal(0.0, 1.0)})
+    target = Target(prior, lambda theta: np.zeros(theta.shape[0]))
+    sampler = Reparameterised(target, [0])
+    start = sampler.to_u(np.column_stack([np.linspace(0.6, 1.9, 16), np.linspace(-1.5, 1.5, 16)]))
+    chains = metropolis(sampler, start, 1, n_iterations=6000, burn_in=1000)
+    theta = sampler.to_theta(chains.flat())
+    # 16 x 5000 correlated draws: KS on a thinned subset (every 50th, ~1,600 nearly independent draws).
+    thinned = theta[::50]
+    assert st.kstest(thinned[:, 0], st.uniform(0.5, 1.5).cdf).pvalue > 0.01
+    assert st.kstest(thinned[:, 1], st.norm().cdf).pvalue > 0.01
+    # Without the Jacobian the density in u would be flat in 1/a: the mean of a would be ~1.0, not 1.25.
+    assert abs(np.mean(theta[:, 0]) - 1.25) < 0.03
+
+
+def test_lost_chains_restart_from_good_ones():
+    """Two narrow modes 40 nats apart, 10 rad apart: chains started in the poor one are moved halfway through burn-in."""
+    def log_like(theta):
+        x = theta[:, 0]
+        return np.logaddexp(-0.5 * ((x - 5.0) / 0.1) ** 2, -0.5 * ((x + 5.0) / 0.1) ** 2 - 40.0)
+
+    target = Target(JointPrior(["x"], {"x": Uniform(-20.0, 20.0)}), log_like)
+    start = np.concatenate([np.full(12, 5.0), np.full(4, -5.0)])[:, None] + 1e-3 * np.arange(16)[:, None]
+    options = dict(n_iterations=2000, burn_in=1000, differential_evolution=0.0, adapt=False, proposal_covariance=[[0.01]])
+    kept = metropolis(target, start, 2, **options)
+    assert np.all(kept.samples[:, :, 0] > 0)  # every chain in the dominant mode
+    stuck = metropolis(target, start, 2, reset_outliers=False, **options)
+    assert np.sum(np.all(stuck.samples[:, :, 0] < 0, axis=1)) == 4
+
+
+def _data(model, seed, tau):
+    hits = simulate_hits(model, seed=seed)
+    return [estimate_frf([h], exponential_tau_s=tau, force_window_s=0.2).select_peak(25) for h in hits]
+
+
+def test_unconverged_chains_are_extended_and_named_at_the_cap(caplog):
+    d1, d2, d3 = _data(configuration_a(None), 0, 1.0)
+    prior = thesis_priors("table_3_1", "structure")
+    short = UpdateSettings(n_tmcmc=500, n_chains=8, n_iterations=300, burn_in=150, max_iterations=300)
+    with caplog.at_level(logging.WARNING, logger="hsiloop"):
+        capped = calibrate(ClosedLoop(SDOF()), prior, d1, d2, d3, seed=0, settings=short, label="empty slab")
+    assert not capped.convergence.converged and capped.mcmc.n_iterations == 300
+    assert any("empty slab: NOT CONVERGED after 300 iterations" in r.getMessage() for r in caplog.records)
+    longer = UpdateSettings(n_tmcmc=500, n_chains=8, n_iterations=300, burn_in=150, max_iterations=40_000, max_kept=1000)
+    extended = calibrate(ClosedLoop(SDOF()), prior, d1, d2, d3, seed=0, settings=longer)
+    assert extended.convergence.converged, extended.convergence.reasons
+    assert 300 < extended.mcmc.n_iterations <= 40_000
+    assert extended.mcmc.samples.shape[1] <= 1000  # thinned to stay bounded
+    assert extended.gain_scatter.shape == extended.mcmc.samples.shape[:2]
+
+
+def test_a_model_that_cannot_fit_the_records_is_a_failed_calibration():
+    """A PD controller on a PI person's records: its fit misses by several times the FRF, and says so."""
+    empty = calibrate(ClosedLoop(SDOF()), thesis_priors("table_3_1", "structure"), *_data(configuration_a(None), 0, 1.0),
+                      seed=0, settings=UpdateSettings(n_tmcmc=500, n_chains=8, n_iterations=2000, burn_in=1000))
+    from hsiloop.inference import structure_prior_from
+
+    occupied = _data(configuration_a(), 1, None)
+    prior = structure_prior_from(empty).merged(thesis_priors("table_4_3", "occupant1", ["kp", "td"]))
+    with pytest.raises(HsiloopError, match=r"calibrate: PD: the preliminary fit on D1 failed: its RMS error is \d+ % of the "
+                                           r"measured FRF's"):
+        calibrate(ClosedLoop(SDOF(), [PD()]), prior, *occupied, seed=1, label="PD",
+                  settings=UpdateSettings(n_tmcmc=500, n_chains=8, n_iterations=2000, burn_in=1000))
+    # The PI that made the records fits, in the prior's whitened coordinates, from the same structure posterior.
+    prior_pi = structure_prior_from(empty).merged(thesis_priors("table_4_3", "occupant1", ["kp", "ti"]))
+    pi = calibrate(ClosedLoop(SDOF(), [PI()]), prior_pi, *occupied, seed=1,
+                   settings=UpdateSettings(n_tmcmc=500, n_chains=8, n_iterations=2000, burn_in=1000))
+    assert abs(pi.fit.theta[3] - 33.7) < 2.0 and abs(pi.fit.theta[4] - 0.036) < 0.002
