@@ -41,7 +41,8 @@ def test_lost_chains_restart_from_good_ones():
 
     target = Target(JointPrior(["x"], {"x": Uniform(-20.0, 20.0)}), log_like)
     start = np.concatenate([np.full(12, 5.0), np.full(4, -5.0)])[:, None] + 1e-3 * np.arange(16)[:, None]
-    options = dict(n_iterations=2000, burn_in=1000, differential_evolution=0.0, adapt=False, proposal_covariance=[[0.01]])
+    options = {"n_iterations": 2000, "burn_in": 1000, "differential_evolution": 0.0, "adapt": False,
+               "proposal_covariance": [[0.01]]}
     kept = metropolis(target, start, 2, **options)
     assert np.all(kept.samples[:, :, 0] > 0)  # every chain in the dominant mode
     stuck = metropolis(target, start, 2, reset_outliers=False, **options)

@@ -250,7 +250,8 @@ def test_resume_after_an_interruption_gives_the_same_summary(small_run, tmp_path
     assert main(["run", str(study), "--out", str(out), "--quiet", "--workers", "1"]) == 130
     assert not (out / "summary.json").exists()
     done = sorted(p.name for p in (out / ".hsiloop" / "checkpoints" / "small_A").iterdir())
-    assert done == ["evidence_PI.pkl", "model_PI.pkl", "model_SDOF_body.pkl", "structure.pkl"]
+    # Calibrations first, then the sensitivity, then the evidences (longest stages first).
+    assert done == ["evidence_PI.pkl", "model_PI.pkl", "model_SDOF_body.pkl", "sensitivity_occupied.pkl", "structure.pkl"]
     monkeypatch.setattr(pipeline_module, "_evidence", original)
     calls = []
     monkeypatch.setattr(pipeline_module, "_calibrate_structure", lambda p: calls.append(p) or pytest.fail("re-ran"))

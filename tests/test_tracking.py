@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hsiloop import PI, SDOF, ClosedLoop, HsiloopError, Mass, PolesZeros, SDOFBody
-from hsiloop.configurations import CONFIGURATION_B_STRUCTURE, PERSONS, configuration_b
+from hsiloop import SDOF, ClosedLoop, HsiloopError, Mass, PolesZeros, SDOFBody
+from hsiloop.configurations import CONFIGURATION_B_STRUCTURE, configuration_b
 from hsiloop.models import track_modes
 from hsiloop.study.summary import occupied_modes
 

@@ -29,7 +29,7 @@ def cli(verbose: bool) -> None:
 
     \b
     Start here:
-      hsiloop demo                          the thesis end to end on simulated records (~2 min)
+      hsiloop demo                          the thesis end to end on simulated records (~3 min)
       hsiloop run examples/configuration_a.toml --out results
     A study file (TOML) describes the records, the models, their priors and the
     settings; examples/configuration_a.toml documents every key.
@@ -106,6 +106,8 @@ def check(study: str) -> None:
         click.echo(f"  condition {name}: {len(cond.records)} records, {cond.observations[0].values.size} points each")
     click.echo(f"  structure: {s.structure.kind}; candidates: {', '.join(m.name for m in s.models)}"
                + (f"; groups: {', '.join(g.name for g in s.groups)}" if s.groups else ""))
+    for warning in prepared.warnings:
+        click.echo(f"  warning: {warning}")
 
 
 @cli.command(short_help="Write a virtual-lab study's records as files, with a study that reads them.")

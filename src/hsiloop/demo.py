@@ -7,6 +7,7 @@ import os
 from importlib import resources
 
 from .study import Study, parse_study, run_studies
+from .study.summary import model_label
 
 __all__ = ["EXAMPLES", "demo_text", "example_study", "run_demo"]
 
@@ -28,7 +29,7 @@ def run_demo(out_dir: str | os.PathLike, *, resume: bool = False, progress: bool
 
 
 def demo_text(summary: dict) -> str:
-    """A few lines per study: the winner and how strongly, the occupied modes, the groups."""
+    """A few lines per study: the winner and how strongly, the occupied modes, the groups, what to doubt."""
     lines = []
     for name, s in summary["studies"].items():
         lines.append(f"{name}:")
@@ -38,17 +39,19 @@ def demo_text(summary: dict) -> str:
         for condition, sel in s["model_selection"].items():
             if len(sel["order"]) > 1:
                 b = sel["best_over_next"]
-                lines.append(f"  condition {condition}: best model {sel['best']}, 2 ln K = {b['two_ln_k']:.1f} over "
-                             f"{sel['order'][1]} ({b['label']}); order {' > '.join(sel['order'])}")
+                lines.append(f"  condition {condition}: best model {model_label(s, sel['best'])}, 2 ln K = {b['two_ln_k']:.1f} over "
+                             f"{model_label(s, sel['order'][1])} ({b['label']}); order {' > '.join(sel['order'])}")
         for model, m in s["models"].items():
             if m["status"] != "ok":
                 lines.append(f"  {model}: failed ({m['reason']})")
                 continue
             modes = ", ".join(f"{x['frequency_hz']['mean']:.3f} Hz / {100 * x['damping_ratio']['mean']:.2f} %"
                               for x in m["occupied_modes"])
-            note = "" if m["diagnostics"]["converged"] else "  [not converged]"
+            note = "" if m["diagnostics"]["converged"] else "  [NOT CONVERGED]"
             lines.append(f"  {model:<10} occupied: {modes}; {100 * m['ppc_coverage']:.0f} % of D3 inside the 95 % band{note}")
         for group, g in s["groups"].items():
             lines.append(f"  group {group}: {100 * g['ppc_coverage']:.0f} % of its records inside the predicted 95 % band")
+        for warning in s.get("warnings", []):
+            lines.append(f"  warning: {warning}")
     lines.append(f"total {summary['total_run_time_s']:.0f} s")
     return "\n".join(lines)

@@ -270,7 +270,7 @@ def calibrate(
     -----
     The chains run ``settings.n_iterations``, then, until every parameter
     has R-hat <= 1.01, bulk and tail ESS >= 400 and |Geweke z| within its
-    bound, are extended (the kept length doubled each round, the proposal
+    bound, are extended (by half their kept length each round, the proposal
     fixed) up to ``settings.max_iterations`` per chain; a result still not
     converged at the cap says so (``convergence.converged`` False).
     """
@@ -450,7 +450,7 @@ def _verdict(chains: MCMCResult, likelihood: FRFLikelihood | None, rng: np.rando
 
 def _until_converged(target: Reparameterised, chains: MCMCResult, rng: np.random.Generator, settings: UpdateSettings, label: str,
                      scatter: FRFLikelihood | None, scatter_rng: np.random.Generator) -> tuple[MCMCResult, tuple, NDArray | None]:
-    """Extend the chains, doubling their kept length, until converged or at ``settings.iteration_cap``.
+    """Extend the chains by half their kept length at a time until converged or at ``settings.iteration_cap``.
 
     After each extension the draws are judged whole and, if the early part
     still drifts (Geweke), with their first half counted as burn-in; the
@@ -461,7 +461,8 @@ def _until_converged(target: Reparameterised, chains: MCMCResult, rng: np.random
     chains = _thinned(chains, settings.max_kept)
     verdict, tau = _verdict(chains, scatter, scatter_rng, target)
     while not verdict[1].converged and chains.n_iterations < cap:
-        extra = min(chains.samples.shape[1] * chains.thin, cap - chains.n_iterations)
+        # Half again the kept length: R-hat just above 1.01 rarely needs the length doubled.
+        extra = min(max(chains.samples.shape[1] * chains.thin // 2, 1), cap - chains.n_iterations)
         logger.info("%s: not converged at %d iterations (%s); extending by %d", label, chains.n_iterations,
                     "; ".join(verdict[1].reasons), extra)
         more = metropolis(target, chains.samples[:, -1], rng, n_iterations=extra, burn_in=0, thin=chains.thin,

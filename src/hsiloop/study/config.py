@@ -18,8 +18,8 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import HsiloopError
-from ..inference.tables import distribution_from_spec, thesis_table_names
-from ..inference.update import UpdateSettings
+from ..inference.tables import derived_prior, distribution_from_spec, thesis_table_names
+from ..inference.update import BETWEEN_HITS, UpdateSettings
 from .schema import LineIndex, Where
 
 __all__ = [
@@ -40,12 +40,20 @@ __all__ = [
 
 STRUCTURE_KINDS = ("SDOF", "PolesZeros")
 OCCUPANT_KINDS = ("PD", "PI", "PID", "Mass", "SDOFBody", "TwoDOFBody")
+#: Occupant models with a body mass that a measured mass informs.
+MASS_OCCUPANTS = ("Mass", "SDOFBody", "TwoDOFBody")
 ROLES = ("D1", "D2", "D3")
 FORMATS = ("delimited", "tdms", "uff58")
 ERRORS = ("magnitude", "log_magnitude", "complex")
 METHODS = ("vegas", "tmcmc")
 NORMALISATIONS = ("renormalised", "thesis")
-_SAMPLER_KEYS = ("n_tmcmc", "n_chains", "n_iterations", "burn_in", "thin", "sigma_alpha", "n_predictive", "reference_inflation")
+#: Virtual-lab realism presets: the thesis' clean tests, or measured records' scatter, delay, cleaning.
+REALISM = ("thesis", "measured-like")
+#: Settings of a simulated impact test a study may override (hsiloop.measurements.ImpactTest).
+_TEST_KEYS = ("force_noise_n", "response_noise", "gain_scatter", "frequency_drift", "damping_drift", "delay_s",
+              "zero_before_impact_s", "cutoff_s", "duration_s", "pretrigger_s", "peak_force_n", "pulse_duration_s")
+_SAMPLER_KEYS = ("n_tmcmc", "n_chains", "n_iterations", "burn_in", "thin", "sigma_alpha", "n_predictive", "reference_inflation",
+                 "between_hits", "gain_scatter_scale", "max_iterations", "max_kept")
 
 
 @dataclass(frozen=True)
@@ -90,11 +98,17 @@ class FRFSpec:
 
 @dataclass(frozen=True)
 class PriorSource:
-    """A thesis table and/or inline distribution specs (inline entries override the table's)."""
+    """A prior table and/or inline distribution specs (inline entries override the table's).
+
+    ``derived`` and ``constraints`` replace or add the table's derived priors
+    and constraints by name (a spec), or remove them (None).
+    """
 
     table: str | None
     entries: dict
     where: str
+    derived: dict = field(default_factory=dict)
+    constraints: dict = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -108,7 +122,11 @@ class StructureSpec:
 
 @dataclass(frozen=True)
 class ModelSpec:
-    """One candidate occupant model on one occupied condition."""
+    """One candidate occupant model on one occupied condition.
+
+    ``occupant_mass_kg``: the person's measured mass, for the body models'
+    mass prior (Normal(mass, 1 kg) on m, or on m1 + m2).
+    """
 
     name: str
     occupant: str
@@ -116,6 +134,7 @@ class ModelSpec:
     condition: str
     priors: PriorSource
     start: dict | None
+    occupant_mass_kg: float | None = None
 
 
 @dataclass(frozen=True)
@@ -215,8 +234,9 @@ def parse_study(text: str, source: str = "<study>", *, base: str | os.PathLike =
                 raise (top / "data" / "records").error(f"no records for condition '{c}'; conditions with records: {', '.join(sorted(have))}")
         for c in have:
             roles = sorted(r.role for r in data.records if r.condition == c)
-            if c in (structure.condition, *(m.condition for m in models)) and roles != list(ROLES):
-                raise (top / "data" / "records").error(f"condition '{c}' needs one record for each of D1, D2, D3, received {roles}")
+            if c in (structure.condition, *(m.condition for m in models)) and sorted(set(roles)) != list(ROLES):
+                raise (top / "data" / "records").error(f"condition '{c}' needs at least one record for each of D1, D2, D3 "
+                                                       f"(several hits may share a role), received {roles}")
     for key in frf.overrides:
         if key not in conditions:
             raise (top / "frf" / "overrides" / key).error(f"no such condition; conditions are {', '.join(dict.fromkeys(conditions))}")
@@ -231,9 +251,21 @@ def _data(w: Where, value: Any, base: Path) -> DataSpec:
         raise w.error("give exactly one of 'virtual_lab' (simulated records) and 'records' (files)")
     if "virtual_lab" in value:
         v = w / "virtual_lab"
-        lab = v.table(value["virtual_lab"], ("configuration", "seed", "occupant"), ("configuration", "seed"))
+        lab = v.table(value["virtual_lab"], ("configuration", "seed", "occupant", "realism", "test", "hits"),
+                      ("configuration", "seed"))
         out = {"configuration": (v / "configuration").string(lab["configuration"], ("A", "B")),
-               "seed": (v / "seed").integer(lab["seed"], minimum=0)}
+               "seed": (v / "seed").integer(lab["seed"], minimum=0),
+               "realism": (v / "realism").string(lab.get("realism", "thesis"), REALISM)}
+        if "test" in lab:
+            t = v / "test"
+            entries = t.table(lab["test"], _TEST_KEYS)
+            out["test"] = {k: (t / k).number(x, nonnegative=True) for k, x in entries.items()}
+        if "hits" in lab:
+            h = v / "hits"
+            entries = h.table(lab["hits"], ROLES)
+            out["hits"] = {role: (h / role).integer(entries.get(role, 1), minimum=1) for role in ROLES}
+            if sum(out["hits"].values()) > 50:
+                raise h.error(f"at most 50 hits per condition, received {sum(out['hits'].values())}")
         if "occupant" in lab:
             if out["configuration"] != "A":
                 raise (v / "occupant").error("only configuration A takes an occupant; B has persons P1-P3")
@@ -247,7 +279,7 @@ def _data(w: Where, value: Any, base: Path) -> DataSpec:
     r = w / "records"
     if not isinstance(records, list) or not records:
         raise r.error(f"expected a non-empty array of tables [[data.records]], received {records!r}")
-    specs, seen = [], set()
+    specs = []
     for i, entry in enumerate(records):
         e = r / i
         entry = e.table(entry, ("condition", "role", "path", "format", "force_column", "response_columns", "time_column",
@@ -255,9 +287,6 @@ def _data(w: Where, value: Any, base: Path) -> DataSpec:
                                 "force_set", "response_sets"), ("condition", "role", "path"))
         condition = (e / "condition").string(entry["condition"])
         role = (e / "role").string(entry["role"], ROLES)
-        if (condition, role) in seen:
-            raise (e / "role").error(f"condition '{condition}' already has a {role} record")
-        seen.add((condition, role))
         path = Path((e / "path").string(entry["path"]))
         path = path if path.is_absolute() else base / path
         fmt = entry.get("format") or _guess_format(path)
@@ -354,19 +383,41 @@ def _priors(w: Where, value: Any) -> PriorSource:
     if isinstance(value, str):
         value = {"table": value}
     if not isinstance(value, Mapping):
-        raise w.error(f"expected a thesis table name or a table of priors, received {value!r}")
+        raise w.error(f"expected a prior table's name or a table of priors, received {value!r}")
     table = None
     if "table" in value:
         table = (w / "table").string(value["table"], thesis_table_names())
-    entries = {}
+    entries, derived, constraints = {}, {}, {}
     for key, spec in value.items():
         if key == "table":
+            continue
+        if key == "derived":
+            d = w / "derived"
+            for label, entry in d.table(spec, list(spec) if isinstance(spec, Mapping) else ()).items():
+                if entry == "none":
+                    derived[label] = None
+                    continue
+                derived_prior(label, entry, "x", str(d / label))  # fails early, with the position
+                derived[label] = dict(entry)
+            continue
+        if key == "constraints":
+            c = w / "constraints"
+            for label, entry in c.table(spec, ("damping_ratios",)).items():
+                if entry == "none":
+                    constraints[label] = None
+                    continue
+                e = c / label
+                bounds = e.table(entry, ("lower", "upper"), ("lower", "upper"))
+                lo, hi = (e / "lower").number(bounds["lower"], nonnegative=True), (e / "upper").number(bounds["upper"], positive=True)
+                if not lo < hi:
+                    raise e.error(f"lower must be below upper, received {lo:g} and {hi:g}")
+                constraints[label] = {"lower": lo, "upper": hi}
             continue
         distribution_from_spec(spec, str(w / key))  # fails early, with the position
         entries[key] = dict(spec)
     if table is None and not entries:
-        raise w.error("expected 'table' (one of the thesis' tables) or distributions for the parameters")
-    return PriorSource(table, entries, str(w))
+        raise w.error("expected 'table' (one of the shipped prior tables) or distributions for the parameters")
+    return PriorSource(table, entries, str(w), derived, constraints)
 
 
 def _start(w: Where, value: Any) -> dict:
@@ -398,14 +449,23 @@ def _models(w: Where, value: Any) -> tuple[ModelSpec, ...]:
     out = []
     for name, entry in value.items():
         m = w / name
-        entry = m.table(entry, ("occupant", "occupant_name", "condition", "priors", "start"), ("occupant", "condition", "priors"))
+        entry = m.table(entry, ("occupant", "occupant_name", "condition", "priors", "start", "occupant_mass_kg"),
+                        ("occupant", "condition", "priors"))
         occupant = (m / "occupant").string(entry["occupant"], OCCUPANT_KINDS)
         occupant_name = (m / "occupant_name").string(entry.get("occupant_name", "occupant1"))
         if "." in occupant_name or occupant_name == "structure" or occupant_name == "sigma":
             raise (m / "occupant_name").error(f"expected a plain name such as 'P1', received {occupant_name!r}")
         start = _start(m / "start", entry["start"]) if "start" in entry else None
+        mass = None
+        if "occupant_mass_kg" in entry:
+            mass = (m / "occupant_mass_kg").number(entry["occupant_mass_kg"], positive=True)
+            if occupant not in MASS_OCCUPANTS:
+                raise (m / "occupant_mass_kg").error(f"applies to the body models ({', '.join(MASS_OCCUPANTS)}), not to a "
+                                                     f"{occupant} controller")
+            if not 10 <= mass <= 300:
+                raise (m / "occupant_mass_kg").error(f"expected a person's mass in kg (10-300), received {mass:g}")
         out.append(ModelSpec(str(name), occupant, occupant_name, (m / "condition").string(entry["condition"]),
-                             _priors(m / "priors", entry["priors"]), start))
+                             _priors(m / "priors", entry["priors"]), start, mass))
     return tuple(out)
 
 
@@ -433,8 +493,17 @@ def _sampler(w: Where, value: Any) -> UpdateSettings:
         if key in value:
             if key in ("sigma_alpha", "reference_inflation"):
                 values[key] = (w / key).number(value[key], positive=True)
+            elif key == "between_hits":
+                values[key] = (w / key).string(value[key], BETWEEN_HITS)
+            elif key == "gain_scatter_scale":
+                values[key] = (w / key).number(value[key], positive=True)
+                if values[key] > 0.5:
+                    raise (w / key).error(f"the half-normal scale of the gain scatter must be at most 0.5, received {values[key]}")
             else:
                 values[key] = (w / key).integer(value[key], minimum=1 if key != "burn_in" else 0)
+    if "max_iterations" in values and values["max_iterations"] < values.get("n_iterations", UpdateSettings.n_iterations):
+        raise (w / "max_iterations").error(f"must be at least n_iterations ({values.get('n_iterations', UpdateSettings.n_iterations)}), "
+                                           f"received {values['max_iterations']}")
     settings = UpdateSettings(**values)
     if settings.burn_in >= settings.n_iterations:
         raise (w / "burn_in").error(f"must be below n_iterations ({settings.n_iterations}), received {settings.burn_in}")

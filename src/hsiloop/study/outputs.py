@@ -125,7 +125,11 @@ def _tables(summary: dict, result: StudyResult) -> dict[str, Table]:
         for i, mode in enumerate(m.get("occupied_modes", [])):
             rows.append([name, i + 1, mode["frequency_hz"]["mean"], mode["frequency_hz"]["hdi_95"],
                          100 * mode["damping_ratio"]["mean"], [100 * x for x in mode["damping_ratio"]["hdi_95"]]])
-    tables["modes"] = Table("Natural frequency and damping ratio, empty and occupied (cf. Table 1.1)",
+        for i, mode in enumerate(m.get("occupant_modes", [])):
+            rows.append([name, f"occupant {i + 1}", mode["frequency_hz"]["mean"], mode["frequency_hz"]["hdi_95"],
+                         100 * mode["damping_ratio"]["mean"], [100 * x for x in mode["damping_ratio"]["hdi_95"]]])
+    tables["modes"] = Table("Natural frequency and damping ratio, empty and occupied (cf. Table 1.1); structural modes "
+                            "followed from the empty ones by continuation, the occupants' own modes labelled 'occupant'",
                             ["model", "mode", "frequency [Hz]", "95 % HPD [Hz]", "damping ratio [%]", "95 % HPD [%]"], rows)
     if summary["groups"]:
         tables["groups"] = Table("Groups predicted from individual posteriors (eq. 4.2)",
@@ -141,15 +145,15 @@ def _frf_figure(result: StudyResult, best: dict[str, str]) -> bytes:
     fig, ax = plt.subplots(figsize=(7.0, 4.2), dpi=100)
     prepared = result.prepared
     for i, (name, cond) in enumerate(prepared.conditions.items()):
-        frf = cond.frfs[1]
-        obs = cond.observations[1]
+        frf = cond.frfs[cond.first("D2")]
+        obs = cond.observations[cond.first("D2")]
         lo, hi = obs.omega_rad_s.min(), obs.omega_rad_s.max()
         pad = 0.5 * (hi - lo)
         keep = (frf.omega_rad_s >= max(lo - pad, 0)) & (frf.omega_rad_s <= hi + pad)
         ax.plot(frf.omega_rad_s[keep], np.abs(frf.h1[keep]), ".", ms=3, color=f"C{i}", label=f"{name}: measured H1 (D2)")
         fit = result.structure if name == prepared.study.structure.condition else result.models.get(best.get(name, ""))
         if fit is not None:
-            theta = np.array([s.mean for s in fit.summaries if s.name != "sigma"])
+            theta = fit.model_means()
             s = frf.s[keep]
             ax.plot(frf.omega_rad_s[keep], np.abs(fit.model.evaluate(s, theta)), "-", lw=1, color=f"C{i}",
                     label=f"{name}: {'structure' if fit is result.structure else best[name]} (posterior mean)")
@@ -175,7 +179,8 @@ def _apparent_mass_figure(result: StudyResult, condition: str) -> bytes | None:
     if len(names) < 2:
         return None
     plt = _pyplot()
-    obs = result.prepared.conditions[condition].observations[1]
+    cond = result.prepared.conditions[condition]
+    obs = cond.observations[cond.first("D2")]
     omega = obs.omega_rad_s
     s = obs.s
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(7.0, 6.0), dpi=100, sharex=True)
@@ -192,7 +197,7 @@ def _apparent_mass_figure(result: StudyResult, condition: str) -> bytes | None:
             ax.fill_between(omega, lo, hi, color=f"C{i}", alpha=0.25)
             ax.plot(omega, mid, color=f"C{i}", lw=1.2, label=name)
     structure = result.structure
-    theta = np.array([x.mean for x in structure.summaries if x.name != "sigma"])
+    theta = structure.model_means()
     g = structure.model.evaluate(s, theta)
     measured = 1.0 / obs.values - 1.0 / g
     top.plot(omega, np.abs(measured), "k.", ms=4, label="measured (D2): 1/TF - 1/G")

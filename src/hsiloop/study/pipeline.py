@@ -29,20 +29,32 @@ import numpy as np
 
 from ..errors import HsiloopError
 from ..evidence import EvidenceEstimate, model_evidence, prior_sensitivity
-from ..inference import FRFLikelihood, PredictiveCheck, UpdateResult, calibrate, posterior_predictive, structure_prior_from
+from ..inference import (
+    FRFLikelihood,
+    PredictiveCheck,
+    UpdateResult,
+    calibrate,
+    posterior_predictive,
+    structure_prior_from,
+)
 from ..io import atomic_write_bytes
 from ..models import ClosedLoop
 from .config import GroupSpec
 from .prepare import PreparedStudy, build_occupant
 from .schema import file_name
 
-__all__ = ["Checkpoints", "GroupPrediction", "StudyResult", "predict_group", "run_pipeline", "run_pipelines", "stage_graph", "stage_seed"]
+__all__ = ["Checkpoints", "GroupPrediction", "StudyResult", "predict_group", "run_pipeline", "run_pipelines", "stage_graph",
+           "stage_seed", "worker_setup"]
 
 logger = logging.getLogger(__name__)
 
 
 #: Environment variables that cap a worker's BLAS / OpenMP threads.
 _THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+#: Scheduling order of stage kinds (longest work first).
+_KIND_ORDER = {"structure": 0, "model": 1, "sensitivity": 2, "evidence": 3, "group": 4}
 
 
 def stage_seed(seed: int, stage: str) -> int:
@@ -126,8 +138,8 @@ def _calibrate_structure(prepared: PreparedStudy) -> UpdateResult:
     start = None
     if study.structure.start is not None:
         start = np.array([study.structure.start[p.name] for p in prepared.structure.structure.parameters])
-    return calibrate(prepared.structure, prepared.structure_prior, *cond.observations, seed=stage_seed(study.seed, "structure"),
-                     settings=study.sampler, start=start, error=study.error)
+    return calibrate(prepared.structure, prepared.structure_prior, *cond.by_role(), seed=stage_seed(study.seed, "structure"),
+                     settings=study.sampler, start=start, error=study.error, label="structure")
 
 
 def _calibrate_model(prepared: PreparedStudy, name: str, structure: UpdateResult) -> UpdateResult:
@@ -137,11 +149,11 @@ def _calibrate_model(prepared: PreparedStudy, name: str, structure: UpdateResult
     prior = structure_prior_from(structure).merged(pm.occupant_prior)
     start = None
     if pm.spec.start is not None:
-        means = [s.mean for s in structure.summaries if s.name != "sigma"]
+        means = list(structure.model_means())
         occupant = pm.model.occupants[pm.spec.occupant_name]
         start = np.array(means + [pm.spec.start[p.name] for p in occupant.parameters])
-    return calibrate(pm.model, prior, *cond.observations, seed=stage_seed(study.seed, f"model/{name}"), settings=study.sampler,
-                     start=start, error=study.error)
+    return calibrate(pm.model, prior, *cond.by_role(), seed=stage_seed(study.seed, f"model/{name}"), settings=study.sampler,
+                     start=start, error=study.error, label=name)
 
 
 def _evidence(prepared: PreparedStudy, name: str, result: UpdateResult) -> dict[str, EvidenceEstimate]:
@@ -161,27 +173,32 @@ def predict_group(prepared: PreparedStudy, group: GroupSpec, structure: UpdateRe
 
     The structure's parameters are draws of the empty structure's posterior; each
     member's occupant parameters are independent draws of that member's posterior
-    (the people were tested apart); sigma, the error level of the group's records,
-    is the members' drawn sigmas averaged. The band is checked against all three
+    (the people were tested apart); the error model of the group's records
+    (sigma, and the gain scatter between hits) is the members' drawn values
+    averaged. The band is checked against all three
     of the group's records, none of which was used for fitting.
     """
     rng = np.random.default_rng(seed)
     specs = [prepared.models[m].spec for m in group.members]
     occupants = {s.occupant_name: build_occupant(s.occupant) for s in specs}
     loop = ClosedLoop(prepared.structure.structure, occupants)
-    struct_samples = structure.samples()
+    struct_samples = structure.model_samples()
     n = min(n_draws, struct_samples.shape[0])
-    columns = [struct_samples[rng.choice(struct_samples.shape[0], n), :-1]]
-    sigmas = []
+    columns = [struct_samples[rng.choice(struct_samples.shape[0], n)]]
+    sigmas, taus = [], []
     for spec in specs:
         r = members[spec.name]
-        draws = r.samples()[rng.choice(r.samples().shape[0], n)]
+        pick = rng.choice(r.samples().shape[0], n)
+        draws = r.samples()[pick]
         columns.append(draws[:, _columns(r, spec.occupant_name)])
         sigmas.append(draws[:, -1])
+        if r.gain_scatter is not None:
+            taus.append(r.gain_scatter.reshape(-1)[pick])
     samples = np.column_stack([*columns, np.mean(sigmas, axis=0)])
     observations = prepared.conditions[group.condition].observations
-    likelihood = FRFLikelihood(loop, list(observations), prepared.study.error, require_stable=True)
-    check = posterior_predictive(likelihood, samples, rng, n_draws=n)
+    scatter = members[specs[0].name].likelihood.gain_scatter if taus else None
+    likelihood = FRFLikelihood(loop, list(observations), prepared.study.error, require_stable=True, gain_scatter=scatter)
+    check = posterior_predictive(likelihood, samples, rng, n_draws=n, gain_scatter=np.mean(taus, axis=0) if taus else None)
     return GroupPrediction(group.name, group.members, check, n)
 
 
@@ -210,7 +227,10 @@ def _run_stage(prepared: PreparedStudy, stage: str, inputs: dict[str, Any]) -> t
             value = str(exc)
     elif kind == "sensitivity":
         e = prepared.study.evidence
-        results = {m: inputs[f"model/{m}"] for m in _candidates(prepared, name)}
+        # Failed candidates are left out; the others' sensitivity still tells.
+        results = {m: inputs[f"model/{m}"] for m in _candidates(prepared, name) if not isinstance(inputs[f"model/{m}"], str)}
+        if len(results) < 2:
+            return f"fewer than two candidates calibrated on {name}", time.perf_counter() - start
         try:
             value = prior_sensitivity(results, stage_seed(prepared.study.seed, stage), factors=e.prior_sensitivity,
                                       normalisation=e.normalisation, neval=e.neval)
@@ -298,9 +318,17 @@ def run_pipelines(
     pending = {(i, s) for i, g in enumerate(graphs) for s in g if s not in values[i]}
     running: dict = {}
 
+    def priority(item: tuple[int, str]) -> tuple:
+        # Long stages first, so that the last ones to run are short: calibrations (the larger models
+        # first), then the sensitivity, then evidences and groups. The numbers do not depend on it.
+        i, stage = item
+        kind, _, name = stage.partition("/")
+        size = prepared[i].models[name].model.n_params if kind == "model" else 0
+        return (_KIND_ORDER.get(kind, len(_KIND_ORDER)), -size, i, list(graphs[i]).index(stage))
+
     def ready() -> list[tuple[int, str]]:
         out = []
-        for i, stage in sorted(pending, key=lambda x: (x[0], list(graphs[x[0]]).index(x[1]))):
+        for i, stage in sorted(pending, key=priority):
             needs = graphs[i][stage]
             if all(n in values[i] for n in needs):
                 out.append((i, stage))
@@ -313,7 +341,7 @@ def run_pipelines(
     def start(i: int, stage: str, submit) -> None:
         pending.discard((i, stage))
         failed = [n for n in graphs[i][stage] if isinstance(values[i][n], str)]
-        if failed:
+        if failed and not stage.startswith("sensitivity/"):
             finish(i, stage, f"needs {', '.join(failed)}, which failed", 0.0)
             return
         inputs = {n: values[i][n] for n in graphs[i][stage]}
@@ -344,7 +372,7 @@ def run_pipelines(
     return [_collect(p, v, s) for p, v, s in zip(prepared, values, seconds)]
 
 
-def _worker_setup(parent: int, log_level: int) -> None:
+def worker_setup(parent: int, log_level: int) -> None:
     """In a worker: log as the study's process does; exit as soon as it is gone (killed), not at the stage's end."""
     import threading
 
@@ -366,7 +394,7 @@ def _run_pool(prepared, workers, pending, running, ready, start, finish) -> None
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
     with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
-                             initializer=_worker_setup,
+                             initializer=worker_setup,
                              initargs=(os.getpid(), logging.getLogger("hsiloop").getEffectiveLevel())) as pool:
         def submit(i, stage, inputs):
             running[pool.submit(_run_stage, prepared[i], stage, inputs)] = (i, stage)

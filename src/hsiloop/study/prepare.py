@@ -9,15 +9,17 @@ unstable start.
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass
+import re
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from ..configurations import CONFIGURATION_A_PI
 from ..errors import HsiloopError
-from ..inference.prior import JointPrior
-from ..inference.tables import PriorSpec, distribution_from_spec, thesis_priors
-from ..measurements import FRF, Observation, Record, estimate_frf, thesis_conditions
+from ..inference.distributions import Normal
+from ..inference.prior import JointPrior, body_damping_constraint, total_mass_prior
+from ..inference.tables import PriorSpec, derived_prior, distribution_from_spec, table_parameters, thesis_priors
+from ..measurements import FRF, MEASURED_LIKE, ImpactTest, Observation, Record, estimate_frf, thesis_conditions
 from ..models import PD, PI, PID, SDOF, ClosedLoop, Mass, Occupant, PolesZeros, SDOFBody, TwoDOFBody
 from .config import FRFSpec, ModelSpec, PriorSource, RecordSpec, Study
 
@@ -31,13 +33,27 @@ _OCCUPANTS: dict[str, type[Occupant]] = {"PD": PD, "PI": PI, "PID": PID, "Mass":
 
 @dataclass(frozen=True)
 class Condition:
-    """One test condition: its three records, their FRFs and the observations D1, D2, D3."""
+    """One test condition: its records (hits), their FRFs and observations, and each hit's role (D1, D2, D3).
+
+    A role may hold several hits (all of D2's enter the calibration, all of
+    D3's the predictive check).
+    """
 
     name: str
     records: tuple[Record, ...]
     frfs: tuple[FRF, ...]
     observations: tuple[Observation, ...]
     settings: FRFSpec
+    roles: tuple[str, ...] = ("D1", "D2", "D3")
+
+    def by_role(self) -> tuple[list[Observation], list[Observation], list[Observation]]:
+        """The observations of D1, D2 and D3."""
+        d1, d2, d3 = ([o for o, r in zip(self.observations, self.roles) if r == role] for role in ("D1", "D2", "D3"))
+        return d1, d2, d3
+
+    def first(self, role: str) -> int:
+        """Index of the role's first hit."""
+        return self.roles.index(role)
 
 
 @dataclass(frozen=True)
@@ -58,6 +74,7 @@ class PreparedStudy:
     structure_prior: PriorSpec
     conditions: dict[str, Condition]
     models: dict[str, PreparedModel]
+    warnings: tuple[str, ...] = ()
 
 
 def build_occupant(kind: str, values: dict | None = None) -> Occupant:
@@ -103,13 +120,26 @@ def read_record(spec: RecordSpec) -> Record:
     return record
 
 
-def _virtual_lab(study: Study) -> dict[str, list[Record]]:
+def _virtual_lab(study: Study) -> tuple[dict[str, list[Record]], tuple[str, ...]]:
+    """The virtual lab's records of every condition, and the role of each hit."""
     lab = study.data.virtual_lab
-    if lab["configuration"] == "A":
-        occupant = lab.get("occupant")
-        occ = "default" if occupant is None else build_occupant(occupant["model"], {k: v for k, v in occupant.items() if k != "model"})
-        return thesis_conditions("A", lab["seed"], occupant=occ)
-    return thesis_conditions("B", lab["seed"])
+    where = f"{study.source}: data.virtual_lab"
+    settings = dict(MEASURED_LIKE) if lab.get("realism") == "measured-like" else {}
+    settings.update(lab.get("test", {}))
+    try:
+        test = ImpactTest(**settings)
+    except HsiloopError as exc:
+        raise HsiloopError(f"{where}.test: {str(exc).removeprefix('ImpactTest: ')}") from None
+    hits = lab.get("hits", {"D1": 1, "D2": 1, "D3": 1})
+    roles = tuple(role for role in ("D1", "D2", "D3") for _ in range(hits[role]))
+    try:
+        if lab["configuration"] == "A":
+            occupant = lab.get("occupant")
+            occ = "default" if occupant is None else build_occupant(occupant["model"], {k: v for k, v in occupant.items() if k != "model"})
+            return thesis_conditions("A", lab["seed"], occupant=occ, test=test, n_hits=len(roles)), roles
+        return thesis_conditions("B", lab["seed"], test=test, n_hits=len(roles)), roles
+    except HsiloopError as exc:
+        raise HsiloopError(f"{where}: {exc}") from None
 
 
 def _observation(frf: FRF, settings: FRFSpec, where: str) -> Observation:
@@ -126,22 +156,25 @@ def _observation(frf: FRF, settings: FRFSpec, where: str) -> Observation:
 def _conditions(study: Study) -> dict[str, Condition]:
     wanted = study.conditions()
     if study.data.virtual_lab is not None:
-        simulated = _virtual_lab(study)
+        simulated, lab_roles = _virtual_lab(study)
         missing = [c for c in wanted if c not in simulated]
         if missing:
             raise HsiloopError(f"{study.source}: virtual lab configuration {study.data.virtual_lab['configuration']} has no "
                                f"condition '{missing[0]}'; it has {', '.join(simulated)}")
         records = {c: simulated[c] for c in wanted}
+        roles = {c: lab_roles for c in wanted}
     else:
-        records = {}
+        records, roles = {}, {}
         for c in wanted:
+            # Stable sort: several hits of one role keep the file's order.
             specs = sorted((r for r in study.data.records if r.condition == c), key=lambda r: r.role)
             records[c] = [read_record(r) for r in specs]
+            roles[c] = tuple(r.role for r in specs)
     out = {}
     for c, recs in records.items():
         settings = study.frf.for_condition(c)
         frfs, observations = [], []
-        for role, record in zip(("D1", "D2", "D3"), recs):
+        for role, record in zip(roles[c], recs):
             where = f"{study.source}: condition '{c}', {role} ({record.source})"
             try:
                 frf = estimate_frf([record], channel=settings.channel, exponential_tau_s=settings.exponential_tau_s,
@@ -151,31 +184,60 @@ def _conditions(study: Study) -> dict[str, Condition]:
                 raise HsiloopError(f"{where}: {exc}") from None
             frfs.append(frf)
             observations.append(_observation(frf, settings, where))
-        out[c] = Condition(c, tuple(recs), tuple(frfs), tuple(observations), settings)
+        out[c] = Condition(c, tuple(recs), tuple(frfs), tuple(observations), settings, tuple(roles[c]))
     return out
 
 
-def prior_spec(source: PriorSource, prefix: str, parameters: tuple[str, ...]) -> PriorSpec:
-    """The PriorSpec of one component: a thesis table (its entries for ``parameters``) and inline overrides."""
+def _sub(where: str, key: str) -> str:
+    """A key below ``where`` ("file: a.b (line 3)" -> "file: a.b.key (line 3)")."""
+    match = re.match(r"^(.*?)( \(line \d+\))?$", where)
+    return f"{match[1]}.{key}{match[2] or ''}"
+
+
+def prior_spec(source: PriorSource, prefix: str, parameters: tuple[str, ...], *, occupant_mass_kg: float | None = None,
+               occupant: str | None = None) -> PriorSpec:
+    """The PriorSpec of one component: a prior table (its entries for ``parameters``), inline overrides, derived
+    priors and constraints replaced or removed, and a measured body mass."""
     spec = PriorSpec(description=source.table or "study file")
     if source.table is not None:
-        table_params = [p for p in parameters if p in _table_parameters(source.table)]
+        table_params = [p for p in parameters if p in table_parameters(source.table)]
         spec = thesis_priors(source.table, prefix, table_params)
     for key, entry in source.entries.items():
         if key not in parameters:
-            raise HsiloopError(f"{source.where}.{key}: not a parameter of this model; its parameters are {', '.join(parameters)}")
-        spec.blocks[f"{prefix}.{key}"] = distribution_from_spec(entry, f"{source.where}.{key}")
+            raise HsiloopError(f"{_sub(source.where, key)}: not a parameter of this model; its parameters are {', '.join(parameters)}")
+        spec.blocks[f"{prefix}.{key}"] = distribution_from_spec(entry, _sub(source.where, key))
+    for key, entry in source.derived.items():
+        if entry is None and not any(d.key == key for d in spec.derived):
+            raise HsiloopError(f"{_sub(source.where, f'derived.{key}')}: no such derived prior to remove; the priors have "
+                               f"{', '.join(d.key for d in spec.derived) or 'none'}")
+        spec.derived = [d for d in spec.derived if d.key != key]
+        if entry is not None:
+            d = derived_prior(key, entry, prefix, f"{_sub(source.where, f'derived.{key}')}")
+            unknown = [p.split(".", 1)[1] for p in d.parameters if p.split(".", 1)[1] not in parameters]
+            if unknown:
+                raise HsiloopError(f"{_sub(source.where, f'derived.{key}')}: {unknown[0]} is not a parameter of this model; its "
+                                   f"parameters are {', '.join(parameters)}")
+            spec.derived.append(d)
+    for key, entry in source.constraints.items():
+        if entry is None and not any(c.key == key for c in spec.constraints):
+            raise HsiloopError(f"{_sub(source.where, f'constraints.{key}')}: no such constraint to remove")
+        spec.constraints = [c for c in spec.constraints if c.key != key]
+        if entry is not None:
+            if occupant != "TwoDOFBody":
+                raise HsiloopError(f"{_sub(source.where, f'constraints.{key}')}: only the TwoDOFBody has modal damping ratios to bound")
+            spec.constraints.append(body_damping_constraint(prefix, entry["lower"], entry["upper"]))
+    if occupant_mass_kg is not None:
+        measured = Normal(occupant_mass_kg, 1.0)  # a scale's reading
+        if occupant == "TwoDOFBody":
+            spec.derived = [d for d in spec.derived if d.key != "total_mass"]
+            spec.derived.append(replace(total_mass_prior([f"{prefix}.m1", f"{prefix}.m2"], measured), key="total_mass"))
+        else:
+            spec.blocks[f"{prefix}.m"] = measured
     missing = [p for p in parameters if f"{prefix}.{p}" not in spec.blocks]
     if missing:
         raise HsiloopError(f"{source.where}: no prior for {', '.join(missing)}"
                            + (f" (table {source.table} has none)" if source.table else ""))
     return spec
-
-
-def _table_parameters(table: str) -> set[str]:
-    from ..inference.tables import _tables
-
-    return {k for k in _tables()[table] if k not in ("description", "derived", "constraints", "sigma")}
 
 
 def _check_start(model: ClosedLoop, prior: PriorSpec, theta: np.ndarray, where: str) -> None:
@@ -221,7 +283,7 @@ def prepare(study: Study) -> PreparedStudy:
         occupant = build_occupant(m.occupant)
         loop = ClosedLoop(structure, {m.occupant_name: occupant})
         occ_names = tuple(p.name for p in occupant.parameters)
-        occ_prior = prior_spec(m.priors, m.occupant_name, occ_names)
+        occ_prior = prior_spec(m.priors, m.occupant_name, occ_names, occupant_mass_kg=m.occupant_mass_kg, occupant=m.occupant)
         _check_prior(occ_prior, tuple(f"{m.occupant_name}.{n}" for n in occ_names), m.priors.where)
         if m.start is not None:
             unknown = [k for k in m.start if k not in occ_names]
@@ -231,7 +293,10 @@ def prepare(study: Study) -> PreparedStudy:
             theta = np.concatenate([structure_means, [m.start[n] for n in occ_names]])
             _check_start(loop, structure_prior.merged(occ_prior), theta, f"{study.source}: models.{m.name}.start")
         models[m.name] = PreparedModel(m, loop, occ_prior)
-    return PreparedStudy(study, empty, structure_prior, conditions, models)
+    from .doubts import input_doubts
+
+    doubts = input_doubts(study, conditions, {name: pm.occupant_prior for name, pm in models.items()})
+    return PreparedStudy(study, empty, structure_prior, conditions, models, doubts)
 
 
 #: The thesis' PI occupant of configuration A, as the virtual lab's default.

@@ -7,6 +7,7 @@ import html
 from pathlib import Path
 
 from .outputs import StudyFiles, Table
+from .summary import model_label
 
 __all__ = ["render_report"]
 
@@ -54,8 +55,8 @@ def _verdict(name: str, summary: dict) -> str:
             continue
         b = sel["best_over_next"]
         p = sel["posterior_probability"][sel["best"]]
-        parts.append(f"On condition <b>{_esc(condition)}</b> the best model is <b>{_esc(sel['best'])}</b>: "
-                     f"2 ln K = {b['two_ln_k']:.1f} over the runner-up {_esc(sel['order'][1])} "
+        parts.append(f"On condition <b>{_esc(condition)}</b> the best model is <b>{_esc(model_label(summary, sel['best']))}</b>: "
+                     f"2 ln K = {b['two_ln_k']:.1f} over the runner-up {_esc(model_label(summary, sel['order'][1]))} "
                      f"(<i>{_esc(b['label'])}</i> on the Kass–Raftery scale); posterior probability {p:.3f} "
                      f"with equal prior probabilities ({_esc(sel['method'])} evidence, prior renormalised over the "
                      "stable region)." if summary["evidence_normalisation"] == "renormalised" else
@@ -73,21 +74,11 @@ def _verdict(name: str, summary: dict) -> str:
 
 
 def _warnings(summary: dict) -> str:
-    items = []
+    items = [_esc(w) for w in summary.get("warnings", [])]
     for name, m in summary["models"].items():
-        if m["status"] != "ok":
-            items.append(f"{_esc(name)}: calibration failed: {_esc(m['reason'])}")
-            continue
-        if not m["diagnostics"]["converged"]:
-            items.append(f"{_esc(name)}: chains not converged ({_esc('; '.join(m['diagnostics']['reasons']))})")
-        if m.get("evidence_methods_agree") is False:
+        if m["status"] == "ok" and m.get("evidence_methods_agree") is False:
             values = ", ".join(f"{k} {v['value']:.2f} ± {v['error']:.2g}" for k, v in m["log_evidence"].items())
             items.append(f"{_esc(name)}: the two evidence methods disagree ({_esc(values)})")
-    for stage, reason in summary["failures"].items():
-        if stage.startswith(("evidence ", "group ")):  # a model's own failure is listed above
-            items.append(f"{_esc(stage)} failed: {_esc(reason)}")
-    if not summary["structure"]["diagnostics"]["converged"]:
-        items.append("empty structure: chains not converged (" + _esc("; ".join(summary["structure"]["diagnostics"]["reasons"])) + ")")
     if not items:
         return ""
     return '<div class="warn"><b>Read with care:</b><ul>' + "".join(f"<li>{i}</li>" for i in items) + "</ul></div>"
@@ -102,8 +93,9 @@ def _study_section(out_dir: Path, name: str, summary: dict, files: StudyFiles) -
     out = [f"<h2>Study: {_esc(name)}</h2>", f"<p>{_esc(summary['description'])}</p>" if summary["description"] else "",
            _verdict(name, summary), _warnings(summary),
            "<h3>What was measured</h3>",
-           "<p>Each condition has three impact tests: D1 for the preliminary fit, D2 for the calibration, D3 held out "
-           "for the predictive check. The FRF points used are those in the band below.</p>",
+           "<p>Each condition has impact tests in three roles: D1 for the preliminary fit, D2 for the calibration, D3 held "
+           "out for the predictive check; a role may hold several hits. The FRF points used are those in the band "
+           f"below. Variability between hits: {_esc(summary.get('between_hits', ''))}.</p>",
            "<table><caption>Conditions</caption><thead><tr><th>condition</th><th>points per record</th><th>band [rad/s]</th>"
            f"<th>exponential window τ [s]</th><th>records</th></tr></thead><tbody>{conditions}</tbody></table>",
            _figure(out_dir, f.get("frf_empty_vs_occupied"), "Measured FRFs (D2) and the posterior-mean models"),

@@ -27,7 +27,7 @@ from ..errors import HsiloopError
 from ..io import atomic_write_text
 from .config import Study, load_study
 from .outputs import StudyFiles, write_study_outputs
-from .pipeline import Checkpoints, StudyResult, run_pipelines, stage_graph
+from .pipeline import Checkpoints, StudyResult, run_pipelines, stage_graph, worker_setup
 from .prepare import PreparedStudy, prepare
 from .report import render_report
 from .schema import file_name
@@ -126,14 +126,15 @@ def run_studies(
     phases["stages"] = time.perf_counter() - started
     writing = time.perf_counter()
     summary: dict = {"schema_version": SCHEMA_VERSION, "studies": {}, "software": software_versions()}
+    summaries = [study_summary(r) for r in results]
+    written = _write_outputs(results, summaries, out, workers)
     files: dict[str, StudyFiles] = {}
-    for r in results:
+    for r, s, f in zip(results, summaries, written):
         name = r.prepared.study.name
-        s = study_summary(r)
         summary["studies"][name] = s
-        files[name] = write_study_outputs(r, s, out / study_folder_name(r.prepared.study), out)
-        s["files"] = {"tables": sorted(f for f in files[name].written if "/tables/" in f),
-                      "figures": files[name].figures, "posteriors": files[name].posteriors}
+        files[name] = f
+        s["files"] = {"tables": sorted(x for x in f.written if "/tables/" in x), "figures": f.figures,
+                      "posteriors": f.posteriors}
     phases["outputs"] = time.perf_counter() - writing
     summary["phase_times_s"] = phases
     summary["workers"] = workers
@@ -141,6 +142,21 @@ def run_studies(
     atomic_write_text(out / "summary.json", json.dumps(summary, indent=2, allow_nan=False, default=_json_default))
     atomic_write_text(out / "report.html", render_report(out, summary, files))
     return summary
+
+
+def _write_outputs(results: list[StudyResult], summaries: list[dict], out: Path, workers: int) -> list[StudyFiles]:
+    """Each study's tables, figures and posteriors; several studies at once in worker processes when allowed."""
+    folders = [out / study_folder_name(r.prepared.study) for r in results]
+    if workers <= 1 or len(results) < 2:
+        return [write_study_outputs(r, s, f, out) for r, s, f in zip(results, summaries, folders)]
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(max_workers=min(workers, len(results)), mp_context=multiprocessing.get_context("spawn"),
+                             initializer=worker_setup,
+                             initargs=(os.getpid(), logging.getLogger("hsiloop").getEffectiveLevel())) as pool:
+        futures = [pool.submit(write_study_outputs, r, s, f, out) for r, s, f in zip(results, summaries, folders)]
+        return [future.result() for future in futures]
 
 
 def _json_default(value):

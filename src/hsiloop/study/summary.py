@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import platform
 import warnings
-from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -12,10 +11,11 @@ from numpy.typing import NDArray
 from ..evidence import bayes_factor_table, kass_raftery
 from ..inference import UpdateResult
 from ..inference.diagnostics import _arviz
-from ..models import TransferModel
+from ..models import ClosedLoop, TransferModel
+from .doubts import result_doubts
 from .pipeline import StudyResult
 
-__all__ = ["SCHEMA_VERSION", "mode_summary", "occupied_modes", "software_versions", "study_summary", "update_summary"]
+__all__ = ["SCHEMA_VERSION", "between_hits_note", "model_label", "mode_summary", "occupied_modes", "software_versions", "study_summary", "update_summary"]
 
 #: Version of the layout of summary.json; bumped when a key changes meaning or goes away.
 SCHEMA_VERSION = 1
@@ -42,25 +42,36 @@ def update_summary(result: UpdateResult) -> dict:
     }
 
 
-def occupied_modes(model: TransferModel, samples: NDArray, reference_hz: Sequence[float], seed: int = 0,
-                   n_draws: int = 2000) -> list[dict[str, NDArray]]:
-    """Per reference mode, the natural frequency [Hz] and damping ratio of the nearest mode of each draw.
+def occupied_modes(model: TransferModel, samples: NDArray, seed: int = 0,
+                   n_draws: int = 2000) -> tuple[list[dict[str, NDArray]], list[dict[str, NDArray]]]:
+    """Per structural mode, the natural frequency [Hz] and damping ratio of each draw; and the occupants' own modes.
 
-    ``reference_hz`` are the empty structure's natural frequencies: an occupied
-    loop has extra (occupant) poles, and the structural mode of a draw is the one
-    closest in frequency to the empty structure's.
+    A closed loop's structural modes are followed from the empty structure's
+    by continuation (:func:`~hsiloop.models.tracking.track_modes`), so mode j
+    is the empty mode j moved by the occupants, each reported once; the
+    other pole pairs are the occupants' own modes. The empty structure's
+    modes are its pole pairs sorted by frequency.
     """
+    from ..models.tracking import track_modes
+
     rng = np.random.default_rng(seed)
     theta = samples[rng.choice(samples.shape[0], min(n_draws, samples.shape[0]), replace=False), : model.n_params]
-    modes = model.modes(theta, check=False)
-    out = []
-    for f0 in reference_hz:
-        gap = np.abs(np.nan_to_num(modes.natural_frequency_hz, nan=np.inf) - f0)
-        pick = np.argmin(gap, axis=1)
-        rows = np.arange(theta.shape[0])
-        ok = np.isfinite(gap[rows, pick])
-        out.append({"frequency_hz": modes.natural_frequency_hz[rows, pick][ok], "damping_ratio": modes.damping_ratio[rows, pick][ok]})
-    return out
+    if isinstance(model, ClosedLoop) and model.occupants:
+        tracked = track_modes(model, theta, check=False)
+        structural, own = tracked.occupied, tracked.occupant
+    else:
+        structural, own = model.modes(theta, check=False), None
+
+    def columns(modes) -> list[dict[str, NDArray]]:
+        out = []
+        for j in range(modes.natural_frequency_hz.shape[1]):
+            f, z = modes.natural_frequency_hz[:, j], modes.damping_ratio[:, j]
+            ok = np.isfinite(f) & np.isfinite(z)
+            if np.any(ok):
+                out.append({"frequency_hz": f[ok], "damping_ratio": z[ok]})
+        return out
+
+    return columns(structural), (columns(own) if own is not None else [])
 
 
 def mode_summary(draws: list[dict[str, NDArray]]) -> list[dict]:
@@ -76,6 +87,22 @@ def _evidence_entry(e) -> dict:
     return out
 
 
+def model_label(study_summary: dict, model: str) -> str:
+    """A model's name as a verdict line shows it: marked where its chains did not converge."""
+    m = study_summary["models"].get(model, {})
+    return model if m.get("status") != "ok" or m["diagnostics"]["converged"] else f"{model} [NOT CONVERGED]"
+
+
+def between_hits_note(mode: str) -> str:
+    """The model of the variability between hits, as the report states it."""
+    if mode == "gain":
+        return ("each hit has a gain of its own, Normal(1, gain_scatter^2), independent between hits; the gains and "
+                "gain_scatter (half-normal prior) are integrated out; D1's and D2's hits calibrate together, so the "
+                "posterior describes the structure's typical (population) value and D3 is predicted as a new hit")
+    return ("the thesis' reading: every hit is the same structure; calibrated on D2 alone (over-confident when hits "
+            "scatter)")
+
+
 def software_versions() -> dict[str, str]:
     """Versions of Python, hsiloop and the libraries the numbers depend on."""
     from importlib import metadata
@@ -89,18 +116,15 @@ def software_versions() -> dict[str, str]:
     return out
 
 
-def _structure_modes(result: StudyResult) -> tuple[list[float], list[dict[str, NDArray]]]:
+def _structure_modes(result: StudyResult) -> list[dict[str, NDArray]]:
     s = result.structure
-    theta = np.array([x.mean for x in s.summaries if x.name != "sigma"])
-    reference = [float(f) for f in np.atleast_1d(s.model.modes(theta).natural_frequency_hz) if np.isfinite(f)]
-    draws = occupied_modes(s.model, s.samples(), reference, seed=0)
-    return reference, draws
+    return occupied_modes(s.model, s.samples(), seed=0)[0]
 
 
 def study_summary(result: StudyResult) -> dict:
     """The summary of one study: structure, candidate models, Bayes factors, groups, timings."""
     study = result.prepared.study
-    reference, empty_draws = _structure_modes(result)
+    empty_draws = _structure_modes(result)
     structure = update_summary(result.structure)
     structure["model"] = study.structure.kind
     structure["condition"] = study.structure.condition
@@ -120,7 +144,9 @@ def study_summary(result: StudyResult) -> dict:
         entry["log_evidence"] = {method: _evidence_entry(e) for method, e in evidence.items()}
         if len(evidence) == 2:
             entry["evidence_methods_agree"] = bool(next(iter(evidence.values())).details.get("agree", True))
-        entry["occupied_modes"] = mode_summary(occupied_modes(r.model, r.samples(), reference, seed=1))
+        structural, own = occupied_modes(r.model, r.samples(), seed=1)
+        entry["occupied_modes"] = mode_summary(structural)
+        entry["occupant_modes"] = mode_summary(own)
         models[name] = entry
     conditions = sorted({m.condition for m in study.models}, key=[m.condition for m in study.models].index)
     matrix: dict = {}
@@ -171,6 +197,7 @@ def study_summary(result: StudyResult) -> dict:
     observations = {c: {"n_points": int(cond.observations[0].values.size),
                         "band_rad_s": [float(cond.observations[0].omega_rad_s.min()), float(cond.observations[0].omega_rad_s.max())],
                         "exponential_tau_s": cond.settings.exponential_tau_s,
+                        "roles": list(cond.roles),
                         "sources": [r.source for r in cond.records]}
                     for c, cond in result.prepared.conditions.items()}
     return {
@@ -190,5 +217,8 @@ def study_summary(result: StudyResult) -> dict:
         "model_selection": selection,
         "groups": groups,
         "failures": dict(result.failures),
+        "between_hits": between_hits_note(study.sampler.between_hits),
+        "warnings": [*result.prepared.warnings,
+                     *result_doubts(result.structure, result.models, result.groups, result.failures)],
         "run_times_s": {k: float(v) for k, v in result.seconds.items()},
     }

@@ -1,0 +1,89 @@
+"""Occupied modes recovered on measured-like records: coverage of the true occupied frequency and damping.
+
+For each generating occupant on configuration A's structure (PI with the thesis' means; a PID whose
+derivative action matters, kp 60 kg, td 0.02 s, ti 0.03 s; an SDOF body at 5 Hz, damping ratio 0.4,
+75 kg; a 75 kg mass) and each replicate: measured-like records (8 % gain scatter, frequency and damping
+drift, 3 ms delay, 0.5 N force noise, cleaned zeros; D1 one hit, D2 three, D3 one), the empty structure
+calibrated (Table 3.1), then the model of the generating kind (Table 4.3 boxes for controllers, the
+literature body prior, a lognormal adult mass) with the structure's posterior as prior. Counts the
+replicates whose 95 % HPD intervals of the occupied mode's frequency and damping ratio hold the
+truth (issue 10, section 5: at least 88 %), and the failed fits.
+
+    python benchmarks/occupant_recovery.py [--replicates 20] [--occupants PI PID body mass]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import arviz as az
+import numpy as np
+
+from hsiloop import PI, PID, SDOF, ClosedLoop, Mass, SDOFBody
+from hsiloop.configurations import CONFIGURATION_A_STRUCTURE
+from hsiloop.errors import HsiloopError
+from hsiloop.inference import UpdateSettings, calibrate, structure_prior_from, thesis_priors
+from hsiloop.inference.distributions import LogNormal
+from hsiloop.inference.tables import PriorSpec
+from hsiloop.measurements import estimate_frf, measured_like, simulate_hits
+from hsiloop.models import track_modes
+
+OCCUPANTS = {
+    "PI": (PI(kp=33.7, ti=0.036), lambda: thesis_priors("table_4_3", "occupant1", ["kp", "ti"])),
+    "PID": (PID(kp=60.0, td=0.02, ti=0.03), lambda: thesis_priors("table_4_3", "occupant1")),
+    "body": (SDOFBody.from_modal(75.0, 5.0, 0.4), lambda: thesis_priors("body_sdof_literature", "occupant1")),
+    "mass": (Mass(m=75.0), lambda: PriorSpec({"occupant1.m": LogNormal(4.28, 0.21)}, description="adult mass")),
+}
+SETTINGS = UpdateSettings(n_tmcmc=1000, n_chains=16, n_iterations=3000, burn_in=1500)
+
+
+def _observations(model, seed: int, tau: float | None):
+    hits = simulate_hits(model, seed=seed, n_hits=5, test=measured_like())
+    obs = [estimate_frf([h], exponential_tau_s=tau, force_window_s=0.2).select_peak(25) for h in hits]
+    return obs[0], obs[1:4], obs[4:]
+
+
+def replicate(kind: str, seed: int) -> tuple[bool, bool, str]:
+    occupant, prior = OCCUPANTS[kind]
+    structure = SDOF(**CONFIGURATION_A_STRUCTURE)
+    empty = calibrate(ClosedLoop(SDOF()), thesis_priors("table_3_1", "structure"), *_observations(ClosedLoop(structure), seed, 1.0),
+                      seed=seed, settings=SETTINGS)
+    truth_loop = ClosedLoop(structure, [occupant])
+    truth = track_modes(truth_loop)
+    model = ClosedLoop(SDOF(), [type(occupant)()])
+    try:
+        result = calibrate(model, structure_prior_from(empty).merged(prior()), *_observations(truth_loop, seed + 10_000, None),
+                           seed=seed, settings=SETTINGS, label=kind)
+    except HsiloopError as exc:
+        return False, False, str(exc)
+    draws = result.model_samples()[np.random.default_rng(seed).choice(result.model_samples().shape[0], 2000, replace=False)]
+    tracked = track_modes(model, draws, check=False)
+    f, z = tracked.occupied.natural_frequency_hz[:, 0], tracked.occupied.damping_ratio[:, 0]
+    ok = np.isfinite(f)
+    f_lo, f_hi = az.hdi(f[ok], hdi_prob=0.95)
+    z_lo, z_hi = az.hdi(z[ok], hdi_prob=0.95)
+    f_true, z_true = float(truth.occupied.natural_frequency_hz[0]), float(truth.occupied.damping_ratio[0])
+    note = "" if result.convergence.converged else "not converged"
+    return bool(f_lo <= f_true <= f_hi), bool(z_lo <= z_true <= z_hi), note
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--replicates", type=int, default=20)
+    parser.add_argument("--occupants", nargs="+", default=list(OCCUPANTS), choices=list(OCCUPANTS))
+    args = parser.parse_args()
+    print("| generating occupant | frequency covered | damping covered | failed fits | not converged | time [s] |")
+    print("|---|---|---|---|---|---|")
+    for kind in args.occupants:
+        start = time.perf_counter()
+        results = [replicate(kind, 100 + r) for r in range(args.replicates)]
+        failed = sum(1 for _, _, note in results if note and note != "not converged")
+        unconverged = sum(1 for _, _, note in results if note == "not converged")
+        f = np.mean([r[0] for r in results])
+        z = np.mean([r[1] for r in results])
+        print(f"| {kind} | {f:.2f} | {z:.2f} | {failed} | {unconverged} | {time.perf_counter() - start:.0f} |", flush=True)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,128 @@
+"""What a reader should doubt: warnings on the records, the priors and the results, each naming what it is about.
+
+Two kinds: those the records and the study file show before anything runs
+(:func:`input_doubts`, printed by ``hsiloop check`` and kept by
+:func:`~hsiloop.study.prepare`), and those the results show
+(:func:`result_doubts`). Both end in the summary's ``warnings``, the report's
+"Read with care" and the command line's output.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+
+import numpy as np
+
+from ..inference.distributions import Gamma
+from ..inference.tables import PriorSpec
+from ..measurements import Record
+from ..measurements.checks import inspect_hit
+
+__all__ = ["MIN_PPC_COVERAGE", "THESIS_BODY_FREQUENCY_PRIOR", "input_doubts", "result_doubts"]
+
+#: Below this fraction of held-out points inside the 95 % band, a model's predictions are doubtful.
+MIN_PPC_COVERAGE = 0.8
+
+#: Tables 4.6 and 4.8's prior on sqrt(k / m) as printed: Gamma(alpha 8.143, beta 1.429 per rad/s).
+THESIS_BODY_FREQUENCY_PRIOR = (8.143, 1.429)
+
+# A response whose last 5 % still holds more than this fraction of its peak amplitude was cut while ringing.
+_RINGING_FRACTION = 0.01
+
+
+def _uses_thesis_gamma(prior: PriorSpec) -> list[str]:
+    out = []
+    for d in prior.derived:
+        dist = d.distribution
+        if isinstance(dist, Gamma) and np.allclose((dist.alpha, dist.beta), THESIS_BODY_FREQUENCY_PRIOR):
+            out.append(d.label)
+    return out
+
+
+def _record_doubts(condition: str, role: str, record: Record, *, channel, pretrigger_s: float, windowed: bool) -> list[str]:
+    where = f"condition '{condition}', {role} ({record.source})"
+    out = []
+    if record.responses.shape[0] > 1:
+        used = channel if isinstance(channel, str) else record.response_names[channel]
+        out.append(f"{where}: {record.responses.shape[0]} response channels ({', '.join(record.response_names)}); only "
+                   f"'{used}' is used (frf.channel)")
+    report = inspect_hit(record)
+    if report.trigger_index is not None:
+        before = record.response(channel)[: max(int((report.trigger_time_s - 2 * pretrigger_s) * record.sampling_rate_hz), 0)]
+        if before.size >= 50 and not np.any(before):
+            out.append(f"{where}: the record is exact zeros before the impact (pre-cleaned): no noise estimate; the "
+                       "error correlation between FRF lines assumes response noise alone, of unknown size (sigma)")
+        response = record.response(channel)[report.trigger_index :]
+        nonzero = np.flatnonzero(response)
+        if nonzero.size > 20 and not windowed:
+            live = response[: nonzero[-1] + 1]
+            tail = live[-max(len(live) // 20, 10) :]
+            if np.sqrt(np.mean(tail**2)) > _RINGING_FRACTION * np.max(np.abs(live)):
+                out.append(f"{where}: the response still rings when the record ends (or is cut to zeros), and no "
+                           "exponential window is set: leakage distorts the FRF; set frf.exponential_tau_s")
+    return out
+
+
+def input_doubts(study, conditions: Mapping, model_priors: Mapping[str, PriorSpec]) -> tuple[str, ...]:
+    """Doubts the records and the study file raise before anything runs."""
+    out: list[str] = []
+    for name, cond in conditions.items():
+        s = cond.settings
+        for role, record in zip(cond.roles, cond.records):
+            out += _record_doubts(name, role, record, channel=s.channel, pretrigger_s=s.pretrigger_s,
+                                  windowed=s.exponential_tau_s is not None)
+    for group in study.groups:
+        n = len(conditions[group.condition].records)
+        if n < 2:
+            out.append(f"group {group.name}: its condition '{group.condition}' has {n} record; a band checked against one "
+                       "hit says little")
+    for model, prior in model_priors.items():
+        for label in _uses_thesis_gamma(prior):
+            out.append(f"{model}: uses Tables 4.6/4.8's prior {label} ~ Gamma(8.143, 1.429), mean 5.7 rad/s (0.91 Hz) as "
+                       "the thesis' own posterior reads it, while standing bodies resonate near 5 Hz (31 rad/s): it can "
+                       "decide the ranking; see the literature body priors (table 'body_sdof_literature')")
+    return tuple(out)
+
+
+def _bound_doubts(name: str, result) -> list[str]:
+    out = []
+    supports = {}
+    for key, dist in result.prior.blocks.items():
+        keys = (key,) if isinstance(key, str) else key
+        lo, hi = dist.support
+        for i, k in enumerate(keys):
+            supports[k] = (float(lo[i]), float(hi[i]))
+    for s in result.summaries:
+        if s.name not in supports:
+            continue
+        lo, hi = supports[s.name]
+        width = s.hdi_95[1] - s.hdi_95[0]
+        if not width > 0:
+            continue
+        for bound, end, side in ((lo, s.hdi_95[0], "lower"), (hi, s.hdi_95[1], "upper")):
+            if np.isfinite(bound) and abs(end - bound) < 0.02 * width:
+                out.append(f"{name}: the posterior of {s.name} is piled against its prior's {side} bound {bound:g}: the "
+                           "prior, not the data, sets that end")
+    return out
+
+
+def result_doubts(structure, models: Mapping, groups: Mapping, failures: Mapping[str, str]) -> tuple[str, ...]:
+    """Doubts the results raise: not converged, poor predictive coverage, posteriors against bounds."""
+    out: list[str] = []
+    labelled: Iterable = [("empty structure", structure), *models.items()]
+    for name, r in labelled:
+        c = r.convergence
+        if not c.converged:
+            out.append(f"{name}: NOT CONVERGED after {r.mcmc.n_iterations} iterations per chain (sampler.max_iterations): "
+                       f"{'; '.join(c.reasons)}")
+        if r.predictive.coverage < MIN_PPC_COVERAGE:
+            out.append(f"{name}: only {100 * r.predictive.coverage:.0f} % of the held-out D3 points lie inside its 95 % "
+                       "band: the model, or its error model, does not describe a new hit")
+        out += _bound_doubts(name, r)
+    for name, g in groups.items():
+        if g.check.coverage < MIN_PPC_COVERAGE:
+            out.append(f"group {name}: only {100 * g.check.coverage:.0f} % of its records' points inside the predicted band")
+    for stage, reason in failures.items():
+        if not reason.startswith("needs "):  # a stage that needs a failed model: the model's own line says why
+            out.append(f"{stage}: failed: {reason}")
+    return tuple(out)
