@@ -98,12 +98,14 @@ class ClosedLoop(TransferModel):
         if all(model.values is not None for _, model in parts):
             self._values = np.concatenate([model.values for _, model in parts]) if params else np.zeros(0)
 
-    def _rational(self, theta: NDArray[np.float64]) -> RationalBatch:
-        g = self.structure._rational(theta[:, self._slices[0]])
-        if not self.occupants:
-            return g
+    def occupant_polynomials(self, theta: NDArray[np.float64]) -> tuple[NDArray, int, NDArray, int]:
+        """prod_i dH_i and sum_i nH_i prod_{j != i} dH_j of a batch, each as (coefficients, power of s).
+
+        The occupants' sum H_1 + ... + H_n is the second over the first; the
+        characteristic polynomial is dG prod dH + nG sum (the continuation of
+        :func:`~hsiloop.models.tracking.track_modes` scales the second term).
+        """
         hs = [h._rational(theta[:, sl]) for h, sl in zip(self.occupants.values(), self._slices[1:])]
-        # prod_i dH_i, and sum_i nH_i prod_{j != i} dH_j, both with exact s powers.
         prod_den, prod_power = hs[0].denominator, hs[0].denominator_s_power
         sum_num, sum_power = hs[0].numerator, hs[0].numerator_s_power
         for h in hs[1:]:
@@ -115,6 +117,13 @@ class ClosedLoop(TransferModel):
             )
             prod_den = poly_mul(prod_den, h.denominator)
             prod_power += h.denominator_s_power
+        return prod_den, prod_power, sum_num, sum_power
+
+    def _rational(self, theta: NDArray[np.float64]) -> RationalBatch:
+        g = self.structure._rational(theta[:, self._slices[0]])
+        if not self.occupants:
+            return g
+        prod_den, prod_power, sum_num, sum_power = self.occupant_polynomials(theta)
         num = poly_mul(g.numerator, prod_den)
         num_power = g.numerator_s_power + prod_power
         den, den_power = add_shifted(

@@ -31,7 +31,7 @@ from ..errors import HsiloopError
 from ..polynomial import poly_add, poly_mul, poly_roots
 from .closed_loop import ClosedLoop
 from .modal import ModalProperties, modal_properties
-from .rational import _with_power, add_shifted
+from .rational import _with_power
 
 __all__ = ["TrackedModes", "track_modes"]
 
@@ -70,14 +70,7 @@ def _horner(coefficients: NDArray, s: NDArray) -> tuple[NDArray, NDArray]:
 def _parts(loop: ClosedLoop, theta: NDArray) -> tuple[NDArray, NDArray]:
     """A = dG prod dH and B = nG sum nH prod_{j!=i} dH, as full coefficient arrays of one length."""
     g = loop.structure._rational(theta[:, loop._slices[0]])
-    hs = [h._rational(theta[:, sl]) for h, sl in zip(loop.occupants.values(), loop._slices[1:])]
-    prod_den, prod_power = hs[0].denominator, hs[0].denominator_s_power
-    sum_num, sum_power = hs[0].numerator, hs[0].numerator_s_power
-    for h in hs[1:]:
-        sum_num, sum_power = add_shifted(poly_mul(sum_num, h.denominator), sum_power + h.denominator_s_power,
-                                         poly_mul(h.numerator, prod_den), h.numerator_s_power + prod_power)
-        prod_den = poly_mul(prod_den, h.denominator)
-        prod_power += h.denominator_s_power
+    prod_den, prod_power, sum_num, sum_power = loop.occupant_polynomials(theta)
     a = _with_power(poly_mul(g.denominator, prod_den), g.denominator_s_power + prod_power)
     b = _with_power(poly_mul(g.numerator, sum_num), g.numerator_s_power + sum_power)
     n = theta.shape[0]
