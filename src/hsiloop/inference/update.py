@@ -87,6 +87,8 @@ class UpdateSettings:
         if self.max_iterations is not None and self.max_iterations < self.n_iterations:
             raise HsiloopError(f"UpdateSettings: max_iterations ({self.max_iterations}) must be at least n_iterations "
                                f"({self.n_iterations})")
+        if self.max_kept < 200:
+            raise HsiloopError(f"UpdateSettings: max_kept must be at least 200 draws per chain, received {self.max_kept!r}")
         if not (np.isfinite(self.gain_scatter_scale) and 0 < self.gain_scatter_scale <= 0.5):
             raise HsiloopError(f"UpdateSettings: gain_scatter_scale must be in (0, 0.5], received {self.gain_scatter_scale!r}")
 
@@ -246,7 +248,7 @@ def calibrate(
     stability: bool = True,
     label: str | None = None,
 ) -> UpdateResult:
-    """Update one model: preliminary fit on D1, posterior on D2, predictive check on D3.
+    """Update one model: preliminary fit on D1, posterior on D1 + D2 (D2 alone without the between-hit model), check on D3.
 
     Parameters
     ----------
@@ -281,9 +283,9 @@ def calibrate(
     missing = [n for n in names if not any(n == k or (not isinstance(k, str) and n in k) for k in prior.blocks)]
     if missing:
         raise HsiloopError(f"calibrate: no prior for {', '.join(missing)}")
-    # With the stability constraint in the prior the likelihood need not test it again.
     d1, d2, d3 = (list(d) if isinstance(d, (list, tuple)) else [d] for d in (d1, d2, d3))
     scatter = TruncatedNormal(0.0, settings.gain_scatter_scale, 0.0, 0.5) if settings.between_hits == "gain" else None
+    # With the stability constraint in the prior the likelihood need not test it again.
     l1 = FRFLikelihood(model, d1, error, require_stable=True)
     l2 = FRFLikelihood(model, d1 + d2 if scatter is not None else d2, error, require_stable=not stability, gain_scatter=scatter)
     l3 = FRFLikelihood(model, d3, error, require_stable=True, gain_scatter=scatter)
@@ -346,7 +348,7 @@ def calibrate(
         # Start the tempering from a broad Gaussian around the fit (see tmcmc). A fit
         # on the edge of a thin stable region (a PD controller's) may need it narrower.
         base_cov = gauss_newton_covariance(l2, fit.theta, fit.rmse, scale)
-        if scatter:  # the hits' common gain is known only to about the scatter's size
+        if scatter is not None:  # the hits' common gain is known only to about the scatter's size
             direction = gain_direction(l1, fit.theta)
             base_cov = base_cov + settings.gain_scatter_scale**2 * np.outer(direction, direction)
         for shrink in 10.0 ** -np.arange(0, 11, 0.5):

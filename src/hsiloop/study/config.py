@@ -501,6 +501,8 @@ def _sampler(w: Where, value: Any) -> UpdateSettings:
                     raise (w / key).error(f"the half-normal scale of the gain scatter must be at most 0.5, received {values[key]}")
             else:
                 values[key] = (w / key).integer(value[key], minimum=1 if key != "burn_in" else 0)
+    if values.get("max_kept", UpdateSettings.max_kept) < 200:
+        raise (w / "max_kept").error(f"must be at least 200 draws per chain, received {values['max_kept']}")
     if "max_iterations" in values and values["max_iterations"] < values.get("n_iterations", UpdateSettings.n_iterations):
         raise (w / "max_iterations").error(f"must be at least n_iterations ({values.get('n_iterations', UpdateSettings.n_iterations)}), "
                                            f"received {values['max_iterations']}")
