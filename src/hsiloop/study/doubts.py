@@ -30,12 +30,14 @@ THESIS_BODY_FREQUENCY_PRIOR = (8.143, 1.429)
 _RINGING_FRACTION = 0.01
 
 
-def _uses_thesis_gamma(prior: PriorSpec) -> list[str]:
+def _uses_thesis_gamma(prior: PriorSpec) -> list[tuple[str, str]]:
+    """The thesis' Gamma priors on a body frequency, each with the literature table to use instead."""
     out = []
     for d in prior.derived:
         dist = d.distribution
         if isinstance(dist, Gamma) and np.allclose((dist.alpha, dist.beta), THESIS_BODY_FREQUENCY_PRIOR):
-            out.append(d.label)
+            two = any(p.endswith(".k1") for p in d.parameters)
+            out.append((d.label, "body_2dof_literature" if two else "body_sdof_literature"))
     return out
 
 
@@ -77,10 +79,10 @@ def input_doubts(study, conditions: Mapping, model_priors: Mapping[str, PriorSpe
             out.append(f"group {group.name}: its condition '{group.condition}' has {n} record; a band checked against one "
                        "hit says little")
     for model, prior in model_priors.items():
-        for label in _uses_thesis_gamma(prior):
+        for label, table in _uses_thesis_gamma(prior):
             out.append(f"{model}: uses Tables 4.6/4.8's prior {label} ~ Gamma(8.143, 1.429), mean 5.7 rad/s (0.91 Hz) as "
                        "the thesis' own posterior reads it, while standing bodies resonate near 5 Hz (31 rad/s): it can "
-                       "decide the ranking; see the literature body priors (table 'body_sdof_literature')")
+                       f"decide the ranking; see the literature body priors (table '{table}')")
     return tuple(out)
 
 
