@@ -116,3 +116,12 @@ def test_several_records_per_role_from_files(tmp_path):
     assert written.count('role = "D2"') == 2 * 2  # two conditions, two D2 hits each
     prepared = prepare(parse_study(written, str(tmp_path / "files" / "study.toml"), base=tmp_path / "files"))
     assert prepared.conditions["occupied"].roles == ("D1", "D2", "D2", "D3")
+
+
+def test_a_record_still_ringing_without_an_exponential_window_is_flagged():
+    text = BASE.format(occupant="SDOFBody", priors='"body_sdof_literature"', extra="", lab="")
+    ringing = prepare(parse_study(text.replace("[frf.overrides.empty]\nexponential_tau_s = 1.0\n", ""), "<test>"))
+    # The empty slab (0.12 % damping) decays with a 25 s time constant: a 20 s record ends ringing.
+    assert any(w.startswith("records empty D1, empty D2, empty D3: the response still rings") for w in ringing.warnings)
+    windowed = prepare(parse_study(text, "<test>"))
+    assert not any("still rings" in w and "empty" in w for w in windowed.warnings)

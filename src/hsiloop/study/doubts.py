@@ -41,38 +41,47 @@ def _uses_thesis_gamma(prior: PriorSpec) -> list[tuple[str, str]]:
     return out
 
 
-def _record_doubts(condition: str, role: str, record: Record, *, channel, pretrigger_s: float, windowed: bool) -> list[str]:
-    where = f"condition '{condition}', {role} ({record.source})"
+def _record_doubts(record: Record, *, channel, pretrigger_s: float, windowed: bool) -> list[str]:
+    """What one record shows (without saying which record: :func:`input_doubts` groups them)."""
     out = []
     if record.responses.shape[0] > 1:
         used = channel if isinstance(channel, str) else record.response_names[channel]
-        out.append(f"{where}: {record.responses.shape[0]} response channels ({', '.join(record.response_names)}); only "
+        out.append(f"{record.responses.shape[0]} response channels ({', '.join(record.response_names)}); only "
                    f"'{used}' is used (frf.channel)")
     report = inspect_hit(record)
     if report.trigger_index is not None:
         before = record.response(channel)[: max(int((report.trigger_time_s - 2 * pretrigger_s) * record.sampling_rate_hz), 0)]
         if before.size >= 50 and not np.any(before):
-            out.append(f"{where}: the record is exact zeros before the impact (pre-cleaned): no noise estimate; the "
-                       "error correlation between FRF lines assumes response noise alone, of unknown size (sigma)")
+            out.append("exact zeros before the impact (pre-cleaned): no noise estimate; the error correlation between "
+                       "FRF lines assumes response noise alone, of unknown size (sigma)")
         response = record.response(channel)[report.trigger_index :]
         nonzero = np.flatnonzero(response)
         if nonzero.size > 20 and not windowed:
             live = response[: nonzero[-1] + 1]
             tail = live[-max(len(live) // 20, 10) :]
             if np.sqrt(np.mean(tail**2)) > _RINGING_FRACTION * np.max(np.abs(live)):
-                out.append(f"{where}: the response still rings when the record ends (or is cut to zeros), and no "
-                           "exponential window is set: leakage distorts the FRF; set frf.exponential_tau_s")
+                out.append("the response still rings when the record ends (or is cut to zeros), and no exponential "
+                           "window is set: leakage distorts the FRF; set frf.exponential_tau_s")
     return out
+
+
+def _records_label(labels: list[str]) -> str:
+    if len(labels) <= 4:
+        return "record" + ("s " if len(labels) > 1 else " ") + ", ".join(labels)
+    return f"{len(labels)} records ({', '.join(labels[:3])}, ...)"
 
 
 def input_doubts(study, conditions: Mapping, model_priors: Mapping[str, PriorSpec]) -> tuple[str, ...]:
     """Doubts the records and the study file raise before anything runs."""
     out: list[str] = []
+    by_doubt: dict[str, list[str]] = {}
     for name, cond in conditions.items():
         s = cond.settings
         for role, record in zip(cond.roles, cond.records):
-            out += _record_doubts(name, role, record, channel=s.channel, pretrigger_s=s.pretrigger_s,
-                                  windowed=s.exponential_tau_s is not None)
+            for doubt in _record_doubts(record, channel=s.channel, pretrigger_s=s.pretrigger_s,
+                                        windowed=s.exponential_tau_s is not None):
+                by_doubt.setdefault(doubt, []).append(f"{name} {role}")
+    out += [f"{_records_label(labels)}: {doubt}" for doubt, labels in by_doubt.items()]
     for group in study.groups:
         n = len(conditions[group.condition].records)
         if n < 2:
