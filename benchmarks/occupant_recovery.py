@@ -3,13 +3,14 @@
 For each generating occupant on configuration A's structure (PI with the thesis' means; a PID whose
 derivative action matters, kp 60 kg, td 0.02 s, ti 0.03 s; an SDOF body at 5 Hz, damping ratio 0.4,
 75 kg; a 75 kg mass) and each replicate: measured-like records (8 % gain scatter, frequency and damping
-drift, 3 ms delay, 0.5 N force noise, cleaned zeros; D1 one hit, D2 three, D3 one), the empty structure
+drift, 3 ms delay, 0.5 N force noise, cleaned zeros; D1 one hit, D2 three, D3 one; exponential window of 1 s
+on every record), the empty structure
 calibrated (Table 3.1), then the model of the generating kind (Table 4.3 boxes for controllers, the
 literature body prior, a lognormal adult mass) with the structure's posterior as prior. Counts the
 replicates whose 95 % HPD intervals of the occupied mode's frequency and damping ratio hold the
 truth (issue 10, section 5: at least 88 %), and the failed fits.
 
-    python benchmarks/occupant_recovery.py [--replicates 20] [--occupants PI PID body mass]
+    python benchmarks/occupant_recovery.py [--replicates 20] [--occupants PI PID body mass] [--test frequency_drift=0]
 """
 
 from __future__ import annotations
@@ -38,8 +39,12 @@ OCCUPANTS = {
 SETTINGS = UpdateSettings(n_tmcmc=1000, n_chains=16, n_iterations=3000, burn_in=1500)
 
 
+#: Overrides of the measured-like test (``--test frequency_drift=0``).
+TEST_OVERRIDES: dict[str, float] = {}
+
+
 def _observations(model, seed: int, tau: float | None):
-    hits = simulate_hits(model, seed=seed, n_hits=5, test=measured_like())
+    hits = simulate_hits(model, seed=seed, n_hits=5, test=measured_like(**TEST_OVERRIDES))
     obs = [estimate_frf([h], exponential_tau_s=tau, force_window_s=0.2).select_peak(25) for h in hits]
     return obs[0], obs[1:4], obs[4:]
 
@@ -53,7 +58,9 @@ def replicate(kind: str, seed: int) -> tuple[bool, bool, str]:
     truth = track_modes(truth_loop)
     model = ClosedLoop(SDOF(), [type(occupant)()])
     try:
-        result = calibrate(model, structure_prior_from(empty).merged(prior()), *_observations(truth_loop, seed + 10_000, None),
+        # The exponential window on the occupied records too: a mass leaves the structure lightly damped,
+        # ringing past the record (the model is fitted at the window's shifted s, so the window is exact).
+        result = calibrate(model, structure_prior_from(empty).merged(prior()), *_observations(truth_loop, seed + 10_000, 1.0),
                            seed=seed, settings=SETTINGS, label=kind)
     except HsiloopError as exc:
         return False, False, str(exc)
@@ -72,7 +79,10 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--replicates", type=int, default=20)
     parser.add_argument("--occupants", nargs="+", default=list(OCCUPANTS), choices=list(OCCUPANTS))
+    parser.add_argument("--test", nargs="*", default=[], metavar="KEY=VALUE",
+                        help="override a measured-like setting, e.g. frequency_drift=0")
     args = parser.parse_args()
+    TEST_OVERRIDES.update({k: float(v) for k, v in (item.split("=", 1) for item in args.test)})
     print("| generating occupant | frequency covered | damping covered | failed fits | not converged | time [s] |")
     print("|---|---|---|---|---|---|")
     for kind in args.occupants:
