@@ -21,8 +21,15 @@ def test_demo_runs_both_example_studies(tmp_path, capsys):
     a, b = summary["studies"]["configuration A"], summary["studies"]["configuration B"]
     assert set(a["models"]) == {"PID", "PI", "PD", "SDOF body", "2DOF body"}
     assert set(b["groups"]) == {"P1+P2", "P1+P3", "P2+P3"}
-    # PD can only remove damping: rejected against the PI that generated the data.
-    assert a["bayes_factors_2lnK"]["PI"]["PD"] > 10
+    # PD can only remove damping: it cannot follow the PI person's records, and says so.
+    pd = a["models"]["PD"]
+    assert pd["status"] == "failed" and "preliminary fit on D1 failed" in pd["reason"]
+    assert any(w.startswith("PD: failed") for w in a["warnings"])
+    # Issue 10: every calibrated model of both studies converged, the chains extended as needed.
+    for study in (a, b):
+        assert study["structure"]["diagnostics"]["converged"]
+        for name, m in study["models"].items():
+            assert m["status"] == "failed" or m["diagnostics"]["converged"], (name, m["diagnostics"]["reasons"])
     assert (out / "report.html").stat().st_size > 100_000
 
 

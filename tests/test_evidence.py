@@ -230,29 +230,34 @@ def _selection(generating_occupant, seed):
         "PD": (PD(), thesis_priors("table_4_3", "occupant1", ["kp", "td"])),
         "SDOF": (SDOFBody(), thesis_priors("table_4_6", "occupant1")),
     }
-    log_z = {}
+    log_z, failed = {}, []
     for name, (occupant, prior) in candidates.items():
-        result = calibrate(ClosedLoop(SDOF(), [occupant]), structure.merged(prior), *data, seed=seed + 2)
+        try:
+            result = calibrate(ClosedLoop(SDOF(), [occupant]), structure.merged(prior), *data, seed=seed + 2, label=name)
+        except HsiloopError as exc:  # a model that cannot follow the records is a failed fit, not a ranked one
+            assert "preliminary fit on D1 failed" in str(exc)
+            failed.append(name)
+            continue
         log_z[name] = model_evidence(result, seed + 3)["vegas"].log_evidence
-    return bayes_factor_table(log_z)
+    return bayes_factor_table(log_z), failed
 
 
 @pytest.mark.slow
 def test_model_selection_recovers_an_sdof_body():
     from hsiloop import SDOFBody
 
-    table = _selection(SDOFBody.from_modal(72.0, 5.0, 0.4), seed=0)  # UK grandstand guidance's passive person
+    table, failed = _selection(SDOFBody.from_modal(72.0, 5.0, 0.4), seed=0)  # UK grandstand guidance's passive person
     assert table.models[0] == "SDOF"
-    assert table.two_ln_k["SDOF"]["PD"] > 10
+    assert "PD" in failed or table.two_ln_k["SDOF"]["PD"] > 10
 
 
 @pytest.mark.slow
 def test_model_selection_recovers_a_pi_occupant():
     from hsiloop import PI
 
-    table = _selection(PI(kp=33.7, ti=0.036), seed=0)
+    table, failed = _selection(PI(kp=33.7, ti=0.036), seed=0)
     assert table.models[0] in ("PI", "PID")
-    assert table.two_ln_k[table.models[0]]["PD"] > 10
+    assert "PD" in failed or table.two_ln_k[table.models[0]]["PD"] > 10
 
 
 @pytest.mark.slow
