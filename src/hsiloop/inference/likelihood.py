@@ -332,6 +332,15 @@ class FRFLikelihood:
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             return -0.5 * np.sum(w * w, axis=1) / sigma**2 - self.n_points * (np.log(sigma) + 0.5 * _LOG_2PI) - logdet
 
+    def _node_posterior(self, w: NDArray, v: NDArray, sigma: NDArray) -> NDArray:
+        """p(tau node | theta, data) per row, (n, G), rows summing to one (uniform where no node is finite)."""
+        log_w = np.nan_to_num(self._on_nodes(*self._hit_sums(w, v), sigma), nan=-np.inf)
+        with np.errstate(invalid="ignore"):
+            p = np.exp(log_w - np.max(log_w, axis=1, keepdims=True))
+        p = np.where(np.isfinite(p), p, 0.0)
+        total = p.sum(axis=1, keepdims=True)
+        return np.where(total > 0, p / np.where(total > 0, total, 1.0), 1.0 / p.shape[1])
+
     def scatter_draws(self, rng: np.random.Generator, theta: NDArray) -> NDArray:
         """One draw of the gain scatter tau per row of ``theta``, from p(tau | theta, data), (n,).
 
@@ -341,13 +350,7 @@ class FRFLikelihood:
         if not self.scatter:
             raise HsiloopError("FRFLikelihood.scatter_draws: this likelihood has no gain scatter")
         w, v, _, sigma = self._whitened(theta)
-        vv, vw = self._hit_sums(w, v)
-        log_w = np.nan_to_num(self._on_nodes(vv, vw, sigma), nan=-np.inf)
-        log_w = log_w - np.max(log_w, axis=1, keepdims=True)
-        p = np.exp(log_w)
-        p = np.where(np.isfinite(p), p, 0.0)
-        total = p.sum(axis=1, keepdims=True)
-        p = np.where(total > 0, p / np.where(total > 0, total, 1.0), 1.0 / p.shape[1])
+        p = self._node_posterior(w, v, sigma)
         u = rng.uniform(size=(p.shape[0], 1))
         node = np.minimum(np.sum(np.cumsum(p, axis=1) < u, axis=1), p.shape[1] - 1)
         inside = self._cells[node] + rng.uniform(size=node.size) * (self._cells[node + 1] - self._cells[node])
@@ -356,12 +359,7 @@ class FRFLikelihood:
     def scatter_mean(self, theta: NDArray) -> NDArray:
         """E[tau | theta, data] per row, (n,)."""
         w, v, _, sigma = self._whitened(theta)
-        vv, vw = self._hit_sums(w, v)
-        log_w = np.nan_to_num(self._on_nodes(vv, vw, sigma), nan=-np.inf)
-        with np.errstate(invalid="ignore"):
-            p = np.exp(log_w - np.max(log_w, axis=1, keepdims=True))
-            out = p @ self._nodes / p.sum(axis=1)
-        return np.where(np.isfinite(out), out, float(np.mean(self._nodes)))
+        return self._node_posterior(w, v, sigma) @ self._nodes
 
     def conditional(self, theta: NDArray, gain_scatter: NDArray) -> NDArray:
         """Total log-likelihood per draw with the gain scatter fixed at ``gain_scatter`` (n,)."""
@@ -385,7 +383,9 @@ class FRFLikelihood:
             var = np.broadcast_to((sigma**2)[:, None], w.shape).copy()
             mean = np.zeros_like(w)
             if v is not None:
-                tau = self.scatter_mean(theta) if gain_scatter is None else np.asarray(gain_scatter, dtype=float).reshape(-1)
+                # Default: E[tau | theta, data], from the whitened residuals already at hand.
+                tau = (self._node_posterior(w, v, sigma) @ self._nodes if gain_scatter is None
+                       else np.asarray(gain_scatter, dtype=float).reshape(-1))
                 t2 = (tau**2)[:, None]
                 for hit in self._hits:
                     vv, vw = v[:, hit] ** 2 / var[:, hit], v[:, hit] * w[:, hit] / var[:, hit]
