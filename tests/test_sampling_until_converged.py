@@ -67,7 +67,7 @@ def test_unconverged_chains_are_extended_and_named_at_the_cap(caplog):
     assert extended.convergence.converged, extended.convergence.reasons
     assert 300 < extended.mcmc.n_iterations <= 40_000
     assert extended.mcmc.samples.shape[1] <= 1000  # thinned to stay bounded
-    assert extended.gain_scatter.shape == extended.mcmc.samples.shape[:2]
+    assert extended.hit_scales.shape == (*extended.mcmc.samples.shape[:2], 1)
 
 
 def test_a_model_that_cannot_fit_the_records_is_a_failed_calibration():

@@ -75,17 +75,37 @@ def test_measured_like_records_are_cleaned_delayed_and_cut():
         ImpactTest(gain_scatter=0.5)
 
 
-def _dense(likelihood, theta, tau):
-    """log N(r; 0, sigma^2 R_h + tau^2 c_h c_h^T) summed over hits, from dense matrices."""
+def _drift_column(likelihood, model_theta):
+    """d/d delta of the transformed H(s / (1 + delta)), by a forward-backward difference of another step (1e-6)."""
+    s = likelihood.observation_s
+    up = likelihood._transform(likelihood.model.evaluate(s / (1 + 1e-6), model_theta[None], check=False))
+    down = likelihood._transform(likelihood.model.evaluate(s / (1 - 1e-6), model_theta[None], check=False))
+    return likelihood._layout((up - down) / 2e-6)[0]
+
+
+def _decay_column(likelihood, model_theta):
+    """d/d Delta of the transformed H(s + Delta), by a central difference of another step (1e-4 rad/s)."""
+    s = likelihood.observation_s
+    up = likelihood._transform(likelihood.model.evaluate(s + 1e-4, model_theta[None], check=False))
+    down = likelihood._transform(likelihood.model.evaluate(s - 1e-4, model_theta[None], check=False))
+    return likelihood._layout((up - down) / 2e-4)[0]
+
+
+def _dense(likelihood, theta, tau, kappa=0.0, nu=0.0):
+    """log N(r; 0, sigma^2 R_h + tau^2 c c^T + kappa^2 d d^T + nu^2 e e^T) summed over hits, from dense matrices."""
     model_theta, sigma = theta[:-1], theta[-1]
     r = likelihood._layout(likelihood.residuals(model_theta[None]))[0]
     pred = likelihood._layout(likelihood.predict(model_theta[None]))[0]
     c = np.ones_like(pred) if likelihood.error == "log_magnitude" else pred
+    d = _drift_column(likelihood, model_theta) if kappa else np.zeros_like(pred)
     total = 0.0
     for k, hit in enumerate(likelihood._hits):
         size = hit.stop - hit.start
         R = likelihood._blocks[k][1] @ likelihood._blocks[k][1].T if likelihood.correlated else np.eye(size)
-        S = sigma**2 * R + tau**2 * np.outer(c[hit], c[hit])
+        S = sigma**2 * R + tau**2 * np.outer(c[hit], c[hit]) + kappa**2 * np.outer(d[hit], d[hit])
+        if nu:
+            e = _decay_column(likelihood, model_theta)
+            S = S + nu**2 * np.outer(e[hit], e[hit])
         if likelihood.correlated:  # near-singular window correlations: a dense Cholesky, not scipy's eigen-cutoff
             chol = np.linalg.cholesky(S)
             z = np.linalg.solve(chol, r[hit])
@@ -129,3 +149,89 @@ def test_scatter_draws_follow_the_conditional_posterior(two_hits):
     # Monte Carlo error of the mean of 20,000 draws is ~sd/141; the quantile cells add a little more.
     assert abs(np.mean(draws) - exact_mean) < 0.05 * exact_mean
     assert abs(likelihood.scatter_mean(theta[None])[0] - exact_mean) < 0.03 * exact_mean
+
+
+DRIFT = TruncatedNormal(0.0, 0.005, 0.0, 0.05)
+
+
+@pytest.mark.parametrize("error", ["magnitude", "complex"])
+@pytest.mark.parametrize("correlated", [False, True])
+def test_gain_and_drift_likelihood_is_the_dense_gaussian(two_hits, error, correlated):
+    likelihood = FRFLikelihood(configuration_a(None), two_hits, error, correlated=correlated, gain_scatter=PRIOR,
+                               frequency_drift=DRIFT)
+    assert likelihood.effects == ("gain_scatter", "frequency_drift")
+    theta = np.array([350.8 * 1.01, 28.9, 383e3 * 1.01, 2e-4])
+    scales = np.array([[0.05, 0.002], [0.0, 0.004], [0.05, 0.0]])
+    rows = np.repeat(theta[None], 3, axis=0)
+    conditional = likelihood.conditional(rows, scales)
+    dense = np.array([_dense(likelihood, theta, t, k) for t, k in scales])
+    # Rank-two Woodbury against dense matrices. Independent errors: limited by the two drift columns'
+    # different difference steps (1e-5 against 1e-6, ~1e-7 nats); correlated: by the dense path's round-off
+    # with a window correlation of condition number ~1e8 (the gain-only test's bound, scaled to the larger terms).
+    np.testing.assert_allclose(conditional, dense, atol=5e-4 if correlated else 1e-6, rtol=0)
+    # Point by point (a Kalman filter on the hit's two effects), the terms sum to the total.
+    np.testing.assert_allclose(likelihood.pointwise(rows, scales).sum(axis=1), conditional, atol=1e-8)
+
+
+def test_gain_and_drift_marginal_is_the_prior_integral(two_hits):
+    likelihood = FRFLikelihood(configuration_a(None), two_hits, correlated=False, gain_scatter=PRIOR, frequency_drift=DRIFT)
+    theta = np.array([350.8 * 1.003, 28.9, 383e3 * 1.01, 3e-4])
+    one = theta[None]
+    peak = likelihood.conditional(one, np.array([[0.05, 0.003]]))[0]
+
+    def density(k, t):
+        return (np.exp(likelihood.conditional(one, np.array([[t, k]]))[0] - peak)
+                * np.exp(PRIOR.log_pdf(np.array([t]))[0] + DRIFT.log_pdf(np.array([k]))[0]))
+
+    value, _ = integrate.dblquad(density, 0.0, 0.5, 0.0, 0.05, epsabs=1e-10, epsrel=1e-6)
+    # 256 scrambled Sobol points of the priors' quantile square against adaptive quadrature of the double integral.
+    assert abs(likelihood(one)[0] - (peak + np.log(value))) < 2e-2
+
+
+def test_drift_draws_follow_a_drifting_structure(two_hits):
+    """Hits that drift by 0.4 %: the drift scale's draws sit well away from zero, the gain alone cannot explain them."""
+    hits = simulate_hits(configuration_a(None), 12, n_hits=4,
+                         test=ImpactTest(frequency_drift=0.004, response_noise=0.0005, force_noise_n=0.1))
+    obs = [estimate_frf([h], exponential_tau_s=1.0, force_window_s=0.2).select_peak(12) for h in hits]
+    both = FRFLikelihood(configuration_a(None), obs, correlated=False, gain_scatter=PRIOR, frequency_drift=DRIFT)
+    gain = FRFLikelihood(configuration_a(None), obs, correlated=False, gain_scatter=PRIOR)
+    theta = np.concatenate([configuration_a(None).values, [1e-4]])[None]
+    mean = both.scatter_mean(theta)[0]
+    assert 0.0015 < mean[1] < 0.012
+    assert both(theta)[0] > gain(theta)[0] + 10.0  # the drift model explains the records far better
+    draws = both.scatter_draws(np.random.default_rng(1), np.repeat(theta, 4000, 0))
+    assert draws.shape == (4000, 2) and np.all(draws >= 0)
+    assert abs(np.mean(draws[:, 1]) - mean[1]) < 0.1 * mean[1]
+
+
+DECAY = TruncatedNormal(0.0, 0.05, 0.0, 0.5)
+
+
+@pytest.mark.parametrize("error", ["magnitude", "complex"])
+def test_gain_frequency_and_decay_drift_likelihood_is_the_dense_gaussian(two_hits, error):
+    likelihood = FRFLikelihood(configuration_a(None), two_hits, error, correlated=False, gain_scatter=PRIOR,
+                               frequency_drift=DRIFT, decay_drift=DECAY)
+    assert likelihood.effects == ("gain_scatter", "frequency_drift", "decay_drift")
+    theta = np.array([350.8 * 1.01, 28.9, 383e3 * 1.01, 2e-4])
+    scales = np.array([[0.05, 0.002, 0.03], [0.0, 0.004, 0.0], [0.05, 0.0, 0.1]])
+    rows = np.repeat(theta[None], 3, axis=0)
+    conditional = likelihood.conditional(rows, scales)
+    dense = np.array([_dense(likelihood, theta, t, k, n) for t, k, n in scales])
+    # Rank-three Woodbury (cofactors) against dense matrices; the columns' difference steps differ (~1e-7 nats).
+    np.testing.assert_allclose(conditional, dense, atol=1e-5, rtol=0)
+    np.testing.assert_allclose(likelihood.pointwise(rows, scales).sum(axis=1), conditional, atol=1e-8)
+    draws = likelihood.scatter_draws(np.random.default_rng(0), rows)
+    assert draws.shape == (3, 3) and np.all(draws >= 0)
+
+
+def test_the_peak_drift_doubt_separates_drifting_hits_from_noise():
+    from hsiloop.study.doubts import PEAK_DRIFT_LIMIT, peak_drift
+
+    def spread(test):
+        hits = simulate_hits(configuration_a(None), 7, n_hits=5, test=test)
+        return peak_drift([estimate_frf([h], exponential_tau_s=1.0, force_window_s=0.2).select_peak(25) for h in hits])
+
+    assert spread(ImpactTest()) < 0.3 * PEAK_DRIFT_LIMIT  # noise alone: ~0.005 per mille
+    assert spread(measured_like(frequency_drift=0.0, damping_drift=0.0)) < 0.3 * PEAK_DRIFT_LIMIT  # a gain moves no peak
+    assert spread(measured_like()) > 2 * PEAK_DRIFT_LIMIT  # 0.2 % drift
+    assert peak_drift([]) is None

@@ -8,13 +8,14 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 from scipy.linalg import solve_triangular
+from scipy.stats import qmc
 
 from ..errors import HsiloopError
 from ..measurements.frf import Observation
 from ..models import TransferModel
 from .distributions import Distribution
 
-__all__ = ["FRFLikelihood", "ErrorForm"]
+__all__ = ["ErrorForm", "FRFLikelihood"]
 
 ErrorForm = Literal["magnitude", "log_magnitude", "complex"]
 
@@ -61,8 +62,24 @@ class FRFLikelihood:
         posterior on several hits then describes the structure's typical
         (population) value, and a held-out hit is predicted with a gain of its
         own. None (the thesis): every hit is the same structure.
-    n_scatter_nodes : int
-        Quadrature nodes of the gain scatter's prior.
+    n_scatter_nodes : int, optional
+        Quadrature nodes per between-hit scale's prior (default 64 for one
+        effect, 16 x 16 for two).
+    frequency_drift : Distribution, optional
+        Also model a drift of every hit's frequencies: hit h's FRF is
+        H(s / (1 + delta_h)) with delta_h ~ Normal(0, kappa**2), independent
+        between hits, and kappa drawn from this prior (e.g. half-normal,
+        ``TruncatedNormal(0, 0.005, 0, 0.05)``). The drift enters to first
+        order, delta_h d_h with d_h the derivative of the transformed FRF in
+        delta (a central difference), so each hit's errors become
+        N(0, sigma**2 R_h + tau**2 c_h c_h^T + kappa**2 d_h d_h^T) and are
+        integrated out the same way (rank-two Woodbury), with (tau, kappa)
+        on a product grid of prior quantiles. The first-order form holds
+        while the drift is small against the peak's half-power width (the
+        exponential window's added damping included): on configuration A's
+        empty structure with a 1 s window, a 0.2 % drift leaves an error of
+        0.19 sigma rms at 0.5 N force noise (0.75 sigma at 0.4 %); occupied,
+        with more damping, far less.
 
     Notes
     -----
@@ -85,7 +102,9 @@ class FRFLikelihood:
         require_stable: bool = True,
         correlated: bool | None = None,
         gain_scatter: Distribution | None = None,
-        n_scatter_nodes: int = 64,
+        n_scatter_nodes: int | None = None,
+        frequency_drift: Distribution | None = None,
+        decay_drift: Distribution | None = None,
     ) -> None:
         obs = [observations] if isinstance(observations, Observation) else list(observations)
         if not obs:
@@ -106,16 +125,34 @@ class FRFLikelihood:
         self.error = error
         self.require_stable = require_stable
         self.gain_scatter = gain_scatter
-        self.scatter = gain_scatter is not None
+        self.frequency_drift = frequency_drift
+        self.decay_drift = decay_drift
+        priors = [(n, d) for n, d in (("gain_scatter", gain_scatter), ("frequency_drift", frequency_drift),
+                                      ("decay_drift", decay_drift)) if d is not None]
+        #: The between-hit effects modelled, in the order of a row of scales.
+        self.effects: tuple[str, ...] = tuple(n for n, _ in priors)
+        self.scatter = bool(priors)
         if self.scatter:
-            if not (isinstance(n_scatter_nodes, int) and n_scatter_nodes >= 2):
+            n_nodes = n_scatter_nodes if n_scatter_nodes is not None else (64 if len(priors) == 1 else 256)
+            if not (isinstance(n_nodes, int) and n_nodes >= 2):
                 raise HsiloopError(f"FRFLikelihood: n_scatter_nodes must be an integer >= 2, received {n_scatter_nodes!r}")
-            lo, hi = gain_scatter.support
-            if gain_scatter.dim != 1 or lo[0] < 0:
-                raise HsiloopError("FRFLikelihood: the gain scatter's prior must be one-dimensional on tau >= 0")
-            #: Quantile cells of the prior, equal mass each: node g is the cell's median.
-            self._cells = np.linspace(0.0, 1.0, n_scatter_nodes + 1)
-            self._nodes = np.asarray(gain_scatter.ppf(0.5 * (self._cells[:-1] + self._cells[1:])), dtype=float)
+            for name, prior in priors:
+                lo, _ = prior.support
+                if prior.dim != 1 or lo[0] < 0:
+                    raise HsiloopError(f"FRFLikelihood: the prior of {name} must be one-dimensional on values >= 0")
+            self._priors = [d for _, d in priors]
+            if len(priors) == 1:
+                #: Quantile cells of the prior, equal mass each: node g is the cell's median.
+                self._cells = np.linspace(0.0, 1.0, n_nodes + 1)
+                u = (0.5 * (self._cells[:-1] + self._cells[1:]))[:, None]
+            else:
+                # Several scales: equal-weight scrambled Sobol points of the priors' quantile cube (fixed seed, so
+                # the likelihood is a deterministic function), where a product grid would need n_nodes**k.
+                self._cells = None
+                u = qmc.Sobol(len(priors), scramble=True, seed=20261213).random(n_nodes)
+            #: Quadrature nodes, (G, n_effects): each prior's quantile at u.
+            self._quantiles = u
+            self._nodes = np.column_stack([np.asarray(d.ppf(u[:, e]), dtype=float) for e, d in enumerate(self._priors)])
         self._s = np.concatenate([o.s for o in obs])
         values = np.concatenate([o.values for o in obs])
         if error == "log_magnitude" and np.any(values == 0):
@@ -224,26 +261,82 @@ class FRFLikelihood:
             return np.ones_like(predicted)
         return predicted
 
-    def gain_draws(self, rng: np.random.Generator, tau: NDArray) -> NDArray:
-        """One gain per draw and hit, Normal(1, tau), expanded to the points, (n, n_points)."""
-        gains = 1.0 + tau[:, None] * rng.standard_normal((tau.size, len(self.observations)))
+    def _drift_columns(self, theta_model: NDArray) -> NDArray:
+        """d_h of every hit, (n, n_points): d/d delta of the transformed H(s / (1 + delta)) at delta = 0.
+
+        A central difference of relative step 1e-5: its truncation error is
+        ~1e-10 / zeta^2 of the column (zeta the peak's damping ratio, the
+        window's included), its rounding error ~1e-11.
+        """
+        step = 1e-5
+        up = self._transform(self.model.evaluate(self._s / (1.0 + step), theta_model, check=False))
+        down = self._transform(self.model.evaluate(self._s / (1.0 - step), theta_model, check=False))
+        return (up - down) / (2.0 * step)
+
+    def _decay_columns(self, theta_model: NDArray) -> NDArray:
+        """e_h of every hit, (n, n_points): d/d Delta of the transformed H(s + Delta) at Delta = 0 [per rad/s].
+
+        H(s + Delta) has every pole's (and zero's) decay rate raised by
+        Delta: the damping moves, the frequencies stay. A central difference
+        of step 1e-5 of the smallest |s|.
+        """
+        step = 1e-5 * float(np.min(np.abs(self._s)))
+        up = self._transform(self.model.evaluate(self._s + step, theta_model, check=False))
+        down = self._transform(self.model.evaluate(self._s - step, theta_model, check=False))
+        return (up - down) / (2.0 * step)
+
+    def _effect_columns(self, name: str, theta_model: NDArray, predicted: NDArray) -> NDArray:
+        """The residuals' direction of one between-hit effect, (n, n_points)."""
+        if name == "gain_scatter":
+            return self._scatter_columns(predicted)
+        if name == "frequency_drift":
+            return self._drift_columns(theta_model)
+        return self._decay_columns(theta_model)
+
+    def _scales(self, scales: NDArray | None, n: int, where: str) -> NDArray:
+        """A row of between-hit scales per draw, (n, n_effects) (a 1-D array when one effect is modelled)."""
+        if scales is None:
+            raise HsiloopError(f"FRFLikelihood.{where}: this likelihood models {', '.join(self.effects)} between hits; "
+                               "give their values per draw")
+        out = np.asarray(scales, dtype=float)
+        out = out.reshape(-1, 1) if out.ndim == 1 and len(self.effects) == 1 else out
+        if out.shape != (n, len(self.effects)):
+            raise HsiloopError(f"FRFLikelihood.{where}: expected scales of shape ({n}, {len(self.effects)}) "
+                               f"({', '.join(self.effects)}), received {np.shape(scales)}")
+        return out
+
+    def effect_draws(self, rng: np.random.Generator, scales: NDArray) -> list[NDArray]:
+        """Each effect's value per draw and hit, expanded to the points, (n, n_points) each.
+
+        The gain is Normal(1, tau) (returned as g - 1), the frequency drift
+        Normal(0, kappa), independent between hits.
+        """
+        scales = self._scales(scales, np.shape(scales)[0], "effect_draws")
         sizes = [o.values.size for o in self.observations]
-        per_point = np.repeat(gains, sizes, axis=1)
-        return np.concatenate([per_point, per_point], axis=1) if self.error == "complex" else per_point
+        out = []
+        for e in range(scales.shape[1]):
+            per_point = np.repeat(scales[:, e : e + 1] * rng.standard_normal((scales.shape[0], len(self.observations))),
+                                  sizes, axis=1)
+            out.append(np.concatenate([per_point, per_point], axis=1) if self.error == "complex" else per_point)
+        return out
 
-    def predictive_draws(self, rng: np.random.Generator, theta: NDArray, gain_scatter: NDArray | None = None) -> NDArray:
-        """Replicated data at the observation points, (n, n_points): the model, each hit's gain, the noise.
+    def predictive_draws(self, rng: np.random.Generator, theta: NDArray, scales: NDArray | None = None) -> NDArray:
+        """Replicated data at the observation points, (n, n_points): the model, each hit's effects, the noise.
 
-        ``gain_scatter`` (n,) gives each draw's tau (e.g. from
-        :meth:`scatter_draws` of the calibration's likelihood); without it,
-        tau is drawn from its prior.
+        ``scales`` (n, n_effects) gives each draw's between-hit scales (e.g.
+        from :meth:`scatter_draws` of the calibration's likelihood); without
+        them, they are drawn from their priors. A hit's effects enter as the
+        likelihood has them: g H exactly, and the drift to first order,
+        delta d_h.
         """
         theta_model, sigma = self._split(theta)
         predicted = self.predict(theta_model)
         if self.scatter:
-            tau = gain_scatter if gain_scatter is not None else self.gain_scatter.sample(rng, sigma.size)[:, 0]
-            gains = self.gain_draws(rng, np.asarray(tau, dtype=float).reshape(-1))
-            predicted = predicted + (gains - 1.0) if self.error == "log_magnitude" else predicted * gains
+            if scales is None:
+                scales = np.column_stack([d.sample(rng, sigma.size)[:, 0] for d in self._priors])
+            draws = self.effect_draws(rng, self._scales(scales, sigma.size, "predictive_draws"))
+            predicted = predicted + sum(effect * self._effect_columns(name, theta_model, predicted)
+                                        for name, effect in zip(self.effects, draws))
         return predicted + self.correlated_noise(rng, sigma)
 
     @property
@@ -290,51 +383,94 @@ class FRFLikelihood:
             )
         return theta[:, :-1], theta[:, -1]
 
-    def _whitened(self, theta: NDArray) -> tuple[NDArray, NDArray | None, float, NDArray]:
-        """Whitened residuals w, whitened scatter columns v (None without scatter), log|L| and sigma."""
+    def _whitened(self, theta: NDArray) -> tuple[NDArray, list[NDArray], float, NDArray]:
+        """Whitened residuals w, whitened columns of each between-hit effect, log|L| and sigma."""
         theta_model, sigma = self._split(theta)
         residuals = self.residuals(theta_model)
         w, logdet = self.whiten(residuals)
-        v = None
+        columns_of = []
         if self.scatter:
-            columns = np.full_like(residuals, np.nan)
             ok = np.isfinite(residuals).all(axis=1)
-            if np.any(ok):
-                columns[ok] = self._scatter_columns(self._observed - residuals[ok])
-            v, _ = self.whiten(columns)
+            for name in self.effects:
+                columns = np.full_like(residuals, np.nan)
+                if np.any(ok):
+                    columns[ok] = self._effect_columns(name, theta_model[ok], self._observed - residuals[ok])
+                v, _ = self.whiten(columns)
+                columns_of.append(v if self.correlated else self._layout(v))
             if not self.correlated:  # hits as contiguous blocks, as the whitened layout has them
-                w, v = self._layout(w), self._layout(v)
-        return w, v, logdet, sigma
+                w = self._layout(w)
+        return w, columns_of, logdet, sigma
 
-    def _hit_sums(self, w: NDArray, v: NDArray) -> tuple[NDArray, NDArray]:
-        """|v|^2 and w.v per draw and hit, (n, n_hits) each."""
-        vv = np.stack([np.sum(v[:, h] ** 2, axis=1) for h in self._hits], axis=1)
-        vw = np.stack([np.sum(v[:, h] * w[:, h], axis=1) for h in self._hits], axis=1)
-        return vv, vw
+    def _hit_sums(self, w: NDArray, vs: list[NDArray], sigma: NDArray) -> tuple[NDArray, NDArray]:
+        """Per draw and hit, A = V^T V / sigma^2 (n, n_hits, k, k) and B = V^T w / sigma^2 (n, n_hits, k)."""
+        n, k = w.shape[0], len(vs)
+        s2 = (sigma**2)[:, None]
+        a = np.empty((n, len(self._hits), k, k))
+        b = np.empty((n, len(self._hits), k))
+        with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
+            for j, hit in enumerate(self._hits):
+                for p in range(k):
+                    b[:, j, p] = np.sum(vs[p][:, hit] * w[:, hit], axis=1) / s2[:, 0]
+                    for q in range(p, k):
+                        a[:, j, p, q] = a[:, j, q, p] = np.sum(vs[p][:, hit] * vs[q][:, hit], axis=1) / s2[:, 0]
+        return a, b
 
     @staticmethod
-    def _scatter_terms(vv: NDArray, vw: NDArray, sigma: NDArray, t2: NDArray) -> NDArray:
-        """What the hits' gains add to the log-likelihood; ``t2`` (n, G) squared gain scatters -> (n, G).
+    def _scaled_system(a: NDArray, b: NDArray, scales: NDArray) -> tuple[list[list[NDArray]], list[NDArray]]:
+        """I + S and c, with S = D^1/2 A D^1/2 and c = D^1/2 B, as lists of broadcast entries (D = diag(scales^2))."""
+        k = a.shape[-1]
+        m = [[(1.0 if i == j else 0.0) + scales[..., i] * scales[..., j] * a[..., i, j] for j in range(k)] for i in range(k)]
+        return m, [scales[..., i] * b[..., i] for i in range(k)]
 
-        Per hit, with a = |v|^2 / sigma^2 and b = (w.v)^2 / sigma^4:
-        -1/2 log(1 + tau^2 a) + 1/2 tau^2 b / (1 + tau^2 a).
+    @staticmethod
+    def _cofactors(m: list[list[NDArray]]) -> tuple[NDArray, list[list[NDArray]]]:
+        """det and adjugate of a symmetric k x k (k <= 3) matrix of broadcast entries, written out (no LAPACK per matrix)."""
+        k = len(m)
+        if k == 1:
+            return m[0][0], [[np.ones_like(m[0][0])]]
+        if k == 2:
+            return m[0][0] * m[1][1] - m[0][1] ** 2, [[m[1][1], -m[0][1]], [-m[0][1], m[0][0]]]
+        if k != 3:
+            raise HsiloopError(f"FRFLikelihood: at most three between-hit effects, received {k}")
+        (p, q, r), (_, u, v), (_, _, z) = m
+        c00, c01, c02 = u * z - v * v, r * v - q * z, q * v - r * u
+        c11, c12, c22 = p * z - r * r, q * r - p * v, p * u - q * q
+        return p * c00 + q * c01 + r * c02, [[c00, c01, c02], [c01, c11, c12], [c02, c12, c22]]
+
+    @classmethod
+    def _scatter_terms(cls, a: NDArray, b: NDArray, scales: NDArray) -> NDArray:
+        """What the hits' effects add to the log-likelihood; ``scales`` (n or 1, G, k) -> (n, G).
+
+        Per hit, with D the effects' variances: -1/2 log det(I + D A) +
+        1/2 B^T (D^-1 + A)^-1 B (matrix determinant lemma and Woodbury), in
+        the symmetric form I + D^1/2 A D^1/2, exact when a scale is zero.
         """
-        s2 = (sigma**2)[:, None]
-        a, b = (vv / s2)[:, None, :], (vw**2 / s2**2)[:, None, :]
-        x = t2[:, :, None] * a
-        return np.sum(0.5 * t2[:, :, None] * b / (1.0 + x) - 0.5 * np.log1p(x), axis=2)
+        with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
+            m, c = cls._scaled_system(a[:, None], b[:, None], scales[:, :, None, :])  # entries (n, G, H)
+            det, adj = cls._cofactors(m)
+            k = len(c)
+            quad = sum(adj[i][i] * c[i] ** 2 for i in range(k))
+            quad = quad + sum(2.0 * adj[i][j] * c[i] * c[j] for i in range(k) for j in range(i + 1, k))
+            return np.sum(0.5 * quad / det - 0.5 * np.log(det), axis=2)
 
-    def _on_nodes(self, vv: NDArray, vw: NDArray, sigma: NDArray) -> NDArray:
-        """The scatter terms at every quadrature node, (n, G)."""
-        return self._scatter_terms(vv, vw, sigma, np.broadcast_to(self._nodes**2, (sigma.size, self._nodes.size)))
+    #: Draws per block when the quadrature nodes are evaluated (bounds the (n, G, H) temporaries).
+    _NODE_BLOCK = 1024
+
+    def _on_nodes(self, a: NDArray, b: NDArray) -> NDArray:
+        """The effects' terms at every quadrature node, (n, G)."""
+        out = np.empty((a.shape[0], self._nodes.shape[0]))
+        for start in range(0, a.shape[0], self._NODE_BLOCK):
+            block = slice(start, start + self._NODE_BLOCK)
+            out[block] = self._scatter_terms(a[block], b[block], self._nodes[None])
+        return out
 
     def _base(self, w: NDArray, logdet: float, sigma: NDArray) -> NDArray:
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             return -0.5 * np.sum(w * w, axis=1) / sigma**2 - self.n_points * (np.log(sigma) + 0.5 * _LOG_2PI) - logdet
 
-    def _node_posterior(self, w: NDArray, v: NDArray, sigma: NDArray) -> NDArray:
-        """p(tau node | theta, data) per row, (n, G), rows summing to one (uniform where no node is finite)."""
-        log_w = np.nan_to_num(self._on_nodes(*self._hit_sums(w, v), sigma), nan=-np.inf)
+    def _node_posterior(self, w: NDArray, vs: list[NDArray], sigma: NDArray) -> NDArray:
+        """p(node | theta, data) per row, (n, G), rows summing to one (uniform where no node is finite)."""
+        log_w = np.nan_to_num(self._on_nodes(*self._hit_sums(w, vs, sigma)), nan=-np.inf)
         with np.errstate(invalid="ignore"):
             p = np.exp(log_w - np.max(log_w, axis=1, keepdims=True))
         p = np.where(np.isfinite(p), p, 0.0)
@@ -342,57 +478,69 @@ class FRFLikelihood:
         return np.where(total > 0, p / np.where(total > 0, total, 1.0), 1.0 / p.shape[1])
 
     def scatter_draws(self, rng: np.random.Generator, theta: NDArray) -> NDArray:
-        """One draw of the gain scatter tau per row of ``theta``, from p(tau | theta, data), (n,).
+        """One draw of the between-hit scales per row of ``theta``, from p(scales | theta, data), (n, n_effects).
 
-        The node is drawn with its posterior weight, then tau uniformly in
-        probability within the node's quantile cell of the prior.
+        The node is drawn with its posterior weight; with one scale, the
+        scale is then drawn uniformly in probability within the node's
+        quantile cell of its prior (with several, the node's values are the
+        draw).
         """
         if not self.scatter:
-            raise HsiloopError("FRFLikelihood.scatter_draws: this likelihood has no gain scatter")
-        w, v, _, sigma = self._whitened(theta)
-        p = self._node_posterior(w, v, sigma)
+            raise HsiloopError("FRFLikelihood.scatter_draws: this likelihood models no scatter between hits")
+        w, vs, _, sigma = self._whitened(theta)
+        p = self._node_posterior(w, vs, sigma)
         u = rng.uniform(size=(p.shape[0], 1))
         node = np.minimum(np.sum(np.cumsum(p, axis=1) < u, axis=1), p.shape[1] - 1)
+        if self._cells is None:  # several scales: the quasi-random node itself
+            return self._nodes[node].copy()
         inside = self._cells[node] + rng.uniform(size=node.size) * (self._cells[node + 1] - self._cells[node])
-        return np.asarray(self.gain_scatter.ppf(inside), dtype=float)
+        return np.asarray(self._priors[0].ppf(inside), dtype=float).reshape(-1, 1)
 
     def scatter_mean(self, theta: NDArray) -> NDArray:
-        """E[tau | theta, data] per row, (n,)."""
-        w, v, _, sigma = self._whitened(theta)
-        return self._node_posterior(w, v, sigma) @ self._nodes
+        """E[scales | theta, data] per row, (n, n_effects)."""
+        w, vs, _, sigma = self._whitened(theta)
+        return self._node_posterior(w, vs, sigma) @ self._nodes
 
-    def conditional(self, theta: NDArray, gain_scatter: NDArray) -> NDArray:
-        """Total log-likelihood per draw with the gain scatter fixed at ``gain_scatter`` (n,)."""
-        w, v, logdet, sigma = self._whitened(theta)
+    def conditional(self, theta: NDArray, scales: NDArray) -> NDArray:
+        """Total log-likelihood per draw with the between-hit scales fixed, (n,); ``scales`` (n, n_effects)."""
+        w, vs, logdet, sigma = self._whitened(theta)
         out = self._base(w, logdet, sigma)
         if self.scatter:
-            tau = np.asarray(gain_scatter, dtype=float).reshape(-1)
-            out = out + self._scatter_terms(*self._hit_sums(w, v), sigma, (tau**2)[:, None])[:, 0]
+            rows = self._scales(scales, w.shape[0], "conditional")
+            out = out + self._scatter_terms(*self._hit_sums(w, vs, sigma), rows[:, None, :])[:, 0]
         return np.where(np.isfinite(out) & (sigma > 0), out, -np.inf)
 
-    def pointwise(self, theta: NDArray, gain_scatter: NDArray | None = None) -> NDArray:
+    def pointwise(self, theta: NDArray, scales: NDArray | None = None) -> NDArray:
         """Log-likelihood of each residual, (n, n_points); -inf rows for invalid draws.
 
         With scatter, point k's term is its density given the points of its
-        hit before it (whitened order) at the gain scatter ``gain_scatter``
-        (default: its posterior mean given the draw), so the terms sum to
-        :meth:`conditional` at that tau.
+        hit before it (whitened order) at the between-hit scales ``scales``
+        (default: their posterior mean given the draw): the hit's effects are
+        updated point by point (a Kalman filter on a constant state), so the
+        terms sum to :meth:`conditional` at those scales.
         """
-        w, v, logdet, sigma = self._whitened(theta)
+        w, vs, logdet, sigma = self._whitened(theta)
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            var = np.broadcast_to((sigma**2)[:, None], w.shape).copy()
+            s2 = (sigma**2)[:, None]
+            var = np.broadcast_to(s2, w.shape).copy()
             mean = np.zeros_like(w)
-            if v is not None:
-                # Default: E[tau | theta, data], from the whitened residuals already at hand.
-                tau = (self._node_posterior(w, v, sigma) @ self._nodes if gain_scatter is None
-                       else np.asarray(gain_scatter, dtype=float).reshape(-1))
-                t2 = (tau**2)[:, None]
+            if vs:
+                scales = (self._node_posterior(w, vs, sigma) @ self._nodes if scales is None
+                          else self._scales(scales, w.shape[0], "pointwise"))
+                k = len(vs)
                 for hit in self._hits:
-                    vv, vw = v[:, hit] ** 2 / var[:, hit], v[:, hit] * w[:, hit] / var[:, hit]
-                    a = np.cumsum(vv, axis=1) - vv  # information about the hit's gain from the points before
-                    b = np.cumsum(vw, axis=1) - vw
-                    mean[:, hit] = v[:, hit] * t2 * b / (1.0 + t2 * a)
-                    var[:, hit] = var[:, hit] + v[:, hit] ** 2 * t2 / (1.0 + t2 * a)
+                    v = np.stack([x[:, hit] for x in vs], axis=-1)  # (n, m, k)
+                    outer = v[..., :, None] * v[..., None, :] / s2[:, :, None, None]
+                    a = np.cumsum(outer, axis=1) - outer  # information from the points before
+                    vw = v * (w[:, hit] / s2)[..., None]
+                    bsum = np.cumsum(vw, axis=1) - vw
+                    # Effects' posterior given the points before: mean D^1/2 (I + S)^-1 c, covariance D^1/2 (I + S)^-1 D^1/2.
+                    scale = scales[:, None, :]
+                    m, c = self._scaled_system(a, bsum, scale)
+                    det, adj = self._cofactors(m)
+                    sv = [scale[..., i] * v[..., i] for i in range(k)]
+                    mean[:, hit] = sum(sv[i] * adj[i][j] * c[j] for i in range(k) for j in range(k)) / det
+                    var[:, hit] = var[:, hit] + sum(sv[i] * adj[i][j] * sv[j] for i in range(k) for j in range(k)) / det
             out = -0.5 * (w - mean) ** 2 / var - 0.5 * np.log(var) - 0.5 * _LOG_2PI - logdet / self.n_points
         bad = ~np.isfinite(out).all(axis=1) | ~(sigma > 0)
         out[bad] = -np.inf
@@ -401,12 +549,12 @@ class FRFLikelihood:
     def __call__(self, theta: NDArray) -> NDArray:
         """Total log-likelihood per draw, (n,); -inf (never nan, never an exception) for invalid draws.
 
-        With scatter, the gains and the gain scatter are integrated out.
+        With scatter, the hits' effects and their scales are integrated out.
         """
-        w, v, logdet, sigma = self._whitened(theta)
+        w, vs, logdet, sigma = self._whitened(theta)
         out = self._base(w, logdet, sigma)
-        if v is not None:
-            nodes = np.nan_to_num(self._on_nodes(*self._hit_sums(w, v), sigma), nan=-np.inf)
+        if vs:
+            nodes = np.nan_to_num(self._on_nodes(*self._hit_sums(w, vs, sigma)), nan=-np.inf)
             with np.errstate(invalid="ignore"):
                 top = np.max(nodes, axis=1)
                 out = out + top + np.log(np.mean(np.exp(nodes - top[:, None]), axis=1))

@@ -51,7 +51,7 @@ def posterior_predictive(
     *,
     n_draws: int = 4000,
     prob: float = 0.95,
-    gain_scatter: NDArray | None = None,
+    hit_scales: NDArray | None = None,
 ) -> PredictiveCheck:
     """Predict the held-out observation (D3) from posterior draws and count the points inside the band.
 
@@ -65,9 +65,10 @@ def posterior_predictive(
         Draws used (a random subset when there are more).
     prob : float
         Probability of the central band (0.95: the thesis' 95 % interval).
-    gain_scatter : ndarray, shape (n,), optional
-        With a likelihood that models scatter between hits: each draw's gain
-        scatter (the calibration's); every held-out hit gets a gain of its own.
+    hit_scales : ndarray, shape (n, n_effects), optional
+        With a likelihood that models scatter between hits: each draw's
+        between-hit scales (gain scatter, then frequency drift if modelled:
+        the calibration's draws); every held-out hit gets effects of its own.
     """
     if not 0 < prob < 1:
         raise HsiloopError(f"posterior_predictive: prob must be in (0, 1), received {prob!r}")
@@ -75,10 +76,12 @@ def posterior_predictive(
     if samples.shape[1] != len(likelihood.names):
         raise HsiloopError(f"posterior_predictive: samples must have {len(likelihood.names)} columns, received {samples.shape}")
     rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
-    tau = None if gain_scatter is None else np.asarray(gain_scatter, dtype=float).reshape(-1)
-    if tau is not None and tau.size != samples.shape[0]:
-        raise HsiloopError(f"posterior_predictive: gain_scatter must hold one value per draw ({samples.shape[0]}), "
-                           f"received {tau.size}")
+    tau = None if hit_scales is None else np.asarray(hit_scales, dtype=float)
+    if tau is not None:
+        tau = tau.reshape(-1, 1) if tau.ndim == 1 else tau
+        if tau.ndim != 2 or tau.shape[0] != samples.shape[0]:
+            raise HsiloopError(f"posterior_predictive: hit_scales must hold one row per draw ({samples.shape[0]}), "
+                               f"received shape {np.shape(hit_scales)}")
     if samples.shape[0] > n_draws:
         pick = rng.choice(samples.shape[0], n_draws, replace=False)
         samples, tau = samples[pick], (None if tau is None else tau[pick])

@@ -394,6 +394,29 @@ class JointPrior:
             )
         return float(np.log(mean)), sdev / mean
 
+    def log_normaliser_parts(self, rng: np.random.Generator, n: int = 200_000) -> dict[str, tuple[float, float]]:
+        """The log prior mass of each part of the prior's normalisation alone, and of all together.
+
+        Keys ``"stability"`` (the stable share of the blocks), ``"derived"``
+        (the derived priors' normalising constant over the blocks),
+        ``"constraints"`` (the share inside the constraints' bounds) for the
+        parts this prior has, and ``"total"`` (:meth:`log_normaliser`); the
+        parts need not add up to the total where they overlap. Values are
+        (log mass, standard error).
+        """
+        parts: dict[str, tuple[float, float]] = {}
+        pieces = {"stability": ((), (), self.stability_model), "derived": (self.derived, (), None),
+                  "constraints": ((), self.constraints, None)}
+        present = {"stability": self.stability_model is not None, "derived": bool(self.derived),
+                   "constraints": bool(self.constraints)}
+        for key, (derived, constraints, model) in pieces.items():
+            if present[key]:
+                parts[key] = JointPrior(self.names, self.blocks, derived, constraints, model).log_normaliser(rng, n)
+        if not parts:
+            return {"total": (0.0, 0.0)}
+        parts["total"] = parts[next(iter(parts))] if len(parts) == 1 else self.log_normaliser(rng, n)
+        return parts
+
     def _wide_uniform_columns(self) -> list[int]:
         """Columns of Uniform blocks that straddle zero over many decades (Table 4.3's +-1e4 gains)."""
         out = []

@@ -22,7 +22,7 @@ def to_inference_data(
     likelihood: FRFLikelihood | None = None,
     prior_samples: NDArray | None = None,
     attrs: dict | None = None,
-    gain_scatter: NDArray | None = None,
+    hit_scales: NDArray | None = None,
 ):
     """An ``arviz.InferenceData`` with posterior, sample stats, log-likelihood, prior and observed data.
 
@@ -34,16 +34,19 @@ def to_inference_data(
     prior_samples : ndarray, shape (n, dim), optional
     attrs : dict, optional
         Extra attributes (e.g. the prior's description and the seed).
-    gain_scatter : ndarray, shape (n_chains, n_kept), optional
-        Draws of the between-hit gain scatter (integrated out by the sampler),
-        stored as the posterior variable ``gain_scatter``; the pointwise
-        log-likelihood is then conditional on them.
+    hit_scales : ndarray, shape (n_chains, n_kept, n_effects), optional
+        Draws of the between-hit scales (integrated out by the sampler), each
+        stored as a posterior variable named after its effect
+        (``likelihood.effects``: ``gain_scatter``, ``frequency_drift``); the
+        pointwise log-likelihood is then conditional on them.
     """
     az = _arviz()
     names = list(result.names)
     posterior = {n: result.samples[:, :, i] for i, n in enumerate(names)}
-    if gain_scatter is not None:
-        posterior["gain_scatter"] = np.asarray(gain_scatter)
+    if hit_scales is not None:
+        scales = np.asarray(hit_scales)
+        names_of = likelihood.effects if likelihood is not None else [f"hit_scale_{i}" for i in range(scales.shape[2])]
+        posterior.update({name: scales[:, :, i] for i, name in enumerate(names_of)})
     sample_stats = {
         "lp": result.log_prior + result.log_likelihood,
         "log_likelihood_total": result.log_likelihood,
@@ -54,7 +57,7 @@ def to_inference_data(
         kwargs["prior"] = {n: np.asarray(prior_samples)[None, :, i] for i, n in enumerate(names)}
     if likelihood is not None:
         flat = result.flat()
-        tau = None if gain_scatter is None else np.asarray(gain_scatter).reshape(-1)
+        tau = None if hit_scales is None else np.asarray(hit_scales).reshape(-1, np.shape(hit_scales)[2])
         pointwise = likelihood.pointwise(flat, tau).reshape(result.n_chains, -1, likelihood.n_points)
         kwargs["log_likelihood"] = {"frf": pointwise}
         omega = np.concatenate([o.omega_rad_s for o in likelihood.observations])

@@ -20,6 +20,7 @@ from .metropolis import MCMCResult, metropolis
 from .predictive import PredictiveCheck, posterior_predictive
 from .prior import JointPrior
 from .results import to_inference_data
+from .scores import PredictiveScore, heldout_score, loo_score
 from .tables import PriorSpec
 from .target import Reparameterised, Target
 from .tmcmc import TMCMCResult, tmcmc
@@ -27,7 +28,7 @@ from .tmcmc import TMCMCResult, tmcmc
 __all__ = ["BETWEEN_HITS", "MAX_FIT_MISFIT", "UpdateSettings", "UpdateResult", "calibrate", "fit_failure", "fit_misfit"]
 
 #: Models of the variability between impact tests (see :class:`UpdateSettings`).
-BETWEEN_HITS = ("gain", "none")
+BETWEEN_HITS = ("gain", "gain_and_drift", "none")
 
 logger = logging.getLogger(__name__)
 
@@ -57,6 +58,13 @@ class UpdateSettings:
     gives the preliminary fit and sigma's prior). ``"none"``: the thesis'
     reading, the posterior on D2 alone with every hit the same structure
     (over-confident when hits scatter; for reproducing the thesis).
+    ``"gain_and_drift"``: as ``"gain"``, and every hit's frequencies scaled
+    by its own 1 + delta, delta ~ Normal(0, kappa) (``frequency_drift``,
+    kappa half-normal with scale ``frequency_drift_scale``), and its decay
+    rates raised by its own Delta ~ Normal(0, nu) rad/s (``decay_drift``, nu
+    half-normal with scale ``decay_drift_scale_rad_s``: the damping's
+    scatter between hits); both drifts enter to first order (see
+    :class:`FRFLikelihood`).
     """
 
     n_tmcmc: int = 2000
@@ -72,6 +80,8 @@ class UpdateSettings:
     progress: bool = False
     between_hits: str = "gain"
     gain_scatter_scale: float = 0.1
+    frequency_drift_scale: float = 0.005
+    decay_drift_scale_rad_s: float = 0.05
     max_iterations: int | None = None
     max_kept: int = 2000
 
@@ -91,17 +101,27 @@ class UpdateSettings:
             raise HsiloopError(f"UpdateSettings: max_kept must be at least 200 draws per chain, received {self.max_kept!r}")
         if not (np.isfinite(self.gain_scatter_scale) and 0 < self.gain_scatter_scale <= 0.5):
             raise HsiloopError(f"UpdateSettings: gain_scatter_scale must be in (0, 0.5], received {self.gain_scatter_scale!r}")
+        if not (np.isfinite(self.frequency_drift_scale) and 0 < self.frequency_drift_scale <= 0.05):
+            raise HsiloopError("UpdateSettings: frequency_drift_scale must be in (0, 0.05], received "
+                               f"{self.frequency_drift_scale!r}")
+        if not (np.isfinite(self.decay_drift_scale_rad_s) and 0 < self.decay_drift_scale_rad_s <= 1.0):
+            raise HsiloopError("UpdateSettings: decay_drift_scale_rad_s must be in (0, 1] rad/s, received "
+                               f"{self.decay_drift_scale_rad_s!r}")
 
 
 @dataclass(frozen=True)
 class UpdateResult:
     """Everything one calibration produced.
 
-    ``names`` are the sampled parameters (the model's, then sigma). With the
-    between-hit gain model, ``gain_scatter`` holds a draw of tau per kept
-    draw, (n_chains, n_kept), from its conditional posterior (the sampler
-    integrates it out); ``summaries`` and ``correlation`` then include it,
-    last.
+    ``names`` are the sampled parameters (the model's, then sigma). With a
+    between-hit model, ``hit_scales`` holds a draw of its scales per kept
+    draw, (n_chains, n_kept, n_effects) (the gain scatter tau, then the
+    frequency drift kappa when modelled: ``likelihood.effects``), from their
+    conditional posterior (the sampler integrates them out); ``summaries``
+    and ``correlation`` then include them, last. ``heldout`` and ``loo`` are the posterior's log scores
+    (:mod:`hsiloop.inference.scores`): of the held-out hits (D3), and
+    PSIS-LOO on the calibration hits; None where a score could not be
+    computed (logged).
     """
 
     model: TransferModel
@@ -117,7 +137,9 @@ class UpdateResult:
     prior_draws: NDArray[np.float64]
     idata_attrs: dict
     likelihood: FRFLikelihood | None = None
-    gain_scatter: NDArray[np.float64] | None = None
+    hit_scales: NDArray[np.float64] | None = None
+    heldout: PredictiveScore | None = None
+    loo: PredictiveScore | None = None
 
     @property
     def idata(self):
@@ -130,7 +152,7 @@ class UpdateResult:
         cached = self.__dict__.get("_idata")
         if cached is None:
             cached = to_inference_data(self.mcmc, self.likelihood, self.prior_draws, attrs=self.idata_attrs,
-                                       gain_scatter=self.gain_scatter)
+                                       hit_scales=self.hit_scales)
             object.__setattr__(self, "_idata", cached)
         return cached
 
@@ -284,11 +306,16 @@ def calibrate(
     if missing:
         raise HsiloopError(f"calibrate: no prior for {', '.join(missing)}")
     d1, d2, d3 = (list(d) if isinstance(d, (list, tuple)) else [d] for d in (d1, d2, d3))
-    scatter = TruncatedNormal(0.0, settings.gain_scatter_scale, 0.0, 0.5) if settings.between_hits == "gain" else None
+    scatter = TruncatedNormal(0.0, settings.gain_scatter_scale, 0.0, 0.5) if settings.between_hits != "none" else None
+    drifts = {}
+    if settings.between_hits == "gain_and_drift":
+        drifts = {"frequency_drift": TruncatedNormal(0.0, settings.frequency_drift_scale, 0.0, 10 * settings.frequency_drift_scale),
+                  "decay_drift": TruncatedNormal(0.0, settings.decay_drift_scale_rad_s, 0.0, 10 * settings.decay_drift_scale_rad_s)}
     # With the stability constraint in the prior the likelihood need not test it again.
     l1 = FRFLikelihood(model, d1, error, require_stable=True)
-    l2 = FRFLikelihood(model, d1 + d2 if scatter is not None else d2, error, require_stable=not stability, gain_scatter=scatter)
-    l3 = FRFLikelihood(model, d3, error, require_stable=True, gain_scatter=scatter)
+    l2 = FRFLikelihood(model, d1 + d2 if scatter is not None else d2, error, require_stable=not stability, gain_scatter=scatter,
+                       **drifts)
+    l3 = FRFLikelihood(model, d3, error, require_stable=True, gain_scatter=scatter, **drifts)
     scale = _prior_scales(prior, names)
     base = JointPrior(names, prior.blocks, prior.derived, prior.constraints, model if stability else None)
     if start is None:
@@ -374,14 +401,15 @@ def calibrate(
         thin=settings.thin, proposal_covariance=cov, progress=settings.progress,
     )
     scatter_rng = np.random.default_rng([seed, 1])  # the gain-scatter draws' own stream: extensions do not shift it
-    chains, (summaries, convergence, corr), gain_scatter = _until_converged(
+    chains, (summaries, convergence, corr), hit_scales = _until_converged(
         sampler, chains, rng, settings, label, l2 if scatter is not None else None, scatter_rng)
     chains = _in_theta(sampler, chains)
     if not convergence.converged:
         logger.warning("%s: NOT CONVERGED after %d iterations per chain (the cap, sampler.max_iterations): %s", label,
                        chains.n_iterations, "; ".join(convergence.reasons))
     check = posterior_predictive(l3, chains.flat(), rng, n_draws=settings.n_predictive,
-                                 gain_scatter=None if gain_scatter is None else gain_scatter.reshape(-1))
+                                 hit_scales=None if hit_scales is None else hit_scales.reshape(-1, hit_scales.shape[2]))
+    heldout, loo = _scores(l2, l3, chains, hit_scales, label)
     try:
         prior_draws, prior_note = joint.sample(rng, 2000, max_rounds=50), "joint prior"
     except HsiloopError:
@@ -392,7 +420,27 @@ def calibrate(
              "stability_constraint": int(stability), "prior_group": prior_note,
              "between_hits": settings.between_hits, "calibration_hits": len(l2.observations)}
     return UpdateResult(model, joint.names, fit, joint, pilot, chains, summaries, convergence, corr, check, prior_draws,
-                        attrs, l2, gain_scatter)
+                        attrs, l2, hit_scales, heldout, loo)
+
+
+#: Draws the predictive scores average over at most (PSIS-LOO's Pareto-k estimates are stable well below).
+MAX_SCORE_DRAWS = 8000
+
+
+def _scores(l2: FRFLikelihood, l3: FRFLikelihood, chains: MCMCResult, hit_scales: NDArray | None,
+            label: str) -> tuple[PredictiveScore | None, PredictiveScore | None]:
+    """The held-out log score of D3 and PSIS-LOO on the calibration hits, on evenly thinned kept draws."""
+    stride = max(1, -(-chains.n_chains * chains.samples.shape[1] // MAX_SCORE_DRAWS))
+    draws = chains.samples[:, ::stride]
+    tau = None if hit_scales is None else hit_scales[:, ::stride]
+    flat, tau_flat = draws.reshape(-1, draws.shape[2]), None if tau is None else tau.reshape(-1, tau.shape[2])
+    heldout = loo = None
+    try:
+        heldout = heldout_score(l3, flat, hit_scales=tau_flat)
+        loo = loo_score(l2.pointwise(flat, tau_flat).reshape(draws.shape[0], draws.shape[1], l2.n_points))
+    except HsiloopError as exc:
+        logger.warning("%s: predictive scores not computed: %s", label, exc)
+    return heldout, loo
 
 
 def _joined(first: MCMCResult, more: MCMCResult) -> MCMCResult:
@@ -439,15 +487,15 @@ def _in_theta(sampler: Reparameterised, chains: MCMCResult) -> MCMCResult:
 
 def _verdict(chains: MCMCResult, likelihood: FRFLikelihood | None, rng: np.random.Generator,
              sampler: Reparameterised | None = None):
-    """Summaries, convergence and correlation of the chains (in theta), with a gain-scatter draw per kept draw when
-    modelled."""
+    """Summaries, convergence and correlation of the chains (in theta), with a draw of the between-hit scales per kept
+    draw when modelled."""
     if sampler is not None:
         chains = _in_theta(sampler, chains)
     if likelihood is None:
         return summarize(chains.samples, chains.names), None
-    tau = likelihood.scatter_draws(rng, chains.flat()).reshape(chains.samples.shape[:2])
-    augmented = np.concatenate([chains.samples, tau[:, :, None]], axis=2)
-    return summarize(augmented, (*chains.names, "gain_scatter")), tau
+    tau = likelihood.scatter_draws(rng, chains.flat()).reshape(*chains.samples.shape[:2], len(likelihood.effects))
+    augmented = np.concatenate([chains.samples, tau], axis=2)
+    return summarize(augmented, (*chains.names, *likelihood.effects)), tau
 
 
 def _until_converged(target: Reparameterised, chains: MCMCResult, rng: np.random.Generator, settings: UpdateSettings, label: str,

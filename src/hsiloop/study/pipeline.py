@@ -192,13 +192,17 @@ def predict_group(prepared: PreparedStudy, group: GroupSpec, structure: UpdateRe
         draws = r.samples()[pick]
         columns.append(draws[:, _columns(r, spec.occupant_name)])
         sigmas.append(draws[:, -1])
-        if r.gain_scatter is not None:
-            taus.append(r.gain_scatter.reshape(-1)[pick])
+        if r.hit_scales is not None:
+            taus.append(r.hit_scales.reshape(-1, r.hit_scales.shape[2])[pick])
     samples = np.column_stack([*columns, np.mean(sigmas, axis=0)])
     observations = prepared.conditions[group.condition].observations
-    scatter = members[specs[0].name].likelihood.gain_scatter if taus else None
-    likelihood = FRFLikelihood(loop, list(observations), prepared.study.error, require_stable=True, gain_scatter=scatter)
-    check = posterior_predictive(likelihood, samples, rng, n_draws=n, gain_scatter=np.mean(taus, axis=0) if taus else None)
+    first = members[specs[0].name].likelihood
+    likelihood = FRFLikelihood(loop, list(observations), prepared.study.error, require_stable=True,
+                               gain_scatter=first.gain_scatter if taus else None,
+                               frequency_drift=first.frequency_drift if taus else None,
+                               decay_drift=first.decay_drift if taus else None)
+    # The members' scales are those of one condition's hits: their mean per draw is the group's.
+    check = posterior_predictive(likelihood, samples, rng, n_draws=n, hit_scales=np.mean(taus, axis=0) if taus else None)
     return GroupPrediction(group.name, group.members, check, n)
 
 
