@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import logging
 import os
+import textwrap
 from importlib import resources
 
 from .study import Study, parse_study, run_studies
-from .study.summary import model_label
+from .study.verdict import condition_verdict
 
 __all__ = ["EXAMPLES", "demo_text", "example_study", "run_demo"]
 
@@ -36,11 +37,12 @@ def demo_text(summary: dict) -> str:
         empty = s["structure"]["modes"]
         lines.append("  empty structure: " + ", ".join(
             f"{m['frequency_hz']['mean']:.3f} Hz / {100 * m['damping_ratio']['mean']:.2f} %" for m in empty))
-        for condition, sel in s["model_selection"].items():
-            if len(sel["order"]) > 1:
-                b = sel["best_over_next"]
-                lines.append(f"  condition {condition}: best model {model_label(s, sel['best'])}, 2 ln K = {b['two_ln_k']:.1f} over "
-                             f"{model_label(s, sel['order'][1])} ({b['label']}); order {' > '.join(sel['order'])}")
+        for condition in s["model_selection"]:
+            verdict = condition_verdict(s, condition)
+            if verdict is not None:
+                lines.append("  " + textwrap.fill(verdict.text(), width=110, subsequent_indent="    "))
+                lines.append(f"    order by evidence {' > '.join(verdict.evidence_order)}"
+                             + (f"; by prediction {' > '.join(verdict.prediction_order)}" if verdict.prediction_order else ""))
         for model, m in s["models"].items():
             if m["status"] != "ok":
                 lines.append(f"  {model}: failed ({m['reason']})")
@@ -48,7 +50,10 @@ def demo_text(summary: dict) -> str:
             modes = ", ".join(f"{x['frequency_hz']['mean']:.3f} Hz / {100 * x['damping_ratio']['mean']:.2f} %"
                               for x in m["occupied_modes"])
             note = "" if m["diagnostics"]["converged"] else "  [NOT CONVERGED]"
-            lines.append(f"  {model:<10} occupied: {modes}; {100 * m['ppc_coverage']:.0f} % of D3 inside the 95 % band{note}")
+            score = m["predictive_scores"]["heldout_d3"]
+            scored = f"; D3 log score {score['elpd']:.1f} ± {score['se']:.1f}" if score else ""
+            lines.append(f"  {model:<10} occupied: {modes}; {100 * m['ppc_coverage']:.0f} % of D3 inside the 95 % band"
+                         f"{scored}{note}")
         for group, g in s["groups"].items():
             lines.append(f"  group {group}: {100 * g['ppc_coverage']:.0f} % of its records inside the predicted 95 % band")
         for warning in s.get("warnings", []):

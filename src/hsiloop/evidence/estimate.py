@@ -6,6 +6,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..errors import HsiloopError
+
 __all__ = ["EvidenceEstimate", "agreement", "normalised_estimate", "NORMALISATIONS"]
 
 #: "renormalised": the prior divided by its mass in the stable / constrained region;
@@ -88,13 +90,19 @@ def normalised_estimate(
 ) -> EvidenceEstimate:
     """An estimate of ∫ L * (unnormalised prior), turned into the chosen normalisation.
 
-    "renormalised" subtracts log of the prior's mass in its stable and
-    constrained region (``JointPrior.log_normaliser``) and adds its error in
-    quadrature; "thesis" leaves the value as it is.
+    The prior's mass in its stable and constrained region
+    (``JointPrior.log_normaliser``) is computed in either case, so that the
+    other reading is one subtraction away: "renormalised" subtracts it and
+    adds its error in quadrature; "thesis" leaves the value as it is.
     """
     check_normalisation(normalisation)
-    log_mass, log_mass_error = (0.0, 0.0) if normalisation == "thesis" else prior.log_normaliser(rng, n_prior_mass)
-    log_z = log_z_raw - log_mass
-    total_error = float(np.hypot(error, log_mass_error))
+    try:
+        log_mass, log_mass_error = prior.log_normaliser(rng, n_prior_mass)
+    except HsiloopError:
+        if normalisation == "renormalised":
+            raise
+        log_mass, log_mass_error = float("nan"), float("nan")  # the other reading is then not available
+    log_z = log_z_raw - log_mass if normalisation == "renormalised" else log_z_raw
+    total_error = float(np.hypot(error, log_mass_error)) if normalisation == "renormalised" else float(error)
     return EvidenceEstimate(method, float(log_z), total_error, normalisation, float(log_mass), float(log_mass_error),
                             int(n_evaluations), details)

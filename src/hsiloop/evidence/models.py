@@ -57,7 +57,7 @@ def model_evidence(
     result: UpdateResult,
     seed: int,
     *,
-    normalisation: str = "renormalised",
+    normalisation: str = "thesis",
     neval: int = 20_000,
     n_repeats: int = 20,
     tmcmc_runs: int = 5,
@@ -84,6 +84,10 @@ def model_evidence(
     if "tmcmc" in methods:
         out["tmcmc"] = tmcmc_evidence(target, samples, tmcmc_seed, n_runs=tmcmc_runs, n_samples=tmcmc_samples,
                                       normalisation=normalisation)
+    # Where each model's prior mass comes from (stability, derived priors, constraints), once per model.
+    parts = result.prior.log_normaliser_parts(np.random.default_rng(int(rng.integers(2**31))))
+    for estimate in out.values():
+        estimate.details["prior_mass_parts"] = parts
     if len(out) < 2:
         return out
     vegas, tm = out["vegas"], out["tmcmc"]
@@ -114,7 +118,7 @@ def prior_sensitivity(
     seed: int,
     *,
     factors: Sequence[float] = (0.1, 10.0),
-    normalisation: str = "renormalised",
+    normalisation: str = "thesis",
     neval: int = 20_000,
 ) -> dict:
     """How each 2 ln K moves when the controllers' uniform prior widths are scaled.

@@ -53,7 +53,8 @@ REALISM = ("thesis", "measured-like")
 _TEST_KEYS = ("force_noise_n", "response_noise", "gain_scatter", "frequency_drift", "damping_drift", "delay_s",
               "zero_before_impact_s", "cutoff_s", "duration_s", "pretrigger_s", "peak_force_n", "pulse_duration_s")
 _SAMPLER_KEYS = ("n_tmcmc", "n_chains", "n_iterations", "burn_in", "thin", "sigma_alpha", "n_predictive", "reference_inflation",
-                 "between_hits", "gain_scatter_scale", "max_iterations", "max_kept")
+                 "between_hits", "gain_scatter_scale", "frequency_drift_scale", "decay_drift_scale_rad_s", "max_iterations",
+                 "max_kept")
 
 
 @dataclass(frozen=True)
@@ -149,7 +150,7 @@ class GroupSpec:
 @dataclass(frozen=True)
 class EvidenceSpec:
     methods: tuple[str, ...] = METHODS
-    normalisation: str = "renormalised"
+    normalisation: str = "thesis"
     neval: int = 20_000
     n_repeats: int = 20
     tmcmc_runs: int = 5
@@ -499,6 +500,14 @@ def _sampler(w: Where, value: Any) -> UpdateSettings:
                 values[key] = (w / key).number(value[key], positive=True)
                 if values[key] > 0.5:
                     raise (w / key).error(f"the half-normal scale of the gain scatter must be at most 0.5, received {values[key]}")
+            elif key == "decay_drift_scale_rad_s":
+                values[key] = (w / key).number(value[key], positive=True)
+                if values[key] > 1.0:
+                    raise (w / key).error(f"the half-normal scale of the decay-rate drift must be at most 1 rad/s, received {values[key]}")
+            elif key == "frequency_drift_scale":
+                values[key] = (w / key).number(value[key], positive=True)
+                if values[key] > 0.05:
+                    raise (w / key).error(f"the half-normal scale of the frequency drift must be at most 0.05, received {values[key]}")
             else:
                 values[key] = (w / key).integer(value[key], minimum=1 if key != "burn_in" else 0)
     if values.get("max_kept", UpdateSettings.max_kept) < 200:

@@ -18,7 +18,8 @@ from ..inference.tables import PriorSpec
 from ..measurements import Record
 from ..measurements.checks import inspect_hit
 
-__all__ = ["MIN_PPC_COVERAGE", "THESIS_BODY_FREQUENCY_PRIOR", "input_doubts", "result_doubts"]
+__all__ = ["MIN_PPC_COVERAGE", "PEAK_DRIFT_LIMIT", "THESIS_BODY_FREQUENCY_PRIOR", "input_doubts", "peak_drift",
+           "result_doubts"]
 
 #: Below this fraction of held-out points inside the 95 % band, a model's predictions are doubtful.
 MIN_PPC_COVERAGE = 0.8
@@ -28,6 +29,30 @@ THESIS_BODY_FREQUENCY_PRIOR = (8.143, 1.429)
 
 # A response whose last 5 % still holds more than this fraction of its peak amplitude was cut while ringing.
 _RINGING_FRACTION = 0.01
+
+#: Relative standard deviation of the hits' peak frequencies above which they drift between hits: on
+#: virtual-lab records without drift the peaks agree to 0.01-0.07 per mille (noise), with the measured-like
+#: preset's 0.2 % drift they spread by 0.7-3 per mille (configuration A, empty and occupied, 10 seeds each).
+PEAK_DRIFT_LIMIT = 3e-4
+
+
+def _peak_rad_s(omega: np.ndarray, values: np.ndarray) -> float:
+    """The peak of |H| over the selected lines, refined by a parabola through the largest line and its neighbours."""
+    m = np.abs(values)
+    i = min(max(int(np.argmax(m)), 1), m.size - 2)
+    y0, y1, y2 = m[i - 1 : i + 2]
+    curvature = y0 - 2.0 * y1 + y2
+    shift = 0.5 * (y0 - y2) / curvature if curvature < 0 else 0.0
+    return float(omega[i] + np.clip(shift, -1.0, 1.0) * (omega[i + 1] - omega[i]))
+
+
+def peak_drift(observations) -> float | None:
+    """Relative standard deviation of the peak frequency between a condition's hits (None with fewer than 3)."""
+    usable = [o for o in observations if o.values.size >= 3]
+    if len(usable) < 3:
+        return None
+    peaks = np.array([_peak_rad_s(o.omega_rad_s, o.values) for o in usable])
+    return float(np.std(peaks, ddof=1) / np.mean(peaks))
 
 
 def _uses_thesis_gamma(prior: PriorSpec) -> list[tuple[str, str]]:
@@ -82,6 +107,14 @@ def input_doubts(study, conditions: Mapping, model_priors: Mapping[str, PriorSpe
                                         windowed=s.exponential_tau_s is not None):
                 by_doubt.setdefault(doubt, []).append(f"{name} {role}")
     out += [f"{_records_label(labels)}: {doubt}" for doubt, labels in by_doubt.items()]
+    if study.sampler.between_hits != "gain_and_drift":
+        for name, cond in conditions.items():
+            drift = peak_drift(cond.observations)
+            if drift is not None and drift > PEAK_DRIFT_LIMIT:
+                out.append(f"condition {name}: the hits' peak frequencies spread by {1e3 * drift:.1f} per mille (more than "
+                           f"noise gives, {1e3 * PEAK_DRIFT_LIMIT:.1f}): the structure drifts between hits, which "
+                           f"between_hits = \"{study.sampler.between_hits}\" does not model; predictions of a new hit and "
+                           "the held-out scores will be too confident; set sampler.between_hits = \"gain_and_drift\"")
     for group in study.groups:
         n = len(conditions[group.condition].records)
         if n < 2:

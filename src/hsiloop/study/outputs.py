@@ -67,6 +67,11 @@ def _parameter_table(title: str, parameters: dict) -> Table:
     return Table(title, ["parameter", "mean", "sd", "95 % HPD", "ESS (bulk)", "R-hat", "|Geweke z|"], rows)
 
 
+def _part(parts: dict, key: str) -> float | str:
+    entry = parts.get(key)
+    return "–" if entry is None or entry["value"] is None else entry["value"]
+
+
 def _tables(summary: dict, result: StudyResult) -> dict[str, Table]:
     study = result.prepared.study
     tables: dict[str, Table] = {}
@@ -83,15 +88,19 @@ def _tables(summary: dict, result: StudyResult) -> dict[str, Table]:
     rows = []
     for name, m in summary["models"].items():
         if m["status"] != "ok" or not m.get("log_evidence"):
-            rows.append([name, m["condition"], "failed", "", "", "", "", ""])
+            rows.append([name, m["condition"], "failed", "", "", "", "", "", "", "", ""])
             continue
         for method, e in m["log_evidence"].items():
-            rows.append([name, m["condition"], method, e["value"], e["error"], e["log_prior_mass"],
-                         e["value_thesis_normalisation"], e["n_evaluations"]])
+            parts = e.get("log_prior_mass_parts", {})
+            rows.append([name, m["condition"], method, e["value"], e["error"], e["value_thesis_normalisation"],
+                         e["value_renormalised"], *(_part(parts, k) for k in ("stability", "derived", "constraints")),
+                         e["log_prior_mass"], e["n_evaluations"]])
     tables["evidence"] = Table(
-        f"Log-evidence of each candidate (the layout of Table 4.11; prior {summary['evidence_normalisation']})",
-        ["model", "condition", "method", "ln Z", "error", "ln prior mass (stable, constrained)", "ln Z, thesis' reading",
-         "evaluations"], rows)
+        f"Log-evidence of each candidate (the layout of Table 4.11; the study reads it {summary['evidence_normalisation']}). "
+        "The two readings differ by the log prior mass; its parts, each alone: the stable share of the prior, the "
+        "derived priors' normalising constant, the share inside the constraints' bounds (– where a model has none)",
+        ["model", "condition", "method", "ln Z", "error", "ln Z, thesis' reading", "ln Z, renormalised",
+         "ln mass: stability", "ln mass: derived priors", "ln mass: constraints", "ln mass: all together", "evaluations"], rows)
     for condition, sel in summary["model_selection"].items():
         order = sel["order"]
         if len(order) < 2:
@@ -105,6 +114,24 @@ def _tables(summary: dict, result: StudyResult) -> dict[str, Table]:
             f"Kass-Raftery reading, condition {condition} (the layout of Table 4.13)",
             ["numerator", "denominator", "2 ln K", "evidence against the denominator"],
             [[x["numerator"], x["denominator"], x["two_ln_k"], x["label"]] for x in sel["interpretation"]])
+    rows = []
+    for condition, sel in summary["model_selection"].items():
+        ranking = sel.get("prediction") or {}
+        heldout, loo = ranking.get("heldout_d3"), ranking.get("loo")
+        for name in (heldout or loo or {"order": []})["order"]:
+            h = heldout["models"][name] if heldout else {}
+            scores = summary["models"][name]["predictive_scores"]
+            l = scores["loo"] or {}
+            rows.append([name, condition, h.get("elpd", ""), h.get("se", ""), h.get("difference_from_best", ""),
+                         h.get("difference_se", ""), l.get("elpd", ""), l.get("se", ""), l.get("p_eff", ""),
+                         l.get("max_pareto_k", ""), summary["models"][name]["ppc_coverage"]])
+    if rows:
+        tables["predictive_scores"] = Table(
+            "Predictive scores (nats, higher is better): log score of the held-out hits D3 under each posterior, and "
+            "PSIS-LOO on the calibration hits; differences from the condition's best, paired over points. The coverage "
+            "of the 95 % band is a diagnostic, not a ranking",
+            ["model", "condition", "D3 elpd", "se", "behind best", "se of difference", "LOO elpd", "LOO se", "p_loo",
+             "max Pareto k", "D3 inside 95 % band"], rows)
     for condition, sel in summary["model_selection"].items():
         sensitivity = sel.get("prior_sensitivity")
         if not sensitivity:

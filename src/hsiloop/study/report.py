@@ -7,7 +7,7 @@ import html
 from pathlib import Path
 
 from .outputs import StudyFiles, Table
-from .summary import model_label
+from .verdict import condition_verdict
 
 __all__ = ["render_report"]
 
@@ -51,23 +51,24 @@ def _figure(out_dir: Path, path: str | None, caption: str) -> str:
 def _verdict(name: str, summary: dict) -> str:
     parts = []
     for condition, sel in summary["model_selection"].items():
-        if len(sel["order"]) < 2:
+        verdict = condition_verdict(summary, condition)
+        if verdict is None:
             continue
-        b = sel["best_over_next"]
         p = sel["posterior_probability"][sel["best"]]
-        parts.append(f"On condition <b>{_esc(condition)}</b> the best model is <b>{_esc(model_label(summary, sel['best']))}</b>: "
-                     f"2 ln K = {b['two_ln_k']:.1f} over the runner-up {_esc(model_label(summary, sel['order'][1]))} "
-                     f"(<i>{_esc(b['label'])}</i> on the Kass–Raftery scale); posterior probability {p:.3f} "
-                     f"with equal prior probabilities ({_esc(sel['method'])} evidence, prior renormalised over the "
-                     "stable region)." if summary["evidence_normalisation"] == "renormalised" else
-                     f"with equal prior probabilities ({_esc(sel['method'])} evidence, the thesis' normalisation).")
+        text = " ".join(_esc(x) for x in verdict.sentences())
+        parts.append(f"On condition <b>{_esc(condition)}</b>: {text} Posterior probability of "
+                     f"{_esc(sel['best'])} {p:.3f} with equal prior probabilities ({_esc(sel['method'])} evidence).")
         other = sel.get("other_normalisation")
         if other:
             ob = other["best_over_next"]
-            parts.append(f"&nbsp;&nbsp;Under the thesis' reading of the stability constraint (prior not renormalised) "
+            reading = ("the thesis' reading of the stability constraint (prior not renormalised)"
+                       if other["normalisation"] == "thesis" else "the renormalised reading (prior renormalised over the "
+                       "stable and constrained region)")
+            parts.append(f"&nbsp;&nbsp;Under {reading} "
                          f"the order is {_esc(' > '.join(other['order']))}: {_esc(other['order'][0])} by 2 ln K = "
-                         f"{ob['two_ln_k']:.1f} (<i>{_esc(ob['label'])}</i>). The two readings differ by the log "
-                         "prior mass of each model's stable region (table of evidences).")
+                         f"{ob['two_ln_k']:.1f} (<i>{_esc(ob['label'])}</i>). The two readings differ by each model's log "
+                         "prior mass: the share of its prior inside the stable region and inside its constraints and "
+                         "derived priors (table of evidences, column by column).")
     if not parts:
         return ""
     return '<p class="verdict">' + "<br>".join(parts) + "</p>"
@@ -110,6 +111,12 @@ def _study_section(out_dir: Path, name: str, summary: dict, files: StudyFiles) -
         if key.startswith(("bayes_factors_", "interpretation_", "prior_sensitivity_")):
             out.append(_table(t[key]))
     out.append(_figure(out_dir, f.get("bayes_factors"), "2 ln K of the best model over each candidate"))
+    if "predictive_scores" in t:
+        out += ["<p>The evidence ranks the models by how well their priors predicted the calibration data, so it moves "
+                "with prior widths; the log score of the held-out hits ranks their posteriors by how well they predict "
+                "a new hit, and PSIS-LOO does the same on the calibration hits (a Pareto k above 0.7 marks an "
+                "unreliable term). Both are proper scores: a model cannot score better by widening its band, which the "
+                "coverage of the 95 % band rewards.</p>", _table(t["predictive_scores"])]
     for key in f:
         if key.startswith("apparent_mass_"):
             out.append(_figure(out_dir, f[key], f"Apparent mass of each candidate over the fitted band, condition "

@@ -11,14 +11,18 @@ from numpy.typing import NDArray
 from ..evidence import bayes_factor_table, kass_raftery
 from ..inference import UpdateResult
 from ..inference.diagnostics import _arviz
+from ..inference.scores import compare_scores
 from ..models import ClosedLoop, TransferModel
 from .doubts import result_doubts
 from .pipeline import StudyResult
+from .verdict import condition_verdict
 
-__all__ = ["SCHEMA_VERSION", "between_hits_note", "model_label", "mode_summary", "occupied_modes", "software_versions", "study_summary", "update_summary"]
+__all__ = ["SCHEMA_VERSION", "between_hits_note", "model_label", "mode_summary", "occupied_modes", "prediction_ranking", "software_versions", "study_summary",
+           "update_summary"]
 
-#: Version of the layout of summary.json; bumped when a key changes meaning or goes away.
-SCHEMA_VERSION = 1
+#: Version of the layout of summary.json; bumped when a key changes meaning, goes away or joins.
+#: 2: per model ``predictive_scores`` (held-out D3 log score, PSIS-LOO), per condition ``prediction`` and ``verdict``.
+SCHEMA_VERSION = 2
 
 
 def _hdi(x: NDArray, prob: float = 0.95) -> list[float]:
@@ -39,7 +43,19 @@ def update_summary(result: UpdateResult) -> dict:
         "ppc_coverage": float(result.predictive.coverage),
         "preliminary_fit": {"rmse": float(result.fit.rmse), "theta": dict(zip(result.fit.names, map(float, result.fit.theta)))},
         "n_draws": int(result.samples().shape[0]),
+        "predictive_scores": {"heldout_d3": None if result.heldout is None else result.heldout.as_dict(),
+                              "loo": None if result.loo is None else result.loo.as_dict()},
     }
+
+
+def prediction_ranking(results: dict[str, UpdateResult]) -> dict:
+    """The candidates of one condition ranked by each predictive score (held-out D3, PSIS-LOO), where all have it."""
+    out = {}
+    for key, attribute in (("heldout_d3", "heldout"), ("loo", "loo")):
+        scores = {name: getattr(r, attribute) for name, r in results.items()}
+        if scores and all(v is not None for v in scores.values()):
+            out[key] = compare_scores(scores).as_dict()
+    return out
 
 
 def occupied_modes(model: TransferModel, samples: NDArray, seed: int = 0,
@@ -80,10 +96,26 @@ def mode_summary(draws: list[dict[str, NDArray]]) -> list[dict]:
             for mode in draws]
 
 
+def _finite(x: float) -> float | None:
+    return float(x) if np.isfinite(x) else None
+
+
+def _other_reading(e) -> float:
+    """log Z under the other normalisation: the renormalised value plus the log prior mass is the thesis' (and back)."""
+    return e.log_evidence + e.log_prior_mass if e.normalisation == "renormalised" else e.log_evidence - e.log_prior_mass
+
+
 def _evidence_entry(e) -> dict:
     out = e.as_dict()
-    out["value_thesis_normalisation"] = e.log_evidence + e.log_prior_mass if e.normalisation == "renormalised" else e.log_evidence
-    out["log_prior_mass_error"] = e.log_prior_mass_error
+    out["log_prior_mass"] = _finite(e.log_prior_mass)
+    out["log_prior_mass_error"] = _finite(e.log_prior_mass_error)
+    thesis = e.log_evidence if e.normalisation == "thesis" else _other_reading(e)
+    renormalised = e.log_evidence if e.normalisation == "renormalised" else _other_reading(e)
+    out["value_thesis_normalisation"] = _finite(thesis)
+    out["value_renormalised"] = _finite(renormalised)
+    parts = e.details.get("prior_mass_parts")
+    if parts:
+        out["log_prior_mass_parts"] = {k: {"value": _finite(v[0]), "error": _finite(v[1])} for k, v in parts.items()}
     return out
 
 
@@ -95,6 +127,12 @@ def model_label(study_summary: dict, model: str) -> str:
 
 def between_hits_note(mode: str) -> str:
     """The model of the variability between hits, as the report states it."""
+    if mode == "gain_and_drift":
+        return ("each hit has a gain of its own, Normal(1, gain_scatter^2), its frequencies scaled by 1 + delta, "
+                "delta ~ Normal(0, frequency_drift^2), and its decay rates raised by Delta ~ Normal(0, decay_drift^2) "
+                "rad/s (both drifts to first order), independent between hits; the effects and their three scales "
+                "(half-normal priors) are integrated out; D1's and D2's hits calibrate together, so the posterior "
+                "describes the structure's typical (population) value and D3 is predicted as a new hit")
     if mode == "gain":
         return ("each hit has a gain of its own, Normal(1, gain_scatter^2), independent between hits; the gains and "
                 "gain_scatter (half-normal prior) are integrated out; D1's and D2's hits calibrate together, so the "
@@ -162,15 +200,15 @@ def study_summary(result: StudyResult) -> dict:
             matrix[only] = {only: 0.0}
             selection[condition] = {"order": [only], "posterior_probability": {only: 1.0}, "method": method}
             continue
+        selection[condition] = {"prediction": prediction_ranking({m: result.models[m] for m in values})}
         table = bayes_factor_table(values)
-        # The other reading of the stability constraint, from the same runs: the
-        # renormalised log Z plus the log prior mass is the thesis' (and back).
-        # (With the thesis' reading the prior mass is not computed, so there is no other.)
-        renormalised = study.evidence.normalisation == "renormalised"
-        other_table = bayes_factor_table({m: v + result.evidence[m][method].log_prior_mass for m, v in values.items()})
+        # The other reading of the stability constraint, from the same runs (None where a prior mass is unknown).
+        other_name = "thesis" if study.evidence.normalisation == "renormalised" else "renormalised"
+        other_values = {m: _other_reading(result.evidence[m][method]) for m in values}
+        other_table = bayes_factor_table(other_values) if all(np.isfinite(v) for v in other_values.values()) else None
         for row in table.models:
             matrix[row] = dict(table.two_ln_k[row])
-        selection[condition] = {
+        selection[condition].update({
             "method": method,
             "order": list(table.models),
             "posterior_probability": table.posterior_probability,
@@ -178,14 +216,14 @@ def study_summary(result: StudyResult) -> dict:
             "best": table.models[0],
             "best_over_next": {"two_ln_k": table.two_ln_k[table.models[0]][table.models[1]],
                                "label": kass_raftery(table.two_ln_k[table.models[0]][table.models[1]])},
-            "other_normalisation": None if not renormalised else {
-                "normalisation": "thesis",
+            "other_normalisation": None if other_table is None else {
+                "normalisation": other_name,
                 "order": list(other_table.models),
                 "bayes_factors_2lnK": other_table.two_ln_k,
                 "best_over_next": {"two_ln_k": other_table.two_ln_k[other_table.models[0]][other_table.models[1]],
                                    "label": kass_raftery(other_table.two_ln_k[other_table.models[0]][other_table.models[1]])},
             },
-        }
+        })
     for condition, value in result.sensitivity.items():
         if condition in selection:
             selection[condition]["prior_sensitivity"] = {
@@ -200,7 +238,7 @@ def study_summary(result: StudyResult) -> dict:
                         "roles": list(cond.roles),
                         "sources": [r.source for r in cond.records]}
                     for c, cond in result.prepared.conditions.items()}
-    return {
+    out = {
         "description": study.description,
         "source": study.source,
         "seed": study.seed,
@@ -222,3 +260,10 @@ def study_summary(result: StudyResult) -> dict:
                      *result_doubts(result.structure, result.models, result.groups, result.failures)],
         "run_times_s": {k: float(v) for k, v in result.seconds.items()},
     }
+    for condition, sel in selection.items():
+        verdict = condition_verdict(out, condition)
+        if verdict is not None:
+            sel["verdict"] = {"text": verdict.text(), "evidence_best": verdict.evidence_best,
+                              "prediction_best": verdict.prediction_best, "evidence_tied": verdict.evidence_tied,
+                              "prediction_tied": verdict.prediction_tied, "provisional": list(verdict.provisional)}
+    return out

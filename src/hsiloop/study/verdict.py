@@ -1,0 +1,185 @@
+"""The verdict of one condition: which model wins by evidence, which by prediction, whether the data can tell, how firm it is.
+
+A Bayes factor says how much better a model's *prior* predicted the data;
+it moves with prior widths and with the reading of the stability
+constraint. The held-out log score says how well the *posterior* predicts
+a new hit. The verdict reports both, says when the leaders cannot be told
+apart (|2 ln K| < 2, or held-out scores within two paired standard
+errors), and marks it provisional, with the reasons, when its winner's
+chains did not converge, when the two normalisations disagree, when
+scaling the prior widths changes the winner, or when the two evidence
+methods disagree. A Kass–Raftery label ("strong") never stands alone in
+those cases.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from ..evidence import kass_raftery
+
+__all__ = ["TIE_N_SE", "TIE_TWO_LN_K", "Verdict", "condition_verdict"]
+
+#: |2 ln K| below which two models are "not worth more than a bare mention" apart (Table 2.4).
+TIE_TWO_LN_K = 2.0
+#: Held-out log scores within this many paired standard errors cannot tell two models apart.
+TIE_N_SE = 2.0
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """The reading of one condition's model comparison.
+
+    Attributes
+    ----------
+    condition : str
+    evidence_order : tuple of str
+        Highest evidence first (the study's normalisation).
+    two_ln_k : float
+        2 ln K of the evidence winner over the runner-up.
+    normalisation : str
+    prediction_order : tuple of str
+        Highest held-out D3 log score first (empty when not computed).
+    prediction_difference, prediction_se : float or None
+        elpd of the prediction winner minus the runner-up's, and its paired
+        standard error [nats].
+    loo_best : str or None
+        The PSIS-LOO winner on the calibration hits.
+    provisional : tuple of str
+        Why the verdict is provisional (empty: it is not).
+    unconverged : tuple of str
+        Leaders whose chains did not converge.
+    """
+
+    condition: str
+    evidence_order: tuple[str, ...]
+    two_ln_k: float
+    normalisation: str
+    prediction_order: tuple[str, ...] = ()
+    prediction_difference: float | None = None
+    prediction_se: float | None = None
+    loo_best: str | None = None
+    provisional: tuple[str, ...] = ()
+    unconverged: tuple[str, ...] = ()
+
+    @property
+    def evidence_best(self) -> str:
+        """The model with the highest evidence."""
+        return self.evidence_order[0]
+
+    @property
+    def prediction_best(self) -> str | None:
+        """The model whose posterior predicts the held-out hits best."""
+        return self.prediction_order[0] if self.prediction_order else None
+
+    @property
+    def evidence_tied(self) -> bool:
+        """The evidence cannot tell the two leaders apart."""
+        return abs(self.two_ln_k) < TIE_TWO_LN_K
+
+    @property
+    def prediction_tied(self) -> bool:
+        """The held-out hits cannot tell the two best predictors apart."""
+        if self.prediction_difference is None or self.prediction_se is None:
+            return False
+        return self.prediction_difference <= TIE_N_SE * self.prediction_se
+
+    @property
+    def label(self) -> str:
+        """The Kass–Raftery label of the evidence winner over the runner-up."""
+        return kass_raftery(self.two_ln_k)
+
+    def _name(self, model: str) -> str:
+        return f"{model} [NOT CONVERGED]" if model in self.unconverged else model
+
+    def sentences(self) -> list[str]:
+        """The verdict as plain sentences: evidence, prediction, whether the data tell, and why it is provisional."""
+        best, runner = self.evidence_order[0], self.evidence_order[1]
+        reading = "prior renormalised over the stable region" if self.normalisation == "renormalised" else "the thesis' normalisation"
+        out = []
+        if self.evidence_tied:
+            out.append(f"By evidence ({reading}) {self._name(best)} and {self._name(runner)} cannot be told apart "
+                       f"(2 ln K = {self.two_ln_k:.1f}).")
+        else:
+            firmness = f"{self.label}, provisional" if self.provisional else self.label
+            out.append(f"By evidence ({reading}) the best model is {self._name(best)}: 2 ln K = {self.two_ln_k:.1f} over "
+                       f"{self._name(runner)} ({firmness}).")
+        if self.prediction_order and len(self.prediction_order) > 1:
+            p_best, p_runner = self.prediction_order[0], self.prediction_order[1]
+            diff = f"{self.prediction_difference:.1f} ± {self.prediction_se:.1f} nats"
+            if self.prediction_tied:
+                out.append(f"By prediction (log score of the held-out hits D3) {self._name(p_best)} and {self._name(p_runner)} "
+                           f"cannot be told apart ({p_best} ahead by {diff}, within {TIE_N_SE:g} standard errors).")
+            else:
+                out.append(f"By prediction (log score of the held-out hits D3) the best model is {self._name(p_best)}, "
+                           f"{diff} ahead of {self._name(p_runner)}.")
+            if self.loo_best is not None and self.loo_best != p_best:
+                out.append(f"PSIS-LOO on the calibration hits prefers {self._name(self.loo_best)}.")
+            if p_best != best and not self.prediction_tied:
+                out.append(f"Evidence and prediction disagree: {best}'s advantage in evidence comes from its prior, "
+                           f"not from predicting a new hit better than {p_best}.")
+        out.append(self._tell())
+        if self.provisional:
+            out.append("Provisional: " + "; ".join(self.provisional) + ".")
+        return out
+
+    def _tell(self) -> str:
+        best, runner = self.evidence_order[0], self.evidence_order[1]
+        if self.prediction_order and len(self.prediction_order) > 1 and self.prediction_tied:
+            a, b = self.prediction_order[0], self.prediction_order[1]
+            return (f"The held-out data cannot tell {a} from {b}: their predicted FRFs agree within the noise over the "
+                    "measured band (see the apparent masses); a choice between them rests on the priors.")
+        if self.evidence_tied:
+            return f"The data cannot tell {best} from {runner}."
+        return "The data tell the leaders apart."
+
+    def text(self) -> str:
+        """The sentences as one paragraph, prefixed with the condition."""
+        return f"Condition {self.condition}: " + " ".join(self.sentences())
+
+
+def _sensitivity_reasons(selection: dict, best: str, matrix: dict) -> list[str]:
+    out = []
+    for factor, entry in (selection.get("prior_sensitivity") or {}).items():
+        changes = entry["change_2lnK"].get(best, {})
+        for other, change in changes.items():
+            if other == best or change is None:
+                continue
+            if matrix[best][other] + change < 0:
+                out.append(f"scaling the controllers' prior widths by {factor} makes {other} beat {best}")
+                break
+    return out
+
+
+def condition_verdict(summary: dict, condition: str) -> Verdict | None:
+    """The verdict of one condition of a study summary (``summary.json``'s layout); None with fewer than two models."""
+    selection = summary["model_selection"].get(condition)
+    if not selection or len(selection["order"]) < 2:
+        return None
+    models = summary["models"]
+    order = tuple(selection["order"])
+    best, runner = order[0], order[1]
+    two_ln_k = float(selection["best_over_next"]["two_ln_k"])
+    prediction = (selection.get("prediction") or {}).get("heldout_d3")
+    loo = (selection.get("prediction") or {}).get("loo")
+    p_order: tuple[str, ...] = tuple(prediction["order"]) if prediction else ()
+    p_diff = p_se = None
+    if len(p_order) > 1:
+        second = prediction["models"][p_order[1]]
+        p_diff, p_se = float(second["difference_from_best"]), float(second["difference_se"])
+    leaders = {best, runner, *p_order[:1]}
+    unconverged = tuple(sorted(m for m in leaders if models.get(m, {}).get("status") == "ok"
+                               and not models[m]["diagnostics"]["converged"]))
+    reasons = [f"{m}'s chains did not converge" for m in unconverged]
+    other = selection.get("other_normalisation")
+    if other and other["order"][0] != best:
+        ob = other["best_over_next"]
+        reading = "the thesis' reading" if other["normalisation"] == "thesis" else "the renormalised reading"
+        reasons.append(f"{reading} of the stability constraint picks {other['order'][0]} instead "
+                       f"(2 ln K = {ob['two_ln_k']:.1f} over {other['order'][1]})")
+    reasons += _sensitivity_reasons(selection, best, summary["bayes_factors_2lnK"])
+    for m in (best, runner):
+        if models.get(m, {}).get("evidence_methods_agree") is False:
+            reasons.append(f"the two evidence methods disagree on {m}'s ln Z")
+    return Verdict(condition, order, two_ln_k, summary["evidence_normalisation"], p_order, p_diff, p_se,
+                   loo["order"][0] if loo else None, tuple(reasons), unconverged)
