@@ -11,12 +11,14 @@ replicates whose 95 % HPD intervals of the occupied mode's frequency and damping
 truth (issue 10, section 5: at least 88 %), and the failed fits.
 
     python benchmarks/occupant_recovery.py [--replicates 20] [--occupants PI PID body mass] [--test frequency_drift=0]
+                                           [--between-hits gain_and_drift]
 """
 
 from __future__ import annotations
 
 import argparse
 import time
+from dataclasses import replace
 
 import arviz as az
 import numpy as np
@@ -49,11 +51,11 @@ def _observations(model, seed: int, tau: float | None):
     return obs[0], obs[1:4], obs[4:]
 
 
-def replicate(kind: str, seed: int) -> tuple[bool, bool, str]:
+def replicate(kind: str, seed: int, settings: UpdateSettings = SETTINGS) -> tuple[bool, bool, str]:
     occupant, prior = OCCUPANTS[kind]
     structure = SDOF(**CONFIGURATION_A_STRUCTURE)
     empty = calibrate(ClosedLoop(SDOF()), thesis_priors("table_3_1", "structure"), *_observations(ClosedLoop(structure), seed, 1.0),
-                      seed=seed, settings=SETTINGS)
+                      seed=seed, settings=settings)
     truth_loop = ClosedLoop(structure, [occupant])
     truth = track_modes(truth_loop)
     model = ClosedLoop(SDOF(), [type(occupant)()])
@@ -61,7 +63,7 @@ def replicate(kind: str, seed: int) -> tuple[bool, bool, str]:
         # The exponential window on the occupied records too: a mass leaves the structure lightly damped,
         # ringing past the record (the model is fitted at the window's shifted s, so the window is exact).
         result = calibrate(model, structure_prior_from(empty).merged(prior()), *_observations(truth_loop, seed + 10_000, 1.0),
-                           seed=seed, settings=SETTINGS, label=kind)
+                           seed=seed, settings=settings, label=kind)
     except HsiloopError as exc:
         return False, False, str(exc)
     draws = result.model_samples()[np.random.default_rng(seed).choice(result.model_samples().shape[0], 2000, replace=False)]
@@ -81,13 +83,15 @@ def main() -> None:
     parser.add_argument("--occupants", nargs="+", default=list(OCCUPANTS), choices=list(OCCUPANTS))
     parser.add_argument("--test", nargs="*", default=[], metavar="KEY=VALUE",
                         help="override a measured-like setting, e.g. frequency_drift=0")
+    parser.add_argument("--between-hits", default=SETTINGS.between_hits, choices=["gain", "gain_and_drift", "none"])
     args = parser.parse_args()
+    settings = replace(SETTINGS, between_hits=args.between_hits)
     TEST_OVERRIDES.update({k: float(v) for k, v in (item.split("=", 1) for item in args.test)})
     print("| generating occupant | frequency covered | damping covered | failed fits | not converged | time [s] |")
     print("|---|---|---|---|---|---|")
     for kind in args.occupants:
         start = time.perf_counter()
-        results = [replicate(kind, 100 + r) for r in range(args.replicates)]
+        results = [replicate(kind, 100 + r, settings) for r in range(args.replicates)]
         failed = sum(1 for _, _, note in results if note and note != "not converged")
         unconverged = sum(1 for _, _, note in results if note == "not converged")
         f = np.mean([r[0] for r in results])

@@ -99,6 +99,8 @@ def test_virtual_lab_realism_and_several_hits_per_role():
     gains = [r.metadata["gain"] for r in cond.records]
     assert np.std(gains) > 0.005  # 8 % scatter between hits
     assert any("exact zeros before the impact" in w for w in prepared.warnings)
+    # The measured-like preset's 0.2 % frequency drift: named, with the setting that models it.
+    assert any("peak frequencies spread" in w and 'between_hits = "gain_and_drift"' in w for w in prepared.warnings)
     with pytest.raises(HsiloopError, match=r"data.virtual_lab.realism .*'lab'"):
         _study(lab=', realism = "lab"')
     with pytest.raises(HsiloopError, match=r"data.virtual_lab.test: gain_scatter is a relative standard deviation"):

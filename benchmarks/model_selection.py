@@ -1,0 +1,212 @@
+"""Model selection recovered on measured-like records: confusion matrices by evidence (both readings) and by prediction.
+
+Generating occupants on configuration A's structure, each physically distinct: PI with the thesis'
+means (kp 33.7 kg, ti 0.036 s); a PID whose derivative action matters (kp 250 kg, td 0.07 s, ti 0.02
+s: the best PI fit, structure within 1 % of its values, misses its FRF by 6.1 noise standard deviations
+rms over the band, where the thesis' kp and ti with any stable td miss by less than one); an SDOF body at 5 Hz, damping ratio 0.4, 75 kg; a 2DOF body (m1 55 kg, c1 1.5 kN s/m, k1 55 kN/m,
+m2 20 kg, c2 0.4 kN s/m, k2 60 kN/m: modes at 4.2 and 10.4 Hz); a 75 kg mass. Per replicate:
+measured-like records (8 % gain scatter, frequency and damping drift, 3 ms delay, 0.5 N force noise,
+cleaned zeros; D1 one hit, D2 three, D3 one, exponential window of 1 s), the empty structure
+calibrated once (Table 3.1), then every candidate (PD, PI, PID: Table 4.3's boxes; SDOF and 2DOF
+body: the literature priors; mass: a lognormal adult mass) with the structure's posterior as prior,
+its evidence by Vegas (the renormalised value and the thesis' reading from the same run), its
+held-out log score of D3 and PSIS-LOO on D1 + D2.
+
+Each criterion selects the candidate with the highest value; a replicate counts as recovered when
+the generating model is selected, or when the selected model is a simpler one nested in it and tied
+with it (|2 ln K| < 2 for the evidence; an elpd difference within two standard errors for the
+scores). A failed fit counts as a rejection of that candidate. Results are cached per dataset (JSON)
+in ``--out``, so a run can be stopped and continued; the matrices are printed from whatever is there.
+
+    python benchmarks/model_selection.py [--replicates 20] [--generators PI PID body body2 mass] [--jobs 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import replace
+from pathlib import Path
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")  # one process per core: BLAS threads would only contend
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import arviz as az
+import numpy as np
+
+from hsiloop import PD, PI, PID, SDOF, ClosedLoop, Mass, SDOFBody, TwoDOFBody
+from hsiloop.configurations import CONFIGURATION_A_STRUCTURE
+from hsiloop.errors import HsiloopError
+from hsiloop.evidence import model_evidence
+from hsiloop.inference import UpdateSettings, calibrate, structure_prior_from, thesis_priors
+from hsiloop.inference.distributions import LogNormal
+from hsiloop.inference.scores import PredictiveScore, score_difference
+from hsiloop.inference.tables import PriorSpec
+from hsiloop.measurements import estimate_frf, measured_like, simulate_hits
+from hsiloop.models import track_modes
+
+GENERATORS = {
+    "PI": PI(kp=33.7, ti=0.036),
+    "PID": PID(kp=250.0, td=0.07, ti=0.02),
+    "body": SDOFBody.from_modal(75.0, 5.0, 0.4),
+    "body2": TwoDOFBody(m1=55.0, c1=1500.0, k1=5.5e4, m2=20.0, c2=400.0, k2=6.0e4),
+    "mass": Mass(m=75.0),
+}
+CANDIDATES = {
+    "PD": (PD, lambda: thesis_priors("table_4_3", "occupant1", ["kp", "td"])),
+    "PI": (PI, lambda: thesis_priors("table_4_3", "occupant1", ["kp", "ti"])),
+    "PID": (PID, lambda: thesis_priors("table_4_3", "occupant1")),
+    "body": (SDOFBody, lambda: thesis_priors("body_sdof_literature", "occupant1")),
+    "body2": (TwoDOFBody, lambda: thesis_priors("body_2dof_literature", "occupant1")),
+    "mass": (Mass, lambda: PriorSpec({"occupant1.m": LogNormal(4.28, 0.21)}, description="adult mass")),
+}
+#: Simpler models nested in a generating one (PI and PD: a PID with td = 0 or 1/ti = 0; a mass: a rigid body).
+NESTED = {"PID": ("PI", "PD"), "body2": ("body", "mass"), "body": ("mass",)}
+SETTINGS = UpdateSettings(n_tmcmc=1000, n_chains=16, n_iterations=3000, burn_in=1500, max_iterations=12_000)
+CRITERIA = ("evidence (renormalised)", "evidence (thesis)", "held-out D3 log score", "PSIS-LOO")
+
+
+#: Overrides of the measured-like test (``--test frequency_drift=0``).
+TEST_OVERRIDES: dict[str, float] = {}
+
+
+def _observations(model, seed: int):
+    hits = simulate_hits(model, seed=seed, n_hits=5, test=measured_like(**TEST_OVERRIDES))
+    obs = [estimate_frf([h], exponential_tau_s=1.0, force_window_s=0.2).select_peak(25) for h in hits]
+    return obs[0], obs[1:4], obs[4:]
+
+
+def _mode_covered(result, occupant, seed: int) -> list[bool]:
+    """Whether the 95 % HPD intervals of the occupied mode's frequency and damping ratio hold the truth (issue 10, §5)."""
+    truth = track_modes(ClosedLoop(SDOF(**CONFIGURATION_A_STRUCTURE), [occupant]))
+    samples = result.model_samples()
+    draws = samples[np.random.default_rng(seed).choice(samples.shape[0], min(2000, samples.shape[0]), replace=False)]
+    tracked = track_modes(result.model, draws, check=False)
+    out = []
+    for values, true in ((tracked.occupied.natural_frequency_hz[:, 0], truth.occupied.natural_frequency_hz[0]),
+                         (tracked.occupied.damping_ratio[:, 0], truth.occupied.damping_ratio[0])):
+        lo, hi = az.hdi(values[np.isfinite(values)], hdi_prob=0.95)
+        out.append(bool(lo <= float(true) <= hi))
+    return out
+
+
+def dataset(generator: str, seed: int, settings: UpdateSettings = SETTINGS) -> dict:
+    """Every candidate fitted to one replicate of one generating occupant: its scores, evidence and status."""
+    structure = SDOF(**CONFIGURATION_A_STRUCTURE)
+    empty = calibrate(ClosedLoop(SDOF()), thesis_priors("table_3_1", "structure"), *_observations(ClosedLoop(structure), seed),
+                      seed=seed, settings=settings, label="structure")
+    records = _observations(ClosedLoop(structure, [GENERATORS[generator]]), seed + 10_000)
+    out: dict = {"generator": generator, "seed": seed, "candidates": {}}
+    for name, (kind, prior) in CANDIDATES.items():
+        start = time.perf_counter()
+        try:
+            r = calibrate(ClosedLoop(SDOF(), [kind()]), structure_prior_from(empty).merged(prior()), *records, seed=seed,
+                          settings=settings, label=name)
+            z = model_evidence(r, seed, methods=("vegas",), neval=10_000, n_repeats=10)["vegas"]
+            covered = _mode_covered(r, GENERATORS[generator], seed) if name == generator else None
+            out["candidates"][name] = {
+                "status": "ok", "converged": bool(r.convergence.converged), "coverage": float(r.predictive.coverage),
+                "log_z": z.log_evidence, "log_z_error": z.error, "log_z_thesis": z.log_evidence + z.log_prior_mass,
+                "heldout": r.heldout.pointwise.tolist(), "loo": r.loo.pointwise.tolist(),
+                "loo_max_k": r.loo.max_pareto_k, "mode_covered": covered, "seconds": time.perf_counter() - start}
+        except HsiloopError as exc:
+            out["candidates"][name] = {"status": "failed", "reason": str(exc), "seconds": time.perf_counter() - start}
+    return out
+
+
+def _score(entry: dict, kind: str) -> PredictiveScore:
+    values = np.asarray(entry[kind])
+    return PredictiveScore(kind if kind == "loo" else "heldout", float(values.sum()), 0.0, values, 1)
+
+
+def selected(data: dict, criterion: str) -> tuple[str, bool]:
+    """The candidate a criterion selects, and whether that recovers the generator (or a tied nested model)."""
+    ok = {n: c for n, c in data["candidates"].items() if c["status"] == "ok"}
+    truth = data["generator"]
+    if criterion.startswith("evidence"):
+        key = "log_z" if "renormalised" in criterion else "log_z_thesis"
+        best = max(ok, key=lambda n: ok[n][key])
+        tied = truth in ok and 2.0 * (ok[best][key] - ok[truth][key]) < 2.0
+    else:
+        kind = "heldout" if "D3" in criterion else "loo"
+        best = max(ok, key=lambda n: sum(ok[n][kind]))
+        tied = False
+        if truth in ok and best != truth:
+            diff, se = score_difference(_score(ok[best], kind), _score(ok[truth], kind))
+            tied = diff < 2.0 * se
+    return best, best == truth or (best in NESTED.get(truth, ()) and tied)
+
+
+def report(results: list[dict]) -> None:
+    """Print the confusion matrix and recovery rate of every criterion, and the failures."""
+    generators = [g for g in GENERATORS if any(r["generator"] == g for r in results)]
+    names = list(CANDIDATES)
+    for criterion in CRITERIA:
+        print(f"\n{criterion}: rows generating, columns selected (recovered: selected, or a tied nested model)\n")
+        print("| generating | " + " | ".join(names) + " | recovered |")
+        print("|---|" + "---|" * (len(names) + 1))
+        for g in generators:
+            rows = [r for r in results if r["generator"] == g]
+            picks = [selected(r, criterion) for r in rows]
+            counts = [sum(1 for p, _ in picks if p == n) for n in names]
+            print(f"| {g} | " + " | ".join(map(str, counts)) + f" | {sum(ok for _, ok in picks)}/{len(rows)} |")
+    print("\noccupied mode of the generating model's own fit: 95 % HPD holds the truth (frequency, damping ratio)\n")
+    print("| generating | frequency covered | damping covered |")
+    print("|---|---|---|")
+    for g in generators:
+        marks = [r["candidates"][g].get("mode_covered") for r in results if r["generator"] == g]
+        marks = [m for m in marks if m]
+        if marks:
+            print(f"| {g} | {sum(m[0] for m in marks)}/{len(marks)} | {sum(m[1] for m in marks)}/{len(marks)} |")
+    print("\nfailed fits and unconverged chains per candidate (all replicates)\n")
+    print("| candidate | failed | not converged |")
+    print("|---|---|---|")
+    for n in names:
+        entries = [r["candidates"][n] for r in results if n in r["candidates"]]
+        print(f"| {n} | {sum(e['status'] == 'failed' for e in entries)} | "
+              f"{sum(e['status'] == 'ok' and not e['converged'] for e in entries)} |")
+
+
+def _run(job: tuple[str, int, str, dict]) -> str:
+    generator, seed, path, overrides = job
+    TEST_OVERRIDES.update(overrides["test"])  # worker processes do not inherit main()'s assignments under spawn
+    start = time.perf_counter()
+    data = dataset(generator, seed, replace(SETTINGS, between_hits=overrides["between_hits"]))
+    data["seconds"] = time.perf_counter() - start
+    Path(path).write_text(json.dumps(data))
+    return f"{generator} seed {seed}: {data['seconds']:.0f} s"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--replicates", type=int, default=20)
+    parser.add_argument("--generators", nargs="+", default=list(GENERATORS), choices=list(GENERATORS))
+    parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--out", default="benchmarks/model_selection_results")
+    parser.add_argument("--report-only", action="store_true", help="print the matrices of the cached results")
+    parser.add_argument("--between-hits", default=SETTINGS.between_hits, choices=["gain", "gain_and_drift", "none"],
+                        help="the calibrations' model of the variability between hits (use a separate --out)")
+    parser.add_argument("--test", nargs="*", default=[], metavar="KEY=VALUE",
+                        help="override a measured-like setting, e.g. frequency_drift=0 (use a separate --out)")
+    args = parser.parse_args()
+    TEST_OVERRIDES.update({k: float(v) for k, v in (item.split("=", 1) for item in args.test)})
+    overrides = {"test": dict(TEST_OVERRIDES), "between_hits": args.between_hits}
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    # Replicates outermost: a stopped run has the same number of replicates of every generator.
+    jobs = [(g, 100 + r, str(out / f"{g}_{100 + r}.json"), overrides)
+            for r in range(args.replicates) for g in args.generators]
+    todo = [j for j in jobs if not Path(j[2]).exists()]
+    if todo and not args.report_only:
+        with ProcessPoolExecutor(max_workers=args.jobs) as pool:
+            for line in pool.map(_run, todo):
+                print(line, flush=True)
+    results = [json.loads(Path(j[2]).read_text()) for j in jobs if Path(j[2]).exists()]
+    report(results)
+
+
+if __name__ == "__main__":
+    main()
