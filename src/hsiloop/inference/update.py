@@ -115,10 +115,11 @@ class UpdateResult:
 
     ``names`` are the sampled parameters (the model's, then sigma). With a
     between-hit model, ``hit_scales`` holds a draw of its scales per kept
-    draw, (n_chains, n_kept, n_effects) (the gain scatter tau, then the
-    frequency drift kappa when modelled: ``likelihood.effects``), from their
-    conditional posterior (the sampler integrates them out); ``summaries``
-    and ``correlation`` then include them, last. ``heldout`` and ``loo`` are the posterior's log scores
+    draw, (n_chains, n_kept, n_effects) (the gain scatter tau, then, when
+    modelled, the frequency drift kappa and the decay-rate drift nu:
+    ``likelihood.effects``), from their conditional posterior (the sampler
+    integrates them out); ``summaries`` and ``correlation`` then include
+    them, last. ``heldout`` and ``loo`` are the posterior's log scores
     (:mod:`hsiloop.inference.scores`): of the held-out hits (D3), and
     PSIS-LOO on the calibration hits; None where a score could not be
     computed (logged).

@@ -2,7 +2,7 @@
 
 Layout of the folder::
 
-    summary.json             every number, schema_version 1 (README "Outputs")
+    summary.json             every number, schema_version 2 (README "Outputs")
     report.html              self-contained page: figures embedded
     <study>/tables/*.csv|md  the thesis' tables for this study
     <study>/figures/*.png
