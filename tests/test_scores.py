@@ -82,6 +82,7 @@ def test_a_wrong_model_with_a_wide_band_covers_well_but_scores_clearly_worse(hit
     assert diff > 10.0 and diff > 4.0 * se  # ... the log score can, by many standard errors
 
 
+@pytest.mark.filterwarnings("ignore::DeprecationWarning", "ignore::FutureWarning", "ignore:.*inplace.*")
 def test_ranking_matches_arviz_compare():
     # arviz.compare ranks by elpd_loo with dse = sqrt(n var(differences)): a peer for the paired differences.
     import arviz as az
