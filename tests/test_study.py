@@ -82,7 +82,7 @@ selection = { method = "band", omega_min_rad_s = 18.0, omega_max_rad_s = 28.0 }
 
 [structure]
 model = "PolesZeros"
-priors = { table = "table_3_2", K = { distribution = "Uniform", lower = 1.0e-6, upper = 0.5 } }
+priors = "from_records"                 # no prior table: peak picking, free decay, the FRF's gain (issue 16)
 
 [models.P1]
 occupant = "PI"
@@ -188,6 +188,15 @@ def test_summary_has_the_documented_shape(small_run):
     assert change == pytest.approx(-2 * np.log(100.0), abs=0.6)
     group = b["studies"]["small B"]["groups"]["P1+P2"]
     assert group["members"] == ["P1", "P2"] and group["ppc_coverage"] >= 0.8
+    # B's structure took its priors from its records: each entry says where it came from, and the posterior
+    # found configuration B's K = 1/600 per kg.
+    structure_b = b["studies"]["small B"]["structure"]
+    assert "least-squares gain" in structure_b["priors"]["K"]["source"]
+    assert "peak picking" in structure_b["priors"]["omega1"]["source"]
+    assert len(structure_b["priors_from_records"]["modes"]) == 3
+    k_b = structure_b["parameters"]["structure.K"]
+    assert k_b["hdi_95"][0] * 0.97 <= 1 / 600 <= k_b["hdi_95"][1] * 1.03
+    assert study["structure"]["priors"]["m"]["source"].startswith("table_3_1")
 
 
 def test_outputs_tables_figures_posteriors(small_run):

@@ -1,4 +1,4 @@
-"""The ``hsiloop`` command line: ``demo``, ``run``, ``check``, ``simulate``, ``frf``.
+"""The ``hsiloop`` command line: ``demo``, ``run``, ``check``, ``priors``, ``simulate``, ``frf``.
 
 Bad input of any kind ends with one line on stderr and exit status 2, and
 leaves the output folder untouched: every input is checked before the first
@@ -108,6 +108,40 @@ def check(study: str) -> None:
                + (f"; groups: {', '.join(g.name for g in s.groups)}" if s.groups else ""))
     for warning in prepared.warnings:
         click.echo(f"  warning: {warning}")
+
+
+@cli.command(short_help="Derive the structure's priors from its records; write them as an editable file.")
+@click.argument("study", type=click.Path(dir_okay=False))
+@click.option("--out", "out_file", required=True, type=click.Path(dir_okay=False),
+              help="The priors file to write (TOML); an existing file is not replaced without --force.")
+@click.option("--force", is_flag=True, help="Replace an existing file.")
+def priors(study: str, out_file: str, force: bool) -> None:
+    """Derive the priors of STUDY's structure from its empty condition's D1 hits (thesis chapter 3.3).
+
+    Peak picking of poles and zeros, damping by free decay and by half-power
+    width, the mass by eq. 3.2 from [structure.inventory] (or the FRF's
+    gain), stiffness from omega^2 m. Each entry says where its numbers came
+    from. Use the file with  [structure] priors = { file = "OUT" }, or let a
+    study derive them itself with  priors = "from_records".
+    """
+    from .io.atomic import atomic_write_text
+    from .study import load_study
+    from .study.prepare import record_priors
+
+    target = Path(out_file)
+    if target.exists() and not force:
+        raise HsiloopError(f"--out: {target} exists; choose another name or pass --force to replace it")
+    if not target.parent.is_dir():
+        raise HsiloopError(f"--out: the folder {str(target.parent)!r} does not exist")
+    derived = record_priors(load_study(study))
+    atomic_write_text(target, derived.to_toml())
+    click.echo(f"Wrote the priors of the {derived.model} structure to {target} (from {len(derived.hits)} hit(s) of "
+               f"condition '{derived.condition}')")
+    for entry in derived.entries:
+        click.echo(f"  {entry.parameter}: {entry.spec['distribution']} "
+                   + ", ".join(f"{k}={v:.4g}" for k, v in entry.spec.items() if k != "distribution") + f"  [{entry.source}]")
+    for note in derived.notes:
+        click.echo(f"  note: {note}")
 
 
 @cli.command(short_help="Write a virtual-lab study's records as files, with a study that reads them.")

@@ -24,7 +24,8 @@ from .prior import (
     total_mass_prior,
 )
 
-__all__ = ["DERIVED_QUANTITIES", "DISTRIBUTIONS", "PriorSpec", "derived_prior", "distribution_from_spec", "table_parameters",
+__all__ = ["DERIVED_QUANTITIES", "DISTRIBUTIONS", "PriorSpec", "derived_prior", "distribution_from_spec", "distribution_parameters",
+           "table_parameters",
            "thesis_priors", "thesis_table_names"]
 
 #: Distribution name -> (class, its parameter names).
@@ -46,7 +47,8 @@ def _suggest(word: str, options) -> str:
 def distribution_from_spec(spec: Mapping, where: str) -> Distribution:
     """Build a distribution from ``{"distribution": "Normal", "mu": ..., "sigma": ...}``.
 
-    ``where`` names the spec in messages (a file and key path).
+    ``where`` names the spec in messages (a file and key path). A ``source``
+    (text: where the numbers came from) is allowed and not used here.
     """
     if not isinstance(spec, Mapping) or "distribution" not in spec:
         raise HsiloopError(f"{where}: expected a table with a 'distribution' key, received {spec!r}")
@@ -54,7 +56,9 @@ def distribution_from_spec(spec: Mapping, where: str) -> Distribution:
     if kind not in DISTRIBUTIONS:
         raise HsiloopError(f"{where}: unknown distribution {kind!r}{_suggest(str(kind), DISTRIBUTIONS)}; expected one of {', '.join(DISTRIBUTIONS)}")
     cls, params = DISTRIBUTIONS[kind]
-    extra = [k for k in spec if k not in ("distribution", "quantity", *params)]
+    if "source" in spec and not isinstance(spec["source"], str):
+        raise HsiloopError(f"{where}.source: expected text saying where the numbers came from, received {spec['source']!r}")
+    extra = [k for k in spec if k not in ("distribution", "quantity", "source", *params)]
     if extra:
         raise HsiloopError(f"{where}: unknown key '{extra[0]}' for {kind}{_suggest(extra[0], params)}; expected {', '.join(params)}")
     required = params if kind != "TruncatedNormal" else ("mu", "sigma")
@@ -74,14 +78,25 @@ def distribution_from_spec(spec: Mapping, where: str) -> Distribution:
         raise HsiloopError(f"{where}: {exc}") from exc
 
 
+def distribution_parameters(dist: Distribution) -> dict[str, float]:
+    """A distribution's public, finite parameters by name (``{"mu": 31.0, "sigma": 3.1}``), as a spec writes them."""
+    return {k: float(v) for k, v in vars(dist).items()
+            if not k.startswith("_") and isinstance(v, (int, float, np.floating)) and not isinstance(v, bool) and np.isfinite(v)}
+
+
 @dataclass
 class PriorSpec:
-    """Blocks, derived priors and constraints, ready for a JointPrior."""
+    """Blocks, derived priors and constraints, ready for a JointPrior.
+
+    ``sources`` says, per block, where its numbers came from (a table, the
+    study file, the records).
+    """
 
     blocks: dict[str, Distribution] = field(default_factory=dict)
     derived: list[DerivedPrior] = field(default_factory=list)
     constraints: list[Constraint] = field(default_factory=list)
     description: str = ""
+    sources: dict[str, str] = field(default_factory=dict)
 
     def means(self, names: Sequence[str]) -> NDArray[np.float64]:
         """The blocks' means, in the order of ``names`` (a multivariate block gives each of its names)."""
@@ -101,7 +116,8 @@ class PriorSpec:
         if overlap:
             raise HsiloopError(f"PriorSpec: parameter(s) {', '.join(sorted(overlap))} given twice")
         return PriorSpec({**self.blocks, **other.blocks}, [*self.derived, *other.derived],
-                         [*self.constraints, *other.constraints], "; ".join(filter(None, [self.description, other.description])))
+                         [*self.constraints, *other.constraints], "; ".join(filter(None, [self.description, other.description])),
+                         {**self.sources, **other.sources})
 
 
 #: The shipped prior tables: the thesis' as printed, and body priors grounded in the literature.
@@ -190,6 +206,7 @@ def thesis_priors(table: str, prefix: str, parameters: Sequence[str] | None = No
             continue
         if wanted is None or name in wanted:
             spec.blocks[f"{prefix}.{name}"] = distribution_from_spec(entry, f"{table}.{name}")
+            spec.sources[f"{prefix}.{name}"] = entry.get("source", f"{table}: {spec.description}")
     for label, entry in derived.items():
         spec.derived.append(derived_prior(label, entry, prefix, f"{table}.derived.{label}"))
     if "damping_ratios" in constraints:

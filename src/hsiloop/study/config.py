@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import HsiloopError
+from ..identification import Inventory
 from ..inference.tables import derived_prior, distribution_from_spec, thesis_table_names
 from ..inference.update import BETWEEN_HITS, UpdateSettings
 from .schema import LineIndex, Where
@@ -102,7 +103,11 @@ class PriorSource:
     """A prior table and/or inline distribution specs (inline entries override the table's).
 
     ``derived`` and ``constraints`` replace or add the table's derived priors
-    and constraints by name (a spec), or remove them (None).
+    and constraints by name (a spec), or remove them (None). ``file``: the
+    entries came from a priors file (``hsiloop priors``), inline entries over
+    them. ``from_records``: the structure's priors are derived from its
+    records when the study is prepared (thesis chapter 3.3), inline entries
+    over them.
     """
 
     table: str | None
@@ -110,15 +115,20 @@ class PriorSource:
     where: str
     derived: dict = field(default_factory=dict)
     constraints: dict = field(default_factory=dict)
+    file: str | None = None
+    from_records: bool = False
 
 
 @dataclass(frozen=True)
 class StructureSpec:
+    """The structure model, its condition, its priors and (for priors from the records) its inventory."""
+
     kind: str
     options: dict
     condition: str
     priors: PriorSource
     start: dict | None
+    inventory: Inventory | None = None
 
 
 @dataclass(frozen=True)
@@ -222,7 +232,7 @@ def parse_study(text: str, source: str = "<study>", *, base: str | os.PathLike =
     description = (w / "description").string(study["description"]) if "description" in study else ""
     data = _data(top / "data", raw["data"], Path(base))
     frf = _frf(top / "frf", raw.get("frf", {}))
-    structure = _structure(top / "structure", raw["structure"])
+    structure = _structure(top / "structure", raw["structure"], Path(base))
     models = _models(top / "models", raw["models"])
     groups = _groups(top / "groups", raw.get("groups", {}), models)
     sampler = _sampler(top / "sampler", raw.get("sampler", {}))
@@ -380,17 +390,54 @@ def _frf(w: Where, value: Any) -> FRFSpec:
     return FRFSpec(**base, overrides=overrides)
 
 
-def _priors(w: Where, value: Any) -> PriorSource:
+#: The structure's priors derived from its records (``priors = "from_records"``).
+FROM_RECORDS = "from_records"
+
+
+def _priors_file(w: Where, value: Any, base: Path | None) -> tuple[str, dict]:
+    """The path and the ``[structure.priors]`` entries of a priors file (as ``hsiloop priors`` writes)."""
+    name = w.string(value)
+    path = Path(name) if base is None or Path(name).is_absolute() else base / name
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise w.error(f"priors file {str(path)!r} not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise w.error(f"cannot read the priors file {str(path)!r} ({exc})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise w.error(f"the priors file {str(path)!r} is not valid TOML: {exc}") from None
+    entries = data.get("structure", {}).get("priors") if isinstance(data.get("structure"), Mapping) else None
+    if not isinstance(entries, Mapping) or not entries:
+        raise w.error(f"the priors file {str(path)!r} has no [structure.priors] table of distributions")
+    for key, spec in entries.items():
+        distribution_from_spec(spec, f"{path}: structure.priors.{key}")
+    return str(path), {k: dict(v) for k, v in entries.items()}
+
+
+def _priors(w: Where, value: Any, *, base: Path | None = None, structure: bool = False) -> PriorSource:
+    if value == FROM_RECORDS:
+        if not structure:
+            raise w.error("only the structure's priors can be derived from its records; an occupant's need a table or distributions")
+        return PriorSource(None, {}, str(w), from_records=True)
     if isinstance(value, str):
         value = {"table": value}
     if not isinstance(value, Mapping):
         raise w.error(f"expected a prior table's name or a table of priors, received {value!r}")
-    table = None
+    table, file, entries, from_records = None, None, {}, False
     if "table" in value:
-        table = (w / "table").string(value["table"], thesis_table_names())
-    entries, derived, constraints = {}, {}, {}
+        if value["table"] == FROM_RECORDS and structure:
+            from_records = True
+        else:
+            table = (w / "table").string(value["table"], thesis_table_names())
+    if "file" in value:
+        if not structure:
+            raise (w / "file").error("a priors file holds a structure's priors; an occupant's need a table or distributions")
+        if "table" in value:
+            raise w.error("give one of 'table' and 'file', not both")
+        file, entries = _priors_file(w / "file", value["file"], base)
+    derived, constraints = {}, {}
     for key, spec in value.items():
-        if key == "table":
+        if key in ("table", "file"):
             continue
         if key == "derived":
             d = w / "derived"
@@ -416,9 +463,28 @@ def _priors(w: Where, value: Any) -> PriorSource:
             continue
         distribution_from_spec(spec, str(w / key))  # fails early, with the position
         entries[key] = dict(spec)
-    if table is None and not entries:
-        raise w.error("expected 'table' (one of the shipped prior tables) or distributions for the parameters")
-    return PriorSource(table, entries, str(w), derived, constraints)
+    if table is None and not entries and not from_records:
+        raise w.error("expected 'table' (one of the shipped prior tables), 'file', \"from_records\" or distributions for "
+                      "the parameters")
+    return PriorSource(table, entries, str(w), derived, constraints, file, from_records)
+
+
+def _inventory(w: Where, value: Any) -> Inventory:
+    value = w.table(value, ("lumped_masses_kg", "distributed_masses_kg", "effective_mass_factor", "relative_sd"))
+    masses = {}
+    for key in ("lumped_masses_kg", "distributed_masses_kg"):
+        t = w / key
+        entries = t.table(value.get(key, {}), list(value.get(key, {})) if isinstance(value.get(key, {}), Mapping) else ())
+        masses[key] = {str(k): (t / k).number(v, positive=True) for k, v in entries.items()}
+    if not masses["lumped_masses_kg"] and not masses["distributed_masses_kg"]:
+        raise w.error("expected lumped_masses_kg and/or distributed_masses_kg, e.g. lumped_masses_kg = { blocks = 356.0 }")
+    options = {}
+    for key in ("effective_mass_factor", "relative_sd"):
+        if key in value:
+            options[key] = (w / key).number(value[key], positive=True)
+            if options[key] > 1:
+                raise (w / key).error(f"expected a fraction in (0, 1], received {options[key]:g}")
+    return Inventory(masses["lumped_masses_kg"], masses["distributed_masses_kg"], **options)
 
 
 def _start(w: Where, value: Any) -> dict:
@@ -426,8 +492,8 @@ def _start(w: Where, value: Any) -> dict:
     return {k: (w / k).number(v) for k, v in value.items()}
 
 
-def _structure(w: Where, value: Any) -> StructureSpec:
-    value = w.table(value, ("model", "n_poles", "n_zeros", "condition", "priors", "start"), ("model", "priors"))
+def _structure(w: Where, value: Any, base: Path) -> StructureSpec:
+    value = w.table(value, ("model", "n_poles", "n_zeros", "condition", "priors", "start", "inventory"), ("model", "priors"))
     kind = (w / "model").string(value["model"], STRUCTURE_KINDS)
     options = {}
     if kind == "PolesZeros":
@@ -441,7 +507,17 @@ def _structure(w: Where, value: Any) -> StructureSpec:
                 raise (w / k).error("only the PolesZeros structure has this option")
     condition = (w / "condition").string(value.get("condition", "empty"))
     start = _start(w / "start", value["start"]) if "start" in value else None
-    return StructureSpec(kind, options, condition, _priors(w / "priors", value["priors"]), start)
+    priors = _priors(w / "priors", value["priors"], base=base, structure=True)
+    inventory = None
+    if "inventory" in value:
+        if kind != "SDOF":
+            raise (w / "inventory").error("the inventory gives the SDOF structure's modal mass (eq. 3.2); a PolesZeros "
+                                          "structure has no mass parameter")
+        if not priors.from_records:
+            raise (w / "inventory").error('the inventory is used by priors = "from_records"; with a table or distributions, '
+                                          "give m's prior directly")
+        inventory = _inventory(w / "inventory", value["inventory"])
+    return StructureSpec(kind, options, condition, priors, start, inventory)
 
 
 def _models(w: Where, value: Any) -> tuple[ModelSpec, ...]:

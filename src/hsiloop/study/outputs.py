@@ -12,6 +12,7 @@ import numpy as np
 
 from ..inference import save_netcdf
 from ..inference.plots import _png, _pyplot, geweke_plot, pair_plot, predictive_plot
+from ..inference.tables import distribution_parameters
 from ..io import atomic_write_bytes, atomic_write_text
 from .pipeline import StudyResult
 from .schema import file_name
@@ -76,10 +77,12 @@ def _tables(summary: dict, result: StudyResult) -> dict[str, Table]:
     study = result.prepared.study
     tables: dict[str, Table] = {}
     prior_rows = []
-    for key, dist in result.prepared.structure_prior.blocks.items():
-        prior_rows.append([key, type(dist).__name__, ", ".join(f"{k}={v:g}" for k, v in vars(dist).items()
-                                                               if isinstance(v, (int, float)))])
-    tables["structure_priors"] = Table("Priors of the empty structure (the layout of Table 3.1)", ["parameter", "distribution", "values"], prior_rows)
+    prior = result.prepared.structure_prior
+    for key, dist in prior.blocks.items():
+        prior_rows.append([key, type(dist).__name__, ", ".join(f"{k}={v:g}" for k, v in distribution_parameters(dist).items()),
+                           prior.sources.get(key, "")])
+    tables["structure_priors"] = Table("Priors of the empty structure (the layout of Table 3.1) and where each came from",
+                                       ["parameter", "distribution", "values", "source"], prior_rows)
     tables["structure_posterior"] = _parameter_table("Empty structure: posterior moments", summary["structure"]["parameters"])
     for name, m in summary["models"].items():
         if m["status"] == "ok":

@@ -16,6 +16,7 @@ import numpy as np
 
 from ..configurations import CONFIGURATION_A_PI
 from ..errors import HsiloopError
+from ..identification import RecordPriors, structure_priors
 from ..inference.distributions import Normal
 from ..inference.prior import JointPrior, body_damping_constraint, total_mass_prior
 from ..inference.tables import PriorSpec, derived_prior, distribution_from_spec, table_parameters, thesis_priors
@@ -23,7 +24,8 @@ from ..measurements import FRF, MEASURED_LIKE, ImpactTest, Observation, Record, 
 from ..models import PD, PI, PID, SDOF, ClosedLoop, Mass, Occupant, PolesZeros, SDOFBody, TwoDOFBody
 from .config import FRFSpec, ModelSpec, PriorSource, RecordSpec, Study
 
-__all__ = ["Condition", "PreparedModel", "PreparedStudy", "build_occupant", "prepare", "read_record"]
+__all__ = ["Condition", "PreparedModel", "PreparedStudy", "build_occupant", "derive_structure_priors", "prepare", "read_record",
+           "record_priors"]
 
 logger = logging.getLogger(__name__)
 
@@ -75,6 +77,7 @@ class PreparedStudy:
     conditions: dict[str, Condition]
     models: dict[str, PreparedModel]
     warnings: tuple[str, ...] = ()
+    record_priors: RecordPriors | None = None
 
 
 def build_occupant(kind: str, values: dict | None = None) -> Occupant:
@@ -153,8 +156,8 @@ def _observation(frf: FRF, settings: FRFSpec, where: str) -> Observation:
         raise HsiloopError(f"{where}: frf.selection: {exc}") from None
 
 
-def _conditions(study: Study) -> dict[str, Condition]:
-    wanted = study.conditions()
+def _conditions(study: Study, wanted: list[str] | None = None) -> dict[str, Condition]:
+    wanted = study.conditions() if wanted is None else wanted
     if study.data.virtual_lab is not None:
         simulated, lab_roles = _virtual_lab(study)
         missing = [c for c in wanted if c not in simulated]
@@ -198,7 +201,7 @@ def prior_spec(source: PriorSource, prefix: str, parameters: tuple[str, ...], *,
                occupant: str | None = None) -> PriorSpec:
     """The PriorSpec of one component: a prior table (its entries for ``parameters``), inline overrides, derived
     priors and constraints replaced or removed, and a measured body mass."""
-    spec = PriorSpec(description=source.table or "study file")
+    spec = PriorSpec(description=source.table or ("the records" if source.from_records else source.file or "study file"))
     if source.table is not None:
         table_params = [p for p in parameters if p in table_parameters(source.table)]
         spec = thesis_priors(source.table, prefix, table_params)
@@ -206,6 +209,7 @@ def prior_spec(source: PriorSource, prefix: str, parameters: tuple[str, ...], *,
         if key not in parameters:
             raise HsiloopError(f"{_sub(source.where, key)}: not a parameter of this model; its parameters are {', '.join(parameters)}")
         spec.blocks[f"{prefix}.{key}"] = distribution_from_spec(entry, _sub(source.where, key))
+        spec.sources[f"{prefix}.{key}"] = entry.get("source", f"the priors file {source.file}" if source.file else "the study file")
     for key, entry in source.derived.items():
         if entry is None and not any(d.key == key for d in spec.derived):
             raise HsiloopError(f"{_sub(source.where, f'derived.{key}')}: no such derived prior to remove; the priors have "
@@ -233,6 +237,7 @@ def prior_spec(source: PriorSource, prefix: str, parameters: tuple[str, ...], *,
             spec.derived.append(replace(total_mass_prior([f"{prefix}.m1", f"{prefix}.m2"], measured), key="total_mass"))
         else:
             spec.blocks[f"{prefix}.m"] = measured
+        spec.sources[f"{prefix}.m"] = f"the person's measured mass, {occupant_mass_kg:g} kg, sd 1 kg (a scale's reading)"
     missing = [p for p in parameters if f"{prefix}.{p}" not in spec.blocks]
     if missing:
         raise HsiloopError(f"{source.where}: no prior for {', '.join(missing)}"
@@ -263,6 +268,38 @@ def _check_prior(prior: PriorSpec, names: tuple[str, ...], where: str) -> None:
                        "constraints; the priors contradict each other")
 
 
+def _selection_band(settings: FRFSpec) -> tuple[float, float] | None:
+    sel = settings.selection
+    if sel["method"] == "band":
+        return sel["omega_min_rad_s"], sel["omega_max_rad_s"]
+    band = sel.get("band_rad_s")
+    return (float(band[0]), float(band[1])) if band else None
+
+
+def derive_structure_priors(study: Study, condition: Condition) -> RecordPriors:
+    """The structure's priors from its condition's D1 hits (thesis chapter 3.3: peak picking, free decay, eq. 3.2).
+
+    D1 is the hits the thesis' preliminary fit uses; with the between-hit
+    model D1 also joins the calibration, a mild double use that the priors'
+    floors (1 % on frequencies, 10 % on masses, gains and damping) keep small.
+    """
+    s = study.structure
+    hits = [i for i, role in enumerate(condition.roles) if role == "D1"]
+    try:
+        return structure_priors([condition.records[i] for i in hits], [condition.frfs[i] for i in hits], model=s.kind,
+                                n_poles=s.options.get("n_poles", 2), n_zeros=s.options.get("n_zeros", 1),
+                                band_rad_s=_selection_band(condition.settings), inventory=s.inventory,
+                                channel=condition.settings.channel, condition=condition.name)
+    except HsiloopError as exc:
+        raise HsiloopError(f"{s.priors.where}: from_records: {exc}") from None
+
+
+def record_priors(study: Study) -> RecordPriors:
+    """The structure's priors derived from its records, whatever the study's priors say (``hsiloop priors``)."""
+    condition = study.structure.condition
+    return derive_structure_priors(study, _conditions(study, [condition])[condition])
+
+
 def prepare(study: Study) -> PreparedStudy:
     """Build and check everything the pipeline needs, or raise the project's error."""
     conditions = _conditions(study)
@@ -270,7 +307,12 @@ def prepare(study: Study) -> PreparedStudy:
     structure = SDOF() if s.kind == "SDOF" else PolesZeros(s.options["n_poles"], s.options["n_zeros"])
     empty = ClosedLoop(structure)
     names = tuple(p.name for p in structure.parameters)
-    structure_prior = prior_spec(s.priors, "structure", names)
+    record_priors = None
+    source = s.priors
+    if source.from_records:
+        record_priors = derive_structure_priors(study, conditions[s.condition])
+        source = replace(source, entries={**record_priors.specs(), **source.entries})
+    structure_prior = prior_spec(source, "structure", names)
     _check_prior(structure_prior, empty.parameter_names, s.priors.where)
     if s.start is not None:
         unknown = [k for k in s.start if k not in names]
@@ -296,7 +338,9 @@ def prepare(study: Study) -> PreparedStudy:
     from .doubts import input_doubts
 
     doubts = input_doubts(study, conditions, {name: pm.occupant_prior for name, pm in models.items()})
-    return PreparedStudy(study, empty, structure_prior, conditions, models, doubts)
+    if record_priors is not None:
+        doubts = (*doubts, *(f"priors from the records: {n}" for n in record_priors.notes))
+    return PreparedStudy(study, empty, structure_prior, conditions, models, doubts, record_priors)
 
 
 #: The thesis' PI occupant of configuration A, as the virtual lab's default.

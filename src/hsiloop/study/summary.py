@@ -12,6 +12,7 @@ from ..evidence import bayes_factor_table, kass_raftery
 from ..inference import UpdateResult
 from ..inference.diagnostics import _arviz
 from ..inference.scores import compare_scores
+from ..inference.tables import distribution_parameters
 from ..models import ClosedLoop, TransferModel
 from .doubts import result_doubts
 from .pipeline import StudyResult
@@ -167,6 +168,18 @@ def study_summary(result: StudyResult) -> dict:
     structure["model"] = study.structure.kind
     structure["condition"] = study.structure.condition
     structure["modes"] = mode_summary(empty_draws)
+    prior = result.prepared.structure_prior
+    structure["priors"] = {key.removeprefix("structure."): {"distribution": type(dist).__name__, **distribution_parameters(dist),
+                                                             "source": prior.sources.get(key, "")}
+                           for key, dist in prior.blocks.items()}
+    rp = result.prepared.record_priors
+    if rp is not None:
+        structure["priors_from_records"] = {
+            "hits": list(rp.hits), "notes": list(rp.notes),
+            "modes": [{"kind": m.kind, "omega_rad_s": m.omega_rad_s, "omega_hits_rad_s": list(m.omega_hits_rad_s),
+                       "half_power_damping_ratio": m.damping_ratio, "apparent_damping_ratio": m.apparent_damping_ratio,
+                       "window_damping_ratio": m.window_damping_ratio} for m in rp.modes],
+            "free_decay_damping_ratios": [[d.damping_ratio for d in decays] for decays in rp.decays]}
     models: dict = {}
     for spec in study.models:
         name = spec.name
