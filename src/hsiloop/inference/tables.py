@@ -25,7 +25,7 @@ from .prior import (
 )
 
 __all__ = ["DERIVED_QUANTITIES", "DISTRIBUTIONS", "PriorSpec", "derived_prior", "distribution_from_spec", "distribution_parameters",
-           "table_parameters",
+           "table_mass_fraction", "table_parameters",
            "thesis_priors", "thesis_table_names"]
 
 #: Distribution name -> (class, its parameter names).
@@ -124,21 +124,56 @@ class PriorSpec:
 _TABLE_FILES = ("thesis_priors.toml", "literature_priors.toml")
 
 
+#: Log-sd of the priors centred on a Table 1.2 body: stiffness and damping within a factor 2.7 (95 %: 7) of the
+#: published value, as the bodies of the table differ from one another; masses with the adult spread (0.21).
+LITERATURE_LOG_SD = 1.0
+LITERATURE_MASS_LOG_SD = 0.21
+#: Adult mean mass [kg] for a body whose mass is a share of the person's (literature_priors.toml).
+ADULT_MASS_KG = 74.0
+
+
+def _literature_tables() -> dict:
+    """A prior table centred on each Table 1.2 body (``literature_<name>``): lognormal about its values."""
+    from ..literature import LITERATURE_BODIES
+
+    out = {}
+    for body in LITERATURE_BODIES.values():
+        values = body.parameters(person_mass_kg=ADULT_MASS_KG)
+        table: dict = {"description": f"centred on {body.name} ({body.source}), lognormal"}
+        for key, v in values.items():
+            sd = LITERATURE_MASS_LOG_SD if key.startswith("m") else LITERATURE_LOG_SD
+            table[key] = {"distribution": "LogNormal", "mu": float(np.log(v)), "sigma": sd}
+        if body.mass_fraction is not None:
+            table["mass_fraction"] = body.mass_fraction
+        out[f"literature_{body.name}"] = table
+    return out
+
+
 def _tables() -> dict:
     out: dict = {}
     for name in _TABLE_FILES:
         out.update(tomllib.loads(resources.files("hsiloop.data").joinpath(name).read_text(encoding="utf-8")))
+    out.update(_literature_tables())
     return out
+
+
+_NOT_PARAMETERS = ("description", "derived", "constraints", "sigma", "mass_fraction")
 
 
 def table_parameters(table: str) -> set[str]:
     """The parameters a shipped table has priors for (sigma, derived priors and constraints aside)."""
-    return {k for k in _tables()[table] if k not in ("description", "derived", "constraints", "sigma")}
+    return {k for k in _tables()[table] if k not in _NOT_PARAMETERS}
+
+
+def table_mass_fraction(table: str) -> float:
+    """The share of the person's measured mass a table's body mass is (1 but for Falati's m_t / 3 body)."""
+    return float(_tables()[table].get("mass_fraction", 1.0))
 
 
 def thesis_table_names() -> list[str]:
-    """The shipped tables: the thesis' table_3_1, table_3_2, table_4_2, table_4_3, table_4_6, table_4_8, and the
-    literature's body_sdof_literature, body_2dof_literature."""
+    """The shipped tables: the thesis' table_3_1, table_3_2, table_4_2, table_4_3, table_4_6, table_4_8 (and
+    table_4_6_hz, table_4_8_hz: their Gamma read in Hz), the literature's body_sdof_literature,
+    body_2dof_literature, and one centred on each Table 1.2 body (literature_griffin_sdof, ...)."""
     return list(_tables())
 
 
@@ -194,6 +229,7 @@ def thesis_priors(table: str, prefix: str, parameters: Sequence[str] | None = No
     spec = PriorSpec(description=str(data.pop("description", table)))
     derived = data.pop("derived", {})
     constraints = data.pop("constraints", {})
+    data.pop("mass_fraction", None)
     wanted = None if parameters is None else set(parameters)
     if wanted is not None:
         unknown = sorted(wanted - set(data) - {"sigma"})

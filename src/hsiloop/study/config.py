@@ -13,7 +13,7 @@ import json
 import os
 import tomllib
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -31,6 +31,7 @@ __all__ = [
     "FRFSpec",
     "GroupSpec",
     "ModelSpec",
+    "PersonSpec",
     "PriorSource",
     "RecordSpec",
     "StructureSpec",
@@ -149,6 +150,23 @@ class ModelSpec:
 
 
 @dataclass(frozen=True)
+class PersonSpec:
+    """A person tested (Table 4.14): measured mass and height.
+
+    ``mass_kg`` maps a condition to the mass measured on that day; the key
+    ``"*"`` holds the mass for every other condition.
+    """
+
+    name: str
+    mass_kg: dict
+    height_m: float | None = None
+
+    def mass_on(self, condition: str) -> float | None:
+        """The person's mass for a condition [kg], or None if none was given."""
+        return self.mass_kg.get(condition, self.mass_kg.get("*"))
+
+
+@dataclass(frozen=True)
 class GroupSpec:
     """A group of people predicted from their individual models (eq. 4.2)."""
 
@@ -185,6 +203,7 @@ class Study:
     evidence: EvidenceSpec
     source: str
     raw: dict
+    people: dict = field(default_factory=dict)
 
     @property
     def fingerprint(self) -> str:
@@ -222,7 +241,7 @@ def parse_study(text: str, source: str = "<study>", *, base: str | os.PathLike =
     except tomllib.TOMLDecodeError as exc:
         raise HsiloopError(f"{source}: not valid TOML: {exc}") from None
     top = Where(source, LineIndex(text))
-    top.table(raw, ("study", "data", "frf", "structure", "models", "groups", "sampler", "evidence"),
+    top.table(raw, ("study", "data", "frf", "structure", "models", "groups", "sampler", "evidence", "people"),
               ("study", "data", "structure", "models"))
     w = top / "study"
     study = w.table(raw["study"], ("name", "description", "seed", "error"), ("name", "seed"))
@@ -233,7 +252,8 @@ def parse_study(text: str, source: str = "<study>", *, base: str | os.PathLike =
     data = _data(top / "data", raw["data"], Path(base))
     frf = _frf(top / "frf", raw.get("frf", {}))
     structure = _structure(top / "structure", raw["structure"], Path(base))
-    models = _models(top / "models", raw["models"])
+    people = _people(top / "people", raw.get("people", {}))
+    models = _with_measured_masses(top / "people", _models(top / "models", raw["models"]), people)
     groups = _groups(top / "groups", raw.get("groups", {}), models)
     sampler = _sampler(top / "sampler", raw.get("sampler", {}))
     evidence = _evidence(top / "evidence", raw.get("evidence", {}))
@@ -253,7 +273,53 @@ def parse_study(text: str, source: str = "<study>", *, base: str | os.PathLike =
             raise (top / "frf" / "overrides" / key).error(f"no such condition; conditions are {', '.join(dict.fromkeys(conditions))}")
     if structure.condition in {m.condition for m in models}:
         raise (top / "structure" / "condition").error("the structure's condition must be the empty one, not an occupied model's")
-    return Study(name, description, seed, error, data, frf, structure, models, groups, sampler, evidence, source, raw)
+    for person in people.values():
+        for key in person.mass_kg:
+            if key != "*" and key not in conditions:
+                raise (top / "people" / person.name / "mass_kg" / key).error(
+                    f"no such condition; conditions are {', '.join(dict.fromkeys(conditions))}")
+    return Study(name, description, seed, error, data, frf, structure, models, groups, sampler, evidence, source, raw, people)
+
+
+def _people(w: Where, value: Any) -> dict[str, PersonSpec]:
+    value = w.table(value, list(value) if isinstance(value, Mapping) else ())
+    out = {}
+    for name, entry in value.items():
+        p = w / name
+        entry = p.table(entry, ("mass_kg", "height_m"))
+        masses: dict = {}
+        if "mass_kg" in entry:
+            m = entry["mass_kg"]
+            if isinstance(m, Mapping):
+                t = p / "mass_kg"
+                masses = {str(k): (t / k).number(v, positive=True) for k, v in t.table(m, list(m)).items()}
+            else:
+                masses = {"*": (p / "mass_kg").number(m, positive=True)}
+            for key, mass in masses.items():
+                if not 10 <= mass <= 300:
+                    where = p / "mass_kg" if key == "*" else p / "mass_kg" / key
+                    raise where.error(f"expected a person's mass in kg (10-300), received {mass:g}")
+        height = None
+        if "height_m" in entry:
+            height = (p / "height_m").number(entry["height_m"], positive=True)
+            if not 0.5 <= height <= 2.5:
+                raise (p / "height_m").error(f"expected a person's height in metres (0.5-2.5), received {height:g}")
+        out[str(name)] = PersonSpec(str(name), masses, height)
+    return out
+
+
+def _with_measured_masses(w: Where, models: tuple[ModelSpec, ...], people: dict[str, PersonSpec]) -> tuple[ModelSpec, ...]:
+    """Each body model whose occupant is a listed person takes the person's mass on its condition (unless it gives
+    ``occupant_mass_kg`` itself)."""
+    out = []
+    for m in models:
+        person = people.get(m.occupant_name)
+        if person is not None and m.occupant in MASS_OCCUPANTS and m.occupant_mass_kg is None:
+            mass = person.mass_on(m.condition)
+            if mass is not None:
+                m = replace(m, occupant_mass_kg=mass)
+        out.append(m)
+    return tuple(out)
 
 
 def _data(w: Where, value: Any, base: Path) -> DataSpec:

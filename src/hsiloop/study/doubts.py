@@ -56,13 +56,14 @@ def peak_drift(observations) -> float | None:
 
 
 def _uses_thesis_gamma(prior: PriorSpec) -> list[tuple[str, str]]:
-    """The thesis' Gamma priors on a body frequency, each with the literature table to use instead."""
+    """The thesis' Gamma priors on a body frequency read in rad/s (as printed), each with the table read in Hz."""
     out = []
     for d in prior.derived:
         dist = d.distribution
-        if isinstance(dist, Gamma) and np.allclose((dist.alpha, dist.beta), THESIS_BODY_FREQUENCY_PRIOR):
+        in_hz = d.label.endswith("/ (2 pi)")
+        if isinstance(dist, Gamma) and np.allclose((dist.alpha, dist.beta), THESIS_BODY_FREQUENCY_PRIOR) and not in_hz:
             two = any(p.endswith(".k1") for p in d.parameters)
-            out.append((d.label, "body_2dof_literature" if two else "body_sdof_literature"))
+            out.append((d.label, "table_4_8_hz" if two else "table_4_6_hz"))
     return out
 
 
@@ -124,7 +125,8 @@ def input_doubts(study, conditions: Mapping, model_priors: Mapping[str, PriorSpe
         for label, table in _uses_thesis_gamma(prior):
             out.append(f"{model}: uses Tables 4.6/4.8's prior {label} ~ Gamma(8.143, 1.429), mean 5.7 rad/s (0.91 Hz) as "
                        "the thesis' own posterior reads it, while standing bodies resonate near 5 Hz (31 rad/s): it can "
-                       f"decide the ranking; see the literature body priors (table '{table}')")
+                       f"decide the ranking; the same Gamma read in Hz (Griffin's 5.74 Hz body) is table '{table}', "
+                       "priors grounded in the literature are 'body_sdof_literature' and 'body_2dof_literature'")
     return tuple(out)
 
 

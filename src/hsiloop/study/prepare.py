@@ -19,7 +19,14 @@ from ..errors import HsiloopError
 from ..identification import RecordPriors, structure_priors
 from ..inference.distributions import Normal
 from ..inference.prior import JointPrior, body_damping_constraint, total_mass_prior
-from ..inference.tables import PriorSpec, derived_prior, distribution_from_spec, table_parameters, thesis_priors
+from ..inference.tables import (
+    PriorSpec,
+    derived_prior,
+    distribution_from_spec,
+    table_mass_fraction,
+    table_parameters,
+    thesis_priors,
+)
 from ..measurements import FRF, MEASURED_LIKE, ImpactTest, Observation, Record, estimate_frf, thesis_conditions
 from ..models import PD, PI, PID, SDOF, ClosedLoop, Mass, Occupant, PolesZeros, SDOFBody, TwoDOFBody
 from .config import FRFSpec, ModelSpec, PriorSource, RecordSpec, Study
@@ -231,13 +238,16 @@ def prior_spec(source: PriorSource, prefix: str, parameters: tuple[str, ...], *,
                 raise HsiloopError(f"{_sub(source.where, f'constraints.{key}')}: only the TwoDOFBody has modal damping ratios to bound")
             spec.constraints.append(body_damping_constraint(prefix, entry["lower"], entry["upper"]))
     if occupant_mass_kg is not None:
-        measured = Normal(occupant_mass_kg, 1.0)  # a scale's reading
+        # A scale's reading; Falati's body (Table 1.2) is a third of the person.
+        share = table_mass_fraction(source.table) if source.table is not None else 1.0
+        measured = Normal(share * occupant_mass_kg, share * 1.0)
         if occupant == "TwoDOFBody":
             spec.derived = [d for d in spec.derived if d.key != "total_mass"]
             spec.derived.append(replace(total_mass_prior([f"{prefix}.m1", f"{prefix}.m2"], measured), key="total_mass"))
         else:
             spec.blocks[f"{prefix}.m"] = measured
-        spec.sources[f"{prefix}.m"] = f"the person's measured mass, {occupant_mass_kg:g} kg, sd 1 kg (a scale's reading)"
+        spec.sources[f"{prefix}.m"] = (f"the person's measured mass, {occupant_mass_kg:g} kg, sd 1 kg (a scale's reading)"
+                                       + (f", times {share:.4g}" if share != 1.0 else ""))
     missing = [p for p in parameters if f"{prefix}.{p}" not in spec.blocks]
     if missing:
         raise HsiloopError(f"{source.where}: no prior for {', '.join(missing)}"

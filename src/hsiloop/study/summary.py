@@ -267,6 +267,7 @@ def study_summary(result: StudyResult) -> dict:
         "bayes_factors_2lnK": matrix,
         "model_selection": selection,
         "groups": groups,
+        "people": {p.name: {"mass_kg": dict(p.mass_kg), "height_m": p.height_m} for p in study.people.values()},
         "failures": dict(result.failures),
         "between_hits": between_hits_note(study.sampler.between_hits),
         "warnings": [*result.prepared.warnings,
