@@ -11,7 +11,12 @@ import pytest
 
 from hsiloop import SDOF, ClosedLoop
 from hsiloop.cli import main
-from hsiloop.configurations import CONFIGURATION_A_STRUCTURE, CONFIGURATION_B_STRUCTURE, configuration_a, configuration_b
+from hsiloop.configurations import (
+    CONFIGURATION_A_STRUCTURE,
+    CONFIGURATION_B_STRUCTURE,
+    configuration_a,
+    configuration_b,
+)
 from hsiloop.errors import HsiloopError
 from hsiloop.identification import Inventory, free_decay, pick_modes, structure_priors
 from hsiloop.measurements import ImpactTest, estimate_frf, measured_like, simulate_hits

@@ -105,7 +105,7 @@ def test_table_1_1_a_mass_cannot_give_the_occupied_damping_a_body_moves_it_the_r
     for r in rows:
         f_meas, z_meas = r["measured"]
         empty_z = FALATI_TABLE_1_1[r["slab"]]["empty"][1]
-        f_mass, z_mass = r["predicted"]["mass"]
+        z_mass = r["predicted"]["mass"][1]
         # A mass only lowers the damping ratio (c fixed, M grows): it cannot reach 3.1-3.8 %.
         assert z_mass < empty_z < z_meas
         for name in LITERATURE_BODIES:
