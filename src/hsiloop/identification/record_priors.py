@@ -21,7 +21,8 @@ Each standard deviation is the spread between hits combined with a stated
 floor for what one hit cannot show: 1 % on frequencies (Table 3.2's choice; it
 covers peak picking's bias where poles and zeros are close: 0.6 % on
 configuration B's first pole), 10 % on masses, gains and damping (Table 3.1's
-c_s). Every entry carries the source of its numbers.
+c_s). With a single hit the gain's spread between hits cannot be seen; 8 %,
+what measured floors show, takes its place. Every entry carries the source of its numbers.
 """
 
 from __future__ import annotations
@@ -49,6 +50,9 @@ DAMPING_FLOOR = 0.10
 DAMPING_RANGE_FACTOR = 4.0
 #: Half-power widths are read to about this share of the apparent damping (linear interpolation between lines).
 HALF_POWER_ERROR = 0.02
+#: One hit cannot show the scatter of the gain between hits; measured floors show about 8 % (issue 10's
+#: records), which is added to a one-hit gain's (and mass's) sd in its place.
+UNSEEN_GAIN_SCATTER = 0.08
 
 
 @dataclass(frozen=True)
@@ -252,7 +256,7 @@ def structure_priors(records: Sequence[Record], frfs: Sequence[FRF], *, model: s
         w_sd = _omega_sd(mode)
         gains = _gains(frfs, band, SDOF(), np.array([1.0, 2 * zeta * w, w**2]))
         frf_mass = float(np.mean(1.0 / gains))
-        frf_mass_sd = math.hypot(float(np.std(1.0 / gains, ddof=1)) if gains.size > 1 else 0.0, MASS_FLOOR * frf_mass)
+        frf_mass_sd = math.hypot(_spread(1.0 / gains), MASS_FLOOR * frf_mass)
         frf_source = f"the FRF's gain: least squares of 1/m over {band[0]:.4g}-{band[1]:.4g} rad/s, {n_hits} hit(s)"
         if inventory is not None:
             m, m_sd, m_source = inventory.mass_kg, inventory.mass_sd_kg, inventory.describe()
@@ -302,13 +306,19 @@ def structure_priors(records: Sequence[Record], frfs: Sequence[FRF], *, model: s
         theta = np.array([*omegas, *(z for z, _, _ in zetas), *(m.omega_rad_s for m in zero_modes), *zero_zetas, 1.0])
         gains = _gains(frfs, band, shape, theta)
         gain = float(np.mean(gains))
-        spread = float(np.std(gains, ddof=1)) if gains.size > 1 else 0.0
-        entries.append(PriorEntry("K", _normal(gain, math.hypot(spread, MASS_FLOOR * abs(gain))),
+        entries.append(PriorEntry("K", _normal(gain, math.hypot(_spread(gains), MASS_FLOOR * abs(gain))),
                                   f"least-squares gain over {band[0]:.4g}-{band[1]:.4g} rad/s with the picked poles and zeros, "
                                   f"{n_hits} hit(s) (1/K = {1 / gain:.4g} kg)"))
         options = {"n_poles": n_poles, "n_zeros": n_zeros}
     return RecordPriors(model, options, condition, tuple(r.source for r in records), tuple(entries), tuple(modes),
                         tuple(decays), tuple(notes))
+
+
+def _spread(values: np.ndarray) -> float:
+    """The spread of per-hit gains: their sd, or for a single hit the scatter measured floors show."""
+    if values.size > 1:
+        return float(np.std(values, ddof=1))
+    return UNSEEN_GAIN_SCATTER * abs(float(values[0]))
 
 
 def _range(zeta: float) -> dict:
