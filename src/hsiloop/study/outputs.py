@@ -83,6 +83,18 @@ def _tables(summary: dict, result: StudyResult) -> dict[str, Table]:
                            prior.sources.get(key, "")])
     tables["structure_priors"] = Table("Priors of the empty structure (the layout of Table 3.1) and where each came from",
                                        ["parameter", "distribution", "values", "source"], prior_rows)
+    occupant_rows = []
+    for name, pm in result.prepared.models.items():
+        for key, dist in pm.occupant_prior.blocks.items():
+            occupant_rows.append([name, key, type(dist).__name__,
+                                  ", ".join(f"{k}={v:g}" for k, v in distribution_parameters(dist).items()),
+                                  pm.occupant_prior.sources.get(key, "")])
+        for d in pm.occupant_prior.derived:
+            occupant_rows.append([name, d.label, type(d.distribution).__name__,
+                                  ", ".join(f"{k}={v:g}" for k, v in distribution_parameters(d.distribution).items()),
+                                  f"derived prior ({pm.occupant_prior.description})"])
+    tables["occupant_priors"] = Table("Priors of the candidate occupant models and where each came from",
+                                      ["model", "parameter", "distribution", "values", "source"], occupant_rows)
     tables["structure_posterior"] = _parameter_table("Empty structure: posterior moments", summary["structure"]["parameters"])
     for name, m in summary["models"].items():
         if m["status"] == "ok":

@@ -106,7 +106,7 @@ def _study_section(out_dir: Path, name: str, summary: dict, files: StudyFiles) -
            "<h3>Candidate occupant models</h3>",
            "<p>Each candidate is calibrated with the empty structure's posterior as the prior of the structure's "
            f"parameters (eq. 2.11). Evidence normalisation: {_esc(summary['evidence_normalisation_note'])}.</p>",
-           _table(t["evidence"])]
+           _table(t["occupant_priors"]), _table(t["evidence"])]
     for key in t:
         if key.startswith(("bayes_factors_", "interpretation_", "prior_sensitivity_")):
             out.append(_table(t[key]))
