@@ -280,7 +280,7 @@ def test_resume_after_an_interruption_gives_the_same_summary(small_run, tmp_path
     assert not (out / "summary.json").exists()
     done = sorted(p.name for p in (out / ".hsiloop" / "checkpoints" / "small_A").iterdir())
     # Calibrations first, then the sensitivity, then the evidences (longest stages first).
-    assert done == ["evidence_PI.pkl", "model_PI.pkl", "model_SDOF_body.pkl", "sensitivity_occupied.pkl", "structure.pkl"]
+    assert done == ["evidence_PI.npz", "model_PI.npz", "model_SDOF_body.npz", "sensitivity_occupied.npz", "structure.npz"]
     monkeypatch.setattr(pipeline_module, "_evidence", original)
     calls = []
     monkeypatch.setattr(pipeline_module, "_calibrate_structure", lambda p: calls.append(p) or pytest.fail("re-ran"))
@@ -430,7 +430,7 @@ def test_a_run_killed_by_sigterm_resumes_to_the_same_summary(small_run, tmp_path
     proc = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     checkpoints = out / ".hsiloop" / "checkpoints" / "small_A"
     deadline = time.monotonic() + 300
-    while not list(checkpoints.glob("model_*.pkl")) and time.monotonic() < deadline and proc.poll() is None:
+    while not list(checkpoints.glob("model_*.npz")) and time.monotonic() < deadline and proc.poll() is None:
         time.sleep(0.2)
     assert proc.poll() is None, "the run ended before it could be killed"
     workers = [p for p in _children_of(proc.pid) if "spawn_main" in _command_line(p)]

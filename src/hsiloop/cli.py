@@ -35,8 +35,8 @@ def cli(verbose: bool) -> None:
     settings; examples/configuration_a.toml documents every key.
     """
     logging.basicConfig(level=logging.INFO if verbose else logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
-    if not verbose:
-        logging.getLogger("hsiloop").setLevel(logging.ERROR)  # warnings are in the report; keep the progress bar clean
+    # Warnings are in the report; keep the progress bar clean unless asked (set both ways: main() may run twice).
+    logging.getLogger("hsiloop").setLevel(logging.INFO if verbose else logging.ERROR)
 
 
 def _finish(summary: dict, out: str) -> None:

@@ -25,7 +25,8 @@ from .tables import PriorSpec
 from .target import Reparameterised, Target
 from .tmcmc import TMCMCResult, tmcmc
 
-__all__ = ["BETWEEN_HITS", "MAX_FIT_MISFIT", "UpdateSettings", "UpdateResult", "calibrate", "fit_failure", "fit_misfit"]
+__all__ = ["BETWEEN_HITS", "MAX_FIT_MISFIT", "UpdateSettings", "UpdateResult", "calibrate", "fit_failure", "fit_misfit",
+           "restore_update_result"]
 
 #: Models of the variability between impact tests (see :class:`UpdateSettings`).
 BETWEEN_HITS = ("gain", "gain_and_drift", "none")
@@ -307,16 +308,8 @@ def calibrate(
     if missing:
         raise HsiloopError(f"calibrate: no prior for {', '.join(missing)}")
     d1, d2, d3 = (list(d) if isinstance(d, (list, tuple)) else [d] for d in (d1, d2, d3))
-    scatter = TruncatedNormal(0.0, settings.gain_scatter_scale, 0.0, 0.5) if settings.between_hits != "none" else None
-    drifts = {}
-    if settings.between_hits == "gain_and_drift":
-        drifts = {"frequency_drift": TruncatedNormal(0.0, settings.frequency_drift_scale, 0.0, 10 * settings.frequency_drift_scale),
-                  "decay_drift": TruncatedNormal(0.0, settings.decay_drift_scale_rad_s, 0.0, 10 * settings.decay_drift_scale_rad_s)}
-    # With the stability constraint in the prior the likelihood need not test it again.
-    l1 = FRFLikelihood(model, d1, error, require_stable=True)
-    l2 = FRFLikelihood(model, d1 + d2 if scatter is not None else d2, error, require_stable=not stability, gain_scatter=scatter,
-                       **drifts)
-    l3 = FRFLikelihood(model, d3, error, require_stable=True, gain_scatter=scatter, **drifts)
+    l1, l2, l3 = _likelihoods(model, d1, d2, d3, settings, error, stability)
+    scatter = l2.gain_scatter
     scale = _prior_scales(prior, names)
     base = JointPrior(names, prior.blocks, prior.derived, prior.constraints, model if stability else None)
     if start is None:
@@ -365,12 +358,9 @@ def calibrate(
         raise HsiloopError(f"calibrate: {label}: {failure}")
     beta = fit.sigma_beta(settings.sigma_alpha)
     logger.info("preliminary fit on D1: rmse %.4g, sigma prior InverseGamma(%g, %.4g)", fit.rmse, settings.sigma_alpha, beta)
-    error_priors: dict = {"sigma": InverseGamma(settings.sigma_alpha, beta)}
+    joint = _posterior_prior(model, prior, fit, settings, stability)
+    error_priors = {"sigma": joint.blocks["sigma"]}
     error_names = tuple(error_priors)
-    joint = JointPrior(
-        (*names, *error_names), {**prior.blocks, **error_priors}, prior.derived, prior.constraints,
-        model if stability else None,
-    )
     target = Target(joint, l2)
     if settings.reference == "fit":
         # Start the tempering from a broad Gaussian around the fit (see tmcmc). A fit
@@ -422,6 +412,55 @@ def calibrate(
              "between_hits": settings.between_hits, "calibration_hits": len(l2.observations)}
     return UpdateResult(model, joint.names, fit, joint, pilot, chains, summaries, convergence, corr, check, prior_draws,
                         attrs, l2, hit_scales, heldout, loo)
+
+
+def _likelihoods(model: TransferModel, d1, d2, d3, settings: UpdateSettings, error: ErrorForm,
+                 stability: bool) -> tuple[FRFLikelihood, FRFLikelihood, FRFLikelihood]:
+    """The likelihoods of the fit (D1), the calibration (D1 + D2, or D2 without a between-hit model) and the check (D3)."""
+    d1, d2, d3 = (list(d) if isinstance(d, (list, tuple)) else [d] for d in (d1, d2, d3))
+    scatter = TruncatedNormal(0.0, settings.gain_scatter_scale, 0.0, 0.5) if settings.between_hits != "none" else None
+    drifts = {}
+    if settings.between_hits == "gain_and_drift":
+        drifts = {"frequency_drift": TruncatedNormal(0.0, settings.frequency_drift_scale, 0.0, 10 * settings.frequency_drift_scale),
+                  "decay_drift": TruncatedNormal(0.0, settings.decay_drift_scale_rad_s, 0.0, 10 * settings.decay_drift_scale_rad_s)}
+    # With the stability constraint in the prior the likelihood need not test it again.
+    l1 = FRFLikelihood(model, d1, error, require_stable=True)
+    l2 = FRFLikelihood(model, d1 + d2 if scatter is not None else d2, error, require_stable=not stability, gain_scatter=scatter,
+                       **drifts)
+    l3 = FRFLikelihood(model, d3, error, require_stable=True, gain_scatter=scatter, **drifts)
+    return l1, l2, l3
+
+
+def _posterior_prior(model: TransferModel, prior: PriorSpec, fit: PreliminaryFit, settings: UpdateSettings,
+                     stability: bool) -> JointPrior:
+    """The joint prior the posterior is sampled under: the model's priors and sigma's Inverse-Gamma from the fit on D1."""
+    names = tuple(model.parameter_names)
+    error_priors: dict = {"sigma": InverseGamma(settings.sigma_alpha, fit.sigma_beta(settings.sigma_alpha))}
+    return JointPrior((*names, *error_priors), {**prior.blocks, **error_priors}, prior.derived, prior.constraints,
+                      model if stability else None)
+
+
+def restore_update_result(result: UpdateResult, model: TransferModel, prior: PriorSpec, d1, d2, d3, *,
+                          settings: UpdateSettings | None = None, error: ErrorForm = "magnitude",
+                          stability: bool = True) -> UpdateResult:
+    """A calibration's result read back from data (a checkpoint) with its model, joint prior and likelihood rebuilt.
+
+    The arguments are those :func:`calibrate` was given; the joint prior takes
+    sigma's Inverse-Gamma from the stored fit, as the calibration did.
+
+    Raises
+    ------
+    HsiloopError
+        The stored result's parameters are not the model's (a checkpoint of another model).
+    """
+    settings = settings or UpdateSettings()
+    expected = (*model.parameter_names, "sigma")
+    if tuple(result.names) != expected or tuple(result.mcmc.names) != expected:
+        raise HsiloopError(f"the stored result has parameters {', '.join(result.names)}; the model has {', '.join(expected)}")
+    if result.mcmc.samples.ndim != 3 or result.mcmc.samples.shape[2] != len(expected):
+        raise HsiloopError(f"the stored samples have shape {result.mcmc.samples.shape}; expected (chains, draws, {len(expected)})")
+    _, l2, _ = _likelihoods(model, d1, d2, d3, settings, error, stability)
+    return replace(result, model=model, prior=_posterior_prior(model, prior, result.fit, settings, stability), likelihood=l2)
 
 
 #: Draws the predictive scores average over at most (PSIS-LOO's Pareto-k estimates are stable well below).

@@ -21,7 +21,7 @@ from ..errors import HsiloopError
 from ..identification import Inventory
 from ..inference.tables import derived_prior, distribution_from_spec, thesis_table_names
 from ..inference.update import BETWEEN_HITS, UpdateSettings
-from .schema import LineIndex, Where
+from .schema import LineIndex, Where, check_distinct_file_names
 
 __all__ = [
     "OCCUPANT_KINDS",
@@ -255,9 +255,13 @@ def parse_study(text: str, source: str = "<study>", *, base: str | os.PathLike =
     people = _people(top / "people", raw.get("people", {}))
     models = _with_measured_masses(top / "people", _models(top / "models", raw["models"]), people)
     groups = _groups(top / "groups", raw.get("groups", {}), models)
+    # Names become file names (posteriors, figures, checkpoints): two that would share one are refused.
+    check_distinct_file_names(top / "models", "model", [m.name for m in models], reserved=("structure",))
+    check_distinct_file_names(top / "groups", "group", [g.name for g in groups])
     sampler = _sampler(top / "sampler", raw.get("sampler", {}))
     evidence = _evidence(top / "evidence", raw.get("evidence", {}))
     conditions = [structure.condition, *(m.condition for m in models), *(g.condition for g in groups)]
+    check_distinct_file_names(top / "data", "condition", list(dict.fromkeys(conditions)))
     if data.records:
         have = {r.condition for r in data.records}
         for c in conditions:

@@ -15,20 +15,23 @@ or process.
 
 from __future__ import annotations
 
+import hashlib
+import json
 import logging
 import os
-import pickle
 import time
 import zlib
-from collections.abc import Callable
-from dataclasses import dataclass, field
+from collections.abc import Callable, Mapping
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from .. import __version__
 from ..errors import HsiloopError
 from ..evidence import EvidenceEstimate, model_evidence, prior_sensitivity
+from ..evidence.selection import BayesFactorTable
 from ..inference import (
     FRFLikelihood,
     PredictiveCheck,
@@ -37,14 +40,21 @@ from ..inference import (
     posterior_predictive,
     structure_prior_from,
 )
-from ..io import atomic_write_bytes
-from ..models import ClosedLoop
+from ..inference.diagnostics import Convergence, ParameterSummary
+from ..inference.fit import PreliminaryFit
+from ..inference.metropolis import MCMCResult
+from ..inference.prior import JointPrior
+from ..inference.scores import PredictiveScore
+from ..inference.tmcmc import TMCMCResult
+from ..inference.update import restore_update_result
+from ..io.checkpoint import read_checkpoint, write_checkpoint
+from ..models import ClosedLoop, TransferModel
 from .config import GroupSpec
 from .prepare import PreparedStudy, build_occupant
 from .schema import file_name
 
-__all__ = ["Checkpoints", "GroupPrediction", "StudyResult", "predict_group", "run_pipeline", "run_pipelines", "stage_graph",
-           "stage_seed", "worker_setup"]
+__all__ = ["Checkpoints", "GroupPrediction", "StudyResult", "predict_group", "run_pipeline", "run_pipelines", "stage_fingerprints",
+           "stage_graph", "stage_seed", "worker_setup"]
 
 logger = logging.getLogger(__name__)
 
@@ -62,50 +72,136 @@ def stage_seed(seed: int, stage: str) -> int:
     return int(np.random.SeedSequence([seed, zlib.crc32(stage.encode())]).generate_state(1)[0])
 
 
+#: The result types a checkpoint may hold (nothing else is ever built from a file).
+_REGISTRY: dict[str, type] = {cls.__name__: cls for cls in (
+    UpdateResult, PreliminaryFit, TMCMCResult, MCMCResult, ParameterSummary, Convergence, PredictiveCheck, PredictiveScore,
+    EvidenceEstimate, BayesFactorTable)}
+#: Code, not data: rebuilt from the prepared study when a checkpoint is read.
+_CONTEXT = {TransferModel: "model", JointPrior: "prior", FRFLikelihood: "likelihood"}
+_PLACEHOLDERS = {"model": None, "prior": None, "likelihood": None}
+
+
 class Checkpoints:
-    """One pickle per completed stage, written atomically, tagged with the study's fingerprint.
+    """One data file per completed stage (JSON tree and arrays, hashed; never a pickle), written atomically.
 
     Parameters
     ----------
     folder : path
         Where the checkpoints live (created on first write).
-    fingerprint : str
-        The study's; a checkpoint of another study (or another version of the
-        file) is an error, not silently reused.
+    fingerprints : mapping of str to str
+        Each stage's fingerprint (:func:`stage_fingerprints`): what the stage
+        depends on. A checkpoint whose fingerprint differs (changed records,
+        settings or hsiloop version) is refused, not silently reused.
     resume : bool
         Reuse the checkpoints found; without it every stage runs again.
     """
 
-    def __init__(self, folder: str | os.PathLike, fingerprint: str, resume: bool) -> None:
-        self.folder, self.fingerprint, self.resume = Path(folder), fingerprint, resume
+    def __init__(self, folder: str | os.PathLike, fingerprints: Mapping[str, str], resume: bool) -> None:
+        self.folder, self.fingerprints, self.resume = Path(folder), dict(fingerprints), resume
+        names = {}
+        for stage in self.fingerprints:
+            name = f"{file_name(stage)}.npz"
+            if name in names:
+                raise HsiloopError(f"stages '{names[name]}' and '{stage}' would share the checkpoint file {name}; rename one")
+            names[name] = stage
+        self._files = names
 
     def _path(self, stage: str) -> Path:
-        return self.folder / f"{file_name(stage)}.pkl"
+        return self.folder / f"{file_name(stage)}.npz"
+
+    def check_folder(self) -> None:
+        """Refuse to resume from a folder holding anything but this study's checkpoint files (a planted file, a link)."""
+        if not (self.resume and self.folder.exists()):
+            return
+        if self.folder.is_symlink() or not self.folder.is_dir():
+            raise HsiloopError(f"{self.folder}: the checkpoint folder is a link or not a folder; refused")
+        for entry in self.folder.iterdir():
+            if entry.name not in self._files or entry.is_symlink() or not entry.is_file():
+                raise HsiloopError(f"{entry}: not a checkpoint of this study; refusing to resume (run without --resume)")
 
     def load(self, stage: str) -> tuple[Any, float] | None:
-        """The stage's value and wall time from its checkpoint, or None (not resuming, or not done)."""
+        """The stage's value (its model, prior and likelihood still to restore) and wall time, or None (not done)."""
         path = self._path(stage)
-        if not (self.resume and path.exists()):
+        if not (self.resume and (path.exists() or path.is_symlink())):
             return None
-        try:
-            with open(path, "rb") as handle:
-                fingerprint, value, seconds = pickle.load(handle)
-        except Exception as exc:  # a checkpoint from another hsiloop version, say
-            raise HsiloopError(f"{path}: cannot read this checkpoint ({exc}); run without --resume") from None
-        if fingerprint != self.fingerprint:
-            raise HsiloopError(f"{path}: checkpoint of a different study file; run without --resume or use another --out")
+        header, document = read_checkpoint(path, header={"stage": stage}, registry=_REGISTRY, context=_PLACEHOLDERS)
+        if header.get("fingerprint") != self.fingerprints[stage]:
+            # Its records, its settings or hsiloop changed since: it runs again (and so does what needs it).
+            logger.warning("%s: changed since its checkpoint (records, settings or version); running it again", stage)
+            return None
         logger.info("%s: resumed from its checkpoint", stage)
-        return value, seconds
+        return document["value"], float(document["seconds"])
 
     def store(self, stage: str, value: Any, seconds: float) -> Any:
-        """Write the stage's checkpoint atomically; return the value as a resumed run would load it."""
+        """Write the stage's checkpoint atomically; return the value as a resumed run would read it (to restore)."""
         self.folder.mkdir(parents=True, exist_ok=True)
-        data = pickle.dumps((self.fingerprint, value, seconds), protocol=pickle.HIGHEST_PROTOCOL)
-        atomic_write_bytes(self._path(stage), data)
-        # Later stages get the unpickled copy, resumed or not: memory layout (a
+        header = {"stage": stage, "fingerprint": self.fingerprints[stage]}
+        data = write_checkpoint(self._path(stage), {"value": value, "seconds": float(seconds)}, header=header,
+                                context=_CONTEXT)
+        # Later stages get the copy read back, resumed or not: memory layout (a
         # view vs a contiguous copy) changes summation order in the last bit,
         # and a last bit can move a draw across a constraint.
-        return pickle.loads(data)[1]
+        return read_checkpoint(data, header=header, registry=_REGISTRY, context=_PLACEHOLDERS)[1]["value"]
+
+
+def _records_hash(records) -> str:
+    h = hashlib.sha256()
+    for r in records:
+        h.update(f"{r.sampling_rate_hz!r}:{r.force.shape}:{r.responses.shape}".encode())
+        h.update(np.ascontiguousarray(r.force, dtype=float).tobytes())
+        h.update(np.ascontiguousarray(r.responses, dtype=float).tobytes())
+    return h.hexdigest()
+
+
+def _digest(*parts: Any) -> str:
+    return hashlib.sha256(json.dumps(parts, sort_keys=True, default=str).encode()).hexdigest()[:24]
+
+
+def stage_fingerprints(prepared: PreparedStudy) -> dict[str, str]:
+    """Each stage's fingerprint: the settings it reads, the content of the records it uses, the stages before it and
+    the hsiloop version. A change elsewhere in the study (``neval`` for a calibration, another model) keeps it."""
+    study = prepared.study
+    raw = study.raw
+
+    def condition(name: str) -> list:
+        c = prepared.conditions[name]
+        return [name, list(c.roles), _records_hash(c.records), asdict(c.settings)]
+
+    common = [__version__, study.seed, study.error, raw.get("sampler", {})]
+    evidence = {k: v for k, v in raw.get("evidence", {}).items() if k != "prior_sensitivity"}
+    out = {"structure": _digest("structure", common, raw["structure"], condition(study.structure.condition))}
+    for name, pm in prepared.models.items():
+        spec = pm.spec
+        out[f"model/{name}"] = _digest("model", common, out["structure"], raw["models"][name], spec.occupant_mass_kg,
+                                       condition(spec.condition))
+        out[f"evidence/{name}"] = _digest("evidence", out[f"model/{name}"], evidence)
+    for g in study.groups:
+        out[f"group/{g.name}"] = _digest("group", common, out["structure"], raw["groups"][g.name],
+                                         [out[f"model/{m}"] for m in g.members], condition(g.condition))
+    for stage, needs in stage_graph(prepared).items():
+        if stage.startswith("sensitivity/"):
+            out[stage] = _digest("sensitivity", evidence, raw.get("evidence", {}).get("prior_sensitivity"),
+                                 [out[n] for n in needs])
+    return out
+
+
+def _restore(prepared: PreparedStudy, stage: str, value: Any, values: Mapping[str, Any]) -> Any:
+    """A stage's value read from data, its calibrations' model, prior and likelihood rebuilt from the study."""
+    if not isinstance(value, UpdateResult):
+        return value
+    study = prepared.study
+    if stage == "structure":
+        model, spec, condition = prepared.structure, prepared.structure_prior, study.structure.condition
+    else:
+        name = stage.partition("/")[2]
+        pm = prepared.models[name]
+        model, condition = pm.model, pm.spec.condition
+        spec = structure_prior_from(values["structure"]).merged(pm.occupant_prior)
+    try:
+        return restore_update_result(value, model, spec, *prepared.conditions[condition].by_role(), settings=study.sampler,
+                                     error=study.error)
+    except HsiloopError as exc:
+        raise HsiloopError(f"checkpoint of {stage}: {exc}; run without --resume") from None
 
 
 @dataclass(frozen=True)
@@ -116,6 +212,9 @@ class GroupPrediction:
     members: tuple[str, ...]
     check: PredictiveCheck
     n_draws: int
+
+
+_REGISTRY[GroupPrediction.__name__] = GroupPrediction
 
 
 @dataclass
@@ -314,10 +413,14 @@ def run_pipelines(
     seconds: list[dict[str, float]] = [{} for _ in prepared]
     tell = progress or (lambda study, stage: None)
     for i, graph in enumerate(graphs):
-        for stage in graph:
+        checkpoints[i].check_folder()
+        for stage in graph:  # the graph lists every stage after the stages it needs
+            if any(n not in values[i] for n in graph[stage]):
+                continue  # what it needs runs again, so it does too
             loaded = checkpoints[i].load(stage)
             if loaded is not None:
-                values[i][stage], seconds[i][stage] = loaded
+                values[i][stage] = _restore(prepared[i], stage, loaded[0], values[i])
+                seconds[i][stage] = loaded[1]
                 tell(prepared[i].study.name, stage)
     pending = {(i, s) for i, g in enumerate(graphs) for s in g if s not in values[i]}
     running: dict = {}
@@ -339,7 +442,8 @@ def run_pipelines(
         return out
 
     def finish(i: int, stage: str, value: Any, elapsed: float) -> None:
-        values[i][stage], seconds[i][stage] = checkpoints[i].store(stage, value, elapsed), elapsed
+        stored = checkpoints[i].store(stage, value, elapsed)
+        values[i][stage], seconds[i][stage] = _restore(prepared[i], stage, stored, values[i]), elapsed
         tell(prepared[i].study.name, stage)
 
     def start(i: int, stage: str, submit) -> None:

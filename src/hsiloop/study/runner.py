@@ -25,9 +25,10 @@ from pathlib import Path
 
 from ..errors import HsiloopError
 from ..io import atomic_write_text
+from ..io.lock import folder_lock
 from .config import Study, load_study
 from .outputs import StudyFiles, write_study_outputs
-from .pipeline import Checkpoints, StudyResult, run_pipelines, stage_graph, worker_setup
+from .pipeline import Checkpoints, StudyResult, run_pipelines, stage_fingerprints, stage_graph, worker_setup
 from .prepare import PreparedStudy, prepare
 from .report import render_report
 from .schema import file_name
@@ -49,6 +50,11 @@ def study_folder_name(study: Study) -> str:
 def _check_output_folder(out: Path, resume: bool) -> None:
     if out.exists() and not out.is_dir():
         raise HsiloopError(f"--out {out}: exists and is not a folder")
+    marker = out / MARKER
+    for inside in (marker, marker / "checkpoints", *(marker / "checkpoints").glob("*"), marker / "lock"):
+        if inside.is_symlink():
+            raise HsiloopError(f"--out {out}: {inside} is a symbolic link; hsiloop never follows links inside its output "
+                               "folder (it could delete or overwrite what they point to); remove it or choose another folder")
     if out.is_dir() and any(out.iterdir()) and not (out / MARKER).is_dir():
         raise HsiloopError(f"--out {out}: the folder is not empty and holds no earlier hsiloop run; choose another folder")
     if resume and not (out / MARKER).is_dir():
@@ -103,13 +109,26 @@ def run_studies(
     phases = {"prepare": time.perf_counter() - began}
     out.mkdir(parents=True, exist_ok=True)
     (out / MARKER).mkdir(exist_ok=True)
-    for stale in out.rglob(".*.tmp"):  # a run killed in the middle of a write leaves its temporary file
+    with folder_lock(out / MARKER / "lock", label=f"--out {out}"):
+        return _run_locked(prepared, out, resume=resume, progress=progress, workers=workers, began=began, phases=phases)
+
+
+def _run_locked(prepared: list[PreparedStudy], out: Path, *, resume: bool, progress: bool, workers: int | None,
+                began: float, phases: dict) -> dict:
+    """The stages and the outputs, with the output folder locked."""
+    for stale in _temporaries(out):  # a run killed in the middle of a write leaves its temporary file
         stale.unlink(missing_ok=True)
     started = time.perf_counter()
     folders = [out / MARKER / "checkpoints" / study_folder_name(p.study) for p in prepared]
+    for p in prepared:
+        folder = out / study_folder_name(p.study)
+        for inside in (folder, *(folder / sub for sub in ("tables", "figures", "posteriors"))):
+            if inside.is_symlink():
+                raise HsiloopError(f"--out {out}: {inside} is a symbolic link; hsiloop never writes through links inside "
+                                   "its output folder; remove it or choose another folder")
     for folder in folders:
         if not resume and folder.exists():
-            shutil.rmtree(folder)
+            shutil.rmtree(folder)  # checked above: neither it nor the folders above it are links
     bar = _progress(sum(len(stage_graph(p)) for p in prepared), progress)
 
     def tick(study: str, stage: str) -> None:
@@ -119,7 +138,7 @@ def run_studies(
     try:
         workers = default_workers() if workers is None else workers
         results: list[StudyResult] = run_pipelines(
-            prepared, [Checkpoints(f, p.study.fingerprint, resume) for f, p in zip(folders, prepared)],
+            prepared, [Checkpoints(f, stage_fingerprints(p), resume) for f, p in zip(folders, prepared)],
             workers=workers, progress=tick)
     finally:
         bar.close()
@@ -142,6 +161,14 @@ def run_studies(
     atomic_write_text(out / "summary.json", json.dumps(summary, indent=2, allow_nan=False, default=_json_default))
     atomic_write_text(out / "report.html", render_report(out, summary, files))
     return summary
+
+
+def _temporaries(out: Path) -> list[Path]:
+    """Temporary files of interrupted writes under ``out``, found without following links."""
+    found = []
+    for root, _, files in os.walk(out, followlinks=False):
+        found += [Path(root) / f for f in files if f.startswith(".") and f.endswith(".tmp")]
+    return found
 
 
 def _write_outputs(results: list[StudyResult], summaries: list[dict], out: Path, workers: int) -> list[StudyFiles]:

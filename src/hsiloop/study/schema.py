@@ -10,12 +10,13 @@ from __future__ import annotations
 import difflib
 import math
 import re
+import unicodedata
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
 from ..errors import HsiloopError
 
-__all__ = ["LineIndex", "Where", "file_name"]
+__all__ = ["LineIndex", "Where", "check_distinct_file_names", "file_name"]
 
 _HEADER = re.compile(r"^\s*(\[\[?)\s*([^\]]+?)\s*\]\]?")
 _KEY = re.compile(r"^\s*([A-Za-z0-9_\-\"'. ]+?)\s*=")
@@ -158,6 +159,44 @@ def _show(value: Any) -> str:
     return text if len(text) <= 60 else text[:57] + "..."
 
 
+#: Names Windows reserves for devices, in any case and with any extension.
+_RESERVED = {"CON", "PRN", "AUX", "NUL", *(f"COM{i}" for i in range(1, 10)), *(f"LPT{i}" for i in range(1, 10))}
+#: Longest file-name stem kept (file systems allow 255 bytes; suffixes need room).
+_MAX_STEM = 80
+
+
 def file_name(text: str, fallback: str = "x") -> str:
-    """``text`` as a file or folder name: anything but letters, digits, '-', '_' and '.' becomes '_'."""
-    return re.sub(r"[^A-Za-z0-9_.-]+", "_", text).strip("_") or fallback
+    """``text`` as a safe file or folder name.
+
+    Letters, digits, '-', '_' and inner '.' are kept; accents are dropped
+    ("Müller" -> "Muller"); any other non-ASCII character becomes its code
+    point ("u674e"); anything else becomes '_'. The result never starts with
+    a dot, never names a device (CON, NUL, ...) and is at most 80 characters,
+    so it stays inside its folder. The mapping is not one-to-one ("P I" and
+    "P_I" both give "P_I"): :func:`check_distinct_file_names` refuses a study
+    whose names would share a file.
+    """
+    out = []
+    for ch in unicodedata.normalize("NFKD", text):
+        if unicodedata.combining(ch):
+            continue
+        if ch.isascii():
+            out.append(ch if (ch.isalnum() or ch in "_.-") else "_")
+        else:
+            out.append(f"u{ord(ch):04x}")
+    safe = re.sub(r"_+", "_", "".join(out)).strip("_.")[:_MAX_STEM].rstrip("_.")
+    if not safe:
+        return fallback
+    if safe.split(".")[0].upper() in _RESERVED:
+        safe += "_"
+    return safe
+
+
+def check_distinct_file_names(where: "Where", kind: str, names: Iterable[str], reserved: Iterable[str] = ()) -> None:
+    """Refuse two ``names`` (or a name and a ``reserved`` one) that :func:`file_name` maps to one file."""
+    seen = {file_name(r).lower(): f"the reserved name '{r}'" for r in reserved}
+    for name in names:
+        key = file_name(name).lower()  # case-insensitive file systems (macOS, Windows) would merge them too
+        if key in seen:
+            raise where.error(f"{kind} '{name}' and {seen[key]} would share the file name '{file_name(name)}'; rename one")
+        seen[key] = f"'{name}'"

@@ -1,0 +1,288 @@
+"""Reliability and security of a run's folder (issue 12): data checkpoints (no pickle), hashes, planted and swapped
+files, links, name collisions, changed records, a second run into one folder, file modes."""
+
+from __future__ import annotations
+
+import json
+import os
+import pickle
+import shutil
+import textwrap
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hsiloop.cli import main
+from hsiloop.errors import HsiloopError
+from hsiloop.io.checkpoint import decode, encode, read_checkpoint, write_checkpoint
+from hsiloop.io.lock import folder_lock
+from hsiloop.study import load_study, parse_study, prepare
+from hsiloop.study.pipeline import stage_fingerprints
+from hsiloop.study.schema import file_name
+
+TINY = """
+[study]
+name = "tiny"
+seed = 3
+[data]
+{data}
+[frf]
+force_window_s = 0.2
+selection = {{ method = "peak", n_points = 25 }}
+[frf.overrides.empty]
+exponential_tau_s = 1.0
+[structure]
+model = "SDOF"
+priors = "table_3_1"
+[models.PI]
+occupant = "PI"
+condition = "occupied"
+priors = "table_4_3"
+[models.PD]
+occupant = "PD"
+condition = "occupied"
+priors = "table_4_3"
+[sampler]
+n_tmcmc = 200
+n_chains = 4
+n_iterations = 400
+burn_in = 200
+max_iterations = 400
+n_predictive = 200
+[evidence]
+methods = ["vegas"]
+neval = {neval}
+n_repeats = 2
+"""
+
+LAB = 'virtual_lab = { configuration = "A", seed = 2 }'
+
+
+def _study(folder: Path, *, data: str = LAB, neval: int = 1000, name: str = "tiny.toml") -> Path:
+    path = folder / name
+    path.write_text(textwrap.dedent(TINY.format(data=data, neval=neval)))
+    return path
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    """A 13-second study (PI calibrates, PD's fit fails) run once; its folder is copied by each test."""
+    folder = tmp_path_factory.mktemp("tiny")
+    study = _study(folder)
+    out = folder / "out"
+    assert main(["run", str(study), "--out", str(out), "--quiet", "--workers", "1"]) == 0
+    return study, out
+
+
+def _copy(tiny_run, tmp_path) -> tuple[Path, Path]:
+    study, out = tiny_run
+    target = tmp_path / "out"
+    shutil.copytree(out, target, symlinks=True)
+    return study, target
+
+
+def _resume(study: Path, out: Path, capsys) -> tuple[int, str]:
+    capsys.readouterr()
+    code = main(["run", str(study), "--out", str(out), "--quiet", "--workers", "1", "--resume"])
+    return code, capsys.readouterr().err
+
+
+CHECKPOINTS = Path(".hsiloop") / "checkpoints" / "tiny"
+
+
+@dataclass(frozen=True)
+class _Leaf:
+    name: str
+    values: np.ndarray
+    flags: tuple
+
+
+def test_the_codec_round_trips_data_and_builds_only_registered_types():
+    value = {"a": (_Leaf("x", np.arange(6.0).reshape(2, 3), (True, None, float("nan"))), [1, 2.5, "s"]),
+             10.0: {"inf": float("-inf"), "mask": np.array([True, False])}, "n": np.int64(3)}
+    tree, arrays = encode(value)
+    json.dumps(tree, allow_nan=False)  # pure JSON: no NaN literals, no code
+    back = decode(tree, arrays, {"_Leaf": _Leaf})
+    leaf = back["a"][0]
+    assert isinstance(leaf, _Leaf) and leaf.flags[:2] == (True, None) and np.isnan(leaf.flags[2])
+    np.testing.assert_array_equal(leaf.values, value["a"][0].values)
+    assert back[10.0]["inf"] == float("-inf") and back["n"] == 3 and back["a"][1] == [1, 2.5, "s"]
+    with pytest.raises(HsiloopError, match="'_Leaf' is not one a checkpoint may hold"):
+        decode(tree, arrays, {})
+    with pytest.raises(HsiloopError, match="cannot store a value of type builtin_function"):
+        encode({"f": len})
+    with pytest.raises(HsiloopError, match="dtype object"):
+        encode(np.array([object()]))
+
+
+def test_a_file_checks_its_hash_and_header(tmp_path):
+    path = tmp_path / "c.npz"
+    write_checkpoint(path, {"x": np.linspace(0, 1, 50)}, header={"stage": "s", "fingerprint": "f"})
+    header, value = read_checkpoint(path, header={"stage": "s"}, registry={})
+    assert header["fingerprint"] == "f" and value["x"][-1] == 1.0
+    with pytest.raises(HsiloopError, match="another stage"):
+        read_checkpoint(path, header={"stage": "t"}, registry={})
+    data = bytearray(path.read_bytes())
+    # A bit flipped on disk: the zip member's CRC catches it.
+    at = bytes(data).rfind(np.float64(1.0).tobytes())
+    data[at] ^= 0x01
+    path.write_bytes(bytes(data))
+    with pytest.raises(HsiloopError, match="not a readable hsiloop checkpoint"):
+        read_checkpoint(path, header={"stage": "s"}, registry={})
+    # A sample changed and the file rewritten whole (valid zip, valid CRCs): the content hash catches it.
+    write_checkpoint(path, {"x": np.linspace(0, 1, 50)}, header={"stage": "s", "fingerprint": "f"})
+    with np.load(path) as npz:
+        members = {k: npz[k].copy() for k in npz.files}
+    key = next(k for k in members if not k.startswith("__"))
+    members[key][7] = np.nextafter(members[key][7], 2.0)  # one ulp
+    np.savez(path, **members)
+    with pytest.raises(HsiloopError, match="damaged checkpoint"):
+        read_checkpoint(path, header={"stage": "s"}, registry={})
+
+
+def test_a_planted_pickle_is_refused_and_never_runs(tiny_run, tmp_path, capsys):
+    study, out = _copy(tiny_run, tmp_path)
+    marker = tmp_path / "pwned"
+
+    class Payload:
+        def __reduce__(self):
+            return (os.system, (f"touch {marker}",))
+
+    (out / CHECKPOINTS / "model_PI.npz").write_bytes(pickle.dumps(Payload()))
+    code, err = _resume(study, out, capsys)
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "not a readable hsiloop checkpoint" in err
+    assert not marker.exists()
+    # An extra file that is no checkpoint of this study is refused too.
+    shutil.copy(tiny_run[1] / CHECKPOINTS / "model_PI.npz", out / CHECKPOINTS / "model_PI.npz")
+    (out / CHECKPOINTS / "model_PI.pkl").write_bytes(pickle.dumps(Payload()))
+    code, err = _resume(study, out, capsys)
+    assert code == 2 and "not a checkpoint of this study" in err and not marker.exists()
+
+
+def test_a_swapped_or_flipped_checkpoint_is_refused(tiny_run, tmp_path, capsys):
+    study, out = _copy(tiny_run, tmp_path)
+    folder = out / CHECKPOINTS
+    pi, pd = (folder / "model_PI.npz").read_bytes(), (folder / "model_PD.npz").read_bytes()
+    (folder / "model_PI.npz").write_bytes(pd)
+    (folder / "model_PD.npz").write_bytes(pi)
+    code, err = _resume(study, out, capsys)
+    assert code == 2 and "another stage" in err and len(err.strip().splitlines()) == 1
+    (folder / "model_PD.npz").write_bytes(pd)
+    flipped = bytearray(pi)
+    flipped[len(flipped) // 2] ^= 0x10
+    (folder / "model_PI.npz").write_bytes(bytes(flipped))
+    code, err = _resume(study, out, capsys)
+    assert code == 2 and ("damaged" in err or "not a readable" in err)
+
+
+def test_checkpoints_hold_no_pickle_and_files_follow_the_umask(tiny_run):
+    _, out = tiny_run
+    for path in (out / CHECKPOINTS).iterdir():
+        with np.load(path, allow_pickle=False) as npz:  # would raise on an object array
+            assert "__tree__" in npz.files and all(npz[k].dtype != object for k in npz.files)
+    mask = os.umask(0o022)
+    os.umask(mask)
+    for path in (out / "summary.json", out / "report.html", out / CHECKPOINTS / "structure.npz"):
+        assert path.stat().st_mode & 0o777 == 0o666 & ~mask
+
+
+def test_a_link_inside_the_output_folder_is_refused_and_its_target_untouched(tiny_run, tmp_path, capsys):
+    study, out = _copy(tiny_run, tmp_path)
+    victim = tmp_path / "victim"
+    (victim / "tiny").mkdir(parents=True)
+    (victim / "tiny" / "precious.txt").write_text("keep me")
+    shutil.rmtree(out / ".hsiloop" / "checkpoints")
+    (out / ".hsiloop" / "checkpoints").symlink_to(victim, target_is_directory=True)
+    capsys.readouterr()
+    code = main(["run", str(study), "--out", str(out), "--quiet", "--workers", "1"])
+    err = capsys.readouterr().err
+    assert code == 2 and "symbolic link" in err and len(err.strip().splitlines()) == 1
+    assert (victim / "tiny" / "precious.txt").read_text() == "keep me"
+    (out / ".hsiloop" / "checkpoints").unlink()
+    shutil.rmtree(out / "tiny" / "figures")
+    (out / "tiny" / "figures").symlink_to(victim, target_is_directory=True)
+    code = main(["run", str(study), "--out", str(out), "--quiet", "--workers", "1"])
+    assert code == 2 and "symbolic link" in capsys.readouterr().err
+    assert sorted(p.name for p in victim.iterdir()) == ["tiny"]
+
+
+@pytest.mark.parametrize("names, message", [
+    (("P I", "P_I"), "would share the file name 'P_I'"),
+    (("Müller", "Muller"), "would share the file name 'Muller'"),
+    (("structure", "PI"), "the reserved name 'structure'"),
+    (("pi", "PI"), "would share the file name"),  # case-insensitive file systems
+])
+def test_names_that_would_share_a_file_are_refused(names, message):
+    models = "".join(f'[models."{n}"]\noccupant = "PI"\ncondition = "occupied"\npriors = "table_4_3"\n' for n in names)
+    text = f'[study]\nname = "x"\nseed = 1\n[data]\n{LAB}\n[structure]\nmodel = "SDOF"\npriors = "table_3_1"\n{models}'
+    with pytest.raises(HsiloopError, match=message):
+        parse_study(text, "s.toml")
+
+
+@pytest.mark.parametrize("text, expected", [("..", "x"), ("../etc", "etc"), ("a/b", "a_b"), (".hidden", "hidden"),
+                                            ("NUL", "NUL_"), ("李", "u674e"), ("Müller", "Muller"), ("x" * 300, "x" * 80)])
+def test_file_names_stay_inside_their_folder(text, expected):
+    assert file_name(text) == expected
+
+
+def test_a_study_named_dot_dot_writes_inside_out(tmp_path):
+    study = _study(tmp_path)
+    study.write_text(study.read_text().replace('name = "tiny"', 'name = ".."'))
+    from hsiloop.study.runner import study_folder_name
+
+    assert study_folder_name(load_study(study)) == "study"
+
+
+def test_stage_fingerprints_follow_what_each_stage_reads(tmp_path):
+    base = stage_fingerprints(prepare(load_study(_study(tmp_path))))
+    more = stage_fingerprints(prepare(load_study(_study(tmp_path, neval=2000, name="b.toml"))))
+    # neval is read by the evidence only: the calibrations stay valid.
+    assert all(base[s] == more[s] for s in ("structure", "model/PI", "model/PD"))
+    assert all(base[s] != more[s] for s in ("evidence/PI", "evidence/PD"))
+    other = stage_fingerprints(prepare(load_study(_study(tmp_path, data=LAB.replace("seed = 2", "seed = 4"), name="c.toml"))))
+    assert all(base[s] != other[s] for s in base)  # other records: everything
+
+
+def test_a_changed_record_reruns_the_stages_that_read_it(tmp_path, caplog):
+    """Record files: after one changes, --resume runs again what reads it and keeps the rest (issue 12, 4)."""
+    lab = tmp_path / "lab"
+    _study(tmp_path)
+    assert main(["simulate", str(tmp_path / "tiny.toml"), "--out", str(lab)]) == 0
+    study = lab / "study.toml"  # the same study, reading the records from files
+    out = tmp_path / "out"
+    assert main(["run", str(study), "--out", str(out), "--quiet", "--workers", "1"]) == 0
+    first = json.loads((out / "summary.json").read_text())["studies"]["tiny"]
+    records = sorted(lab.glob("occupied_D2*.csv"))
+    lines = records[0].read_text().splitlines()
+    header, rows = lines[0], lines[1:]
+    cols = rows[len(rows) // 2].split(",")
+    cols[2] = repr(float(cols[2]) + 0.05)  # one response sample changed
+    rows[len(rows) // 2] = ",".join(cols)
+    records[0].write_text("\n".join([header, *rows]) + "\n")
+    caplog.clear()
+    from hsiloop.study import pipeline as pipeline_module
+
+    calls = []
+    original = pipeline_module._calibrate_structure
+    pipeline_module._calibrate_structure = lambda p: calls.append(1) or original(p)
+    try:
+        assert main(["-v", "run", str(study), "--out", str(out), "--quiet", "--workers", "1", "--resume"]) == 0
+    finally:
+        pipeline_module._calibrate_structure = original
+    assert calls == []  # the empty structure's records did not change
+    assert "model/PI: changed since its checkpoint" in caplog.text
+    second = json.loads((out / "summary.json").read_text())["studies"]["tiny"]
+    assert second["structure"]["parameters"] == first["structure"]["parameters"]
+
+
+def test_a_second_run_into_a_locked_folder_exits_2_naming_the_first(tiny_run, tmp_path, capsys):
+    study, out = _copy(tiny_run, tmp_path)
+    with folder_lock(out / ".hsiloop" / "lock"):
+        capsys.readouterr()
+        code = main(["run", str(study), "--out", str(out), "--quiet", "--workers", "1"])
+        err = capsys.readouterr().err
+    assert code == 2 and f"PID {os.getpid()}" in err and len(err.strip().splitlines()) == 1
+    # Released: the folder is usable again.
+    assert main(["run", str(study), "--out", str(out), "--quiet", "--workers", "1", "--resume"]) == 0
