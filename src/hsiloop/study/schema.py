@@ -192,7 +192,7 @@ def file_name(text: str, fallback: str = "x") -> str:
     return safe
 
 
-def check_distinct_file_names(where: "Where", kind: str, names: Iterable[str], reserved: Iterable[str] = ()) -> None:
+def check_distinct_file_names(where: Where, kind: str, names: Iterable[str], reserved: Iterable[str] = ()) -> None:
     """Refuse two ``names`` (or a name and a ``reserved`` one) that :func:`file_name` maps to one file."""
     seen = {file_name(r).lower(): f"the reserved name '{r}'" for r in reserved}
     for name in names:
