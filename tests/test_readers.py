@@ -54,7 +54,7 @@ def test_frf_csv(tmp_path, hit):
 def test_delimited_bad_input(tmp_path):
     good = tmp_path / "good.txt"
     np.savetxt(good, np.column_stack([np.arange(10) / 10, np.r_[0, 5, np.zeros(8)], np.ones(10)]))
-    with pytest.raises(HsiloopError, match=r"missing.txt: cannot read the file"):
+    with pytest.raises(HsiloopError, match=r"missing.txt: record file not found"):
         read_delimited(tmp_path / "missing.txt", force_column=1, response_columns=[2], sampling_rate_hz=10)
     with pytest.raises(HsiloopError, match=r"response_columns 7 is not a column; the file has columns 0..2"):
         read_delimited(good, force_column=1, response_columns=[7], sampling_rate_hz=10)

@@ -286,3 +286,112 @@ def test_a_second_run_into_a_locked_folder_exits_2_naming_the_first(tiny_run, tm
     assert code == 2 and f"PID {os.getpid()}" in err and len(err.strip().splitlines()) == 1
     # Released: the folder is usable again.
     assert main(["run", str(study), "--out", str(out), "--quiet", "--workers", "1", "--resume"]) == 0
+
+
+BASE = ('[study]\nname = "x"\nseed = 1\n[data]\n' + LAB + '\n[structure]\nmodel = "SDOF"\npriors = "table_3_1"\n'
+        '[models.PI]\noccupant = "PI"\ncondition = "occupied"\npriors = "table_4_3"\n')
+
+
+@pytest.mark.parametrize("extra, message", [
+    ("[sampler]\nn_iterations = 200\nburn_in = 100\n", "leaves 100 draws per chain"),
+    ("[sampler]\nn_iterations = 2000\nburn_in = 1000\nthin = 900\n", "leaves 1 draws per chain"),
+    ("[sampler]\nn_chains = 100000000\n", "GiB of memory"),
+    ("[sampler]\nn_iterations = 100000000000\n", "likelihood evaluations per calibration"),
+    ("[evidence]\nneval = 1000000000000\n", "at most 10,000,000"),
+    ("[evidence]\ntmcmc_samples = 100000000\n", "at most 1,000,000"),
+])
+def test_check_refuses_sampler_settings_run_could_not_finish(extra, message):
+    with pytest.raises(HsiloopError, match=message):
+        parse_study(BASE + extra, "s.toml")
+
+
+def test_check_refuses_names_and_sizes_that_break_files_or_hang():
+    long = "m" * 300
+    with pytest.raises(HsiloopError, match="at most 100 characters"):
+        parse_study(BASE.replace("[models.PI]", f'[models."{long}"]'), "s.toml")
+    with pytest.raises(HsiloopError, match="n_poles .*at most 20 pairs"):
+        parse_study(BASE.replace('model = "SDOF"', 'model = "PolesZeros"\nn_poles = 100000'), "s.toml")
+    lab = 'virtual_lab = { configuration = "A", seed = 1, occupant = { model = "SDOFBody", m = -1.0, c = 1.0, k = 1.0 } }'
+    with pytest.raises(HsiloopError, match=r"data\.virtual_lab\.occupant \(line 5\): SDOFBody: parameter 'm'"):
+        parse_study(BASE.replace(LAB, lab), "s.toml")
+    # A byte-order mark, as Windows editors write, is accepted.
+    assert parse_study("\ufeff" + BASE, "s.toml").name == "x"
+
+
+RECORDS = """[data]
+records = [
+  {{ condition = "empty", role = "D1", path = "{path}", force_column = 1, response_columns = [2], time_column = 0{extra} }},
+  {{ condition = "empty", role = "D2", path = "{path}", force_column = 1, response_columns = [2], time_column = 0 }},
+  {{ condition = "empty", role = "D3", path = "{path}", force_column = 1, response_columns = [2], time_column = 0 }},
+  {{ condition = "occupied", role = "D1", path = "{path}", force_column = 1, response_columns = [2], time_column = 0 }},
+  {{ condition = "occupied", role = "D2", path = "{path}", force_column = 1, response_columns = [2], time_column = 0 }},
+  {{ condition = "occupied", role = "D3", path = "{path}", force_column = 1, response_columns = [2], time_column = 0 }},
+]
+"""
+
+
+def _records_study(tmp_path: Path, path: str, extra: str = "") -> Path:
+    study = tmp_path / "s.toml"
+    study.write_text(BASE.replace("[data]\n" + LAB + "\n", RECORDS.format(path=path, extra=extra)))
+    return study
+
+
+@pytest.mark.parametrize("extra, message", [(", skip_rows = \"one\"", "skip_rows .*expected an integer"),
+                                            (", delimiter = 5", "delimiter .*one to three characters")])
+def test_wrong_typed_reader_options_are_refused(tmp_path, extra, message):
+    (tmp_path / "r.csv").write_text("t,f,a\n0,0,0\n")
+    with pytest.raises(HsiloopError, match=message):
+        load_study(_records_study(tmp_path, "r.csv", extra))
+
+
+def test_a_fifo_or_a_device_is_refused_without_reading(tmp_path, capsys):
+    fifo = tmp_path / "fifo.csv"
+    os.mkfifo(fifo)
+    study = _records_study(tmp_path, str(fifo))
+    assert main(["check", str(study)]) == 2  # returns at once: a FIFO read would block forever
+    assert "not a regular file" in capsys.readouterr().err
+    assert main(["check", str(_records_study(tmp_path, "/dev/zero"))]) == 2
+    assert "not a regular file" in capsys.readouterr().err
+    assert main(["check", "/dev/zero"]) == 2
+    assert "study file is not a regular file" in capsys.readouterr().err
+
+
+def test_a_record_error_never_echoes_the_file(tmp_path, capsys):
+    (tmp_path / "r.csv").write_text("t,f,a\n0,0,0\n0.1,secret-token-123,0\n")
+    assert main(["check", str(_records_study(tmp_path, "r.csv"))]) == 2
+    err = capsys.readouterr().err
+    assert "secret-token" not in err and "line 3, column 1 counted from 0" in err and len(err.strip().splitlines()) == 1
+
+
+def test_pretrigger_longer_than_the_record_is_refused(tmp_path):
+    study = _study(tmp_path)
+    study.write_text(study.read_text().replace("force_window_s = 0.2", "force_window_s = 0.2\npretrigger_s = 25.0"))
+    with pytest.raises(HsiloopError, match="pretrigger_s .* must be shorter than the record"):
+        prepare(load_study(study))
+
+
+@pytest.mark.parametrize("setup", ["a file", "unwritable"])
+def test_an_output_folder_that_cannot_be_written_is_one_line(tmp_path, capsys, setup):
+    if setup == "unwritable" and os.geteuid() == 0:
+        pytest.skip("root writes into any folder")
+    study = _study(tmp_path)
+    if setup == "a file":
+        (tmp_path / "afile").write_text("x")
+        out = tmp_path / "afile" / "out"
+    else:
+        (tmp_path / "ro").mkdir(mode=0o500)
+        out = tmp_path / "ro" / "out"
+    capsys.readouterr()
+    assert main(["run", str(study), "--out", str(out), "--quiet", "--workers", "1"]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and err.startswith("hsiloop: error: --out")
+
+
+def test_a_name_with_mathtext_runs_and_is_drawn_as_written(tmp_path):
+    study = _study(tmp_path)
+    study.write_text(study.read_text().replace("[models.PI]", '[models."PI $\\\\frac{1}{2}$"]').replace(
+        "[models.PD]\noccupant = \"PD\"\ncondition = \"occupied\"\npriors = \"table_4_3\"\n", ""))
+    out = tmp_path / "out"
+    assert main(["run", str(study), "--out", str(out), "--quiet", "--workers", "1"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert "PI $\\frac{1}{2}$" in summary["studies"]["tiny"]["models"]

@@ -187,7 +187,7 @@ def pick_modes(frfs: Sequence[FRF], *, n_poles: int, n_zeros: int = 0,
         if band_rad_s is None:
             band = np.arange(1, frf.omega_rad_s.size)
         else:
-            band = frf._band_indices(float(band_rad_s[0]), float(band_rad_s[1]), minimum=5)
+            band = frf.band_indices(float(band_rad_s[0]), float(band_rad_s[1]), minimum=5)
         picks.append(_pick_one(frf, band, n_poles, n_zeros))
     tau = frfs[0].exponential_tau_s
     modes = []

@@ -186,7 +186,7 @@ def _gains(frfs: Sequence[FRF], band: tuple[float, float], model, theta: np.ndar
     """Per hit, the least-squares real gain g with H ~ g G0 over the band (G0 the model at unit gain)."""
     out = []
     for frf in frfs:
-        idx = frf._band_indices(*band, minimum=3)
+        idx = frf.band_indices(*band, minimum=3)
         g0 = model.evaluate(frf.s[idx], theta)
         h = frf.h1[idx]
         out.append(float(np.real(np.vdot(g0, h)) / np.vdot(g0, g0).real))

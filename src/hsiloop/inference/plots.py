@@ -11,33 +11,42 @@ from numpy.typing import NDArray
 from .diagnostics import geweke_curve
 from .predictive import PredictiveCheck
 
-__all__ = ["pair_plot", "geweke_plot", "predictive_plot"]
+__all__ = ["geweke_plot", "pair_plot", "plain", "png", "predictive_plot", "subplots"]
 
 
-def _pyplot():
-    import matplotlib
+def subplots(nrows: int = 1, ncols: int = 1, *, figsize: tuple[float, float], dpi: int = 100, **options):
+    """A figure and its axes through matplotlib's object API on an Agg canvas.
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    No pyplot: no global figure registry, no backend switch, nothing changed
+    for the rest of the process (``matplotlib.use`` would be).
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
-    return plt
+    fig = Figure(figsize=figsize, dpi=dpi)
+    FigureCanvasAgg(fig)
+    return fig, fig.subplots(nrows, ncols, **options)
 
 
-def _png(fig) -> bytes:
+def png(fig) -> bytes:
+    """The figure as PNG bytes."""
     buf = io.BytesIO()
     fig.savefig(buf, format="png")
-    _pyplot().close(fig)
     return buf.getvalue()
+
+
+def plain(text: str) -> str:
+    """``text`` shown as it is: a '$' would start matplotlib's mathtext (a model named '$\\frac' crashed a run)."""
+    return str(text).replace("$", r"\$")
 
 
 def pair_plot(samples: NDArray, names: Sequence[str], *, max_points: int = 3000, seed: int = 0, title: str = "") -> bytes:
     """Marginal histograms on the diagonal, scatter of pairs below it (Figures 3.6, 4.2–4.7)."""
-    plt = _pyplot()
     samples = np.asarray(samples).reshape(-1, len(names))
     rng = np.random.default_rng(seed)
     shown = samples[rng.choice(samples.shape[0], min(max_points, samples.shape[0]), replace=False)]
     d = len(names)
-    fig, axes = plt.subplots(d, d, figsize=(2.0 * d + 1, 2.0 * d + 1), dpi=90, squeeze=False)
+    fig, axes = subplots(d, d, figsize=(2.0 * d + 1, 2.0 * d + 1), dpi=90, squeeze=False)
     for i in range(d):
         for j in range(d):
             ax = axes[i, j]
@@ -53,42 +62,40 @@ def pair_plot(samples: NDArray, names: Sequence[str], *, max_points: int = 3000,
             ax.ticklabel_format(useOffset=False)
             ax.tick_params(labelsize=6, labelbottom=i == d - 1, labelleft=j == 0 and i > 0)
             if i == d - 1:
-                ax.set_xlabel(names[j], fontsize=8)
+                ax.set_xlabel(plain(names[j]), fontsize=8)
             if j == 0 and i > 0:
-                ax.set_ylabel(names[i], fontsize=8)
+                ax.set_ylabel(plain(names[i]), fontsize=8)
     if title:
-        fig.suptitle(title)
+        fig.suptitle(plain(title))
     fig.subplots_adjust(left=0.9 / (2.0 * d + 1), bottom=0.8 / (2.0 * d + 1), right=0.98, top=1 - 0.6 / (2.0 * d + 1),
                         wspace=0.12, hspace=0.12)
-    return _png(fig)
+    return png(fig)
 
 
 def geweke_plot(chains: NDArray, names: Sequence[str], *, title: str = "") -> bytes:
     """Geweke z-scores of the chain-averaged trace against the first iteration kept, with the +-2 band (Appendix B)."""
-    plt = _pyplot()
     chains = np.asarray(chains)
     d = len(names)
-    fig, axes = plt.subplots(d, 1, figsize=(6.5, 1.6 * d + 0.8), dpi=90, squeeze=False, sharex=True)
+    fig, axes = subplots(d, 1, figsize=(6.5, 1.6 * d + 0.8), dpi=90, squeeze=False, sharex=True)
     for i, name in enumerate(names):
         starts, z = geweke_curve(chains[:, :, i].mean(axis=0))
         ax = axes[i, 0]
         ax.plot(starts, z, "o", ms=3)
         ax.axhspan(-2, 2, color="C2", alpha=0.15)
         ax.axhline(0, color="k", lw=0.5)
-        ax.set_ylabel(f"z: {name}", fontsize=8)
+        ax.set_ylabel(plain(f"z: {name}"), fontsize=8)
         ax.set_ylim(min(-3, np.nanmin(z) - 0.5), max(3, np.nanmax(z) + 0.5))
     axes[-1, 0].set_xlabel("first iteration kept (after burn-in)")
     if title:
-        fig.suptitle(title)
+        fig.suptitle(plain(title))
     fig.tight_layout()
-    return _png(fig)
+    return png(fig)
 
 
 def predictive_plot(check: PredictiveCheck, *, ylabel: str = "|accelerance| [1/kg]", title: str = "") -> bytes:
     """The 95 % predictive band, its median and the held-out points (Figure 3.7)."""
-    plt = _pyplot()
     order = np.argsort(check.omega_rad_s)
-    fig, ax = plt.subplots(figsize=(6.5, 4.0), dpi=100)
+    fig, ax = subplots(figsize=(6.5, 4.0), dpi=100)
     w = check.omega_rad_s[order]
     ax.fill_between(w, check.lower[order], check.upper[order], color="C0", alpha=0.25, label=f"{100 * check.prob:.0f} % band")
     ax.plot(w, check.median[order], color="C0", lw=1, label="median prediction")
@@ -97,8 +104,8 @@ def predictive_plot(check: PredictiveCheck, *, ylabel: str = "|accelerance| [1/k
         ax.plot(w[~check.inside[order]], check.observed[order][~check.inside[order]], "x", ms=5, color="C3", label="outside")
     ax.set_xlabel("angular frequency ω [rad/s]")
     ax.set_ylabel(ylabel)
-    ax.set_title(title or f"Posterior predictive check: {100 * check.coverage:.0f} % of points inside")
+    ax.set_title(plain(title) if title else f"Posterior predictive check: {100 * check.coverage:.0f} % of points inside")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    return _png(fig)
+    return png(fig)

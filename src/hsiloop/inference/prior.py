@@ -83,7 +83,7 @@ def natural_frequency_prior(stiffness: str, mass: str, distribution: Distributio
 
 
 # Module-level callables rather than closures, so that priors (and the
-# calibration results that hold them) pickle into the study's checkpoints.
+# calibration results that hold them) pickle to the study's worker processes.
 @dataclass(frozen=True)
 class _SquareRootRatio:
     numerator: str

@@ -147,9 +147,9 @@ class UpdateResult:
     def idata(self):
         """The ArviZ InferenceData (posterior, sample stats, log-likelihood, prior, observed data).
 
-        Built on first use and not pickled: its pointwise log-likelihood is most
-        of a result's size (50 MB for 128,000 draws at 50 points), and a
-        study's checkpoints and worker processes carry results by pickle.
+        Built on first use and not pickled or checkpointed: its pointwise
+        log-likelihood is most of a result's size (50 MB for 128,000 draws at
+        50 points), and a study's worker processes carry results by pickle.
         """
         cached = self.__dict__.get("_idata")
         if cached is None:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import io
 import os
+import re
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -11,6 +12,7 @@ import numpy as np
 
 from ..errors import HsiloopError
 from ..io import atomic_write_text
+from ..io.files import MAX_RECORD_BYTES, regular_file
 from .frf import FRF
 from .record import Record
 
@@ -42,14 +44,21 @@ def read_delimited(
     name = os.fspath(path)
     if (sampling_rate_hz is None) == (time_column is None):
         raise HsiloopError(f"{name}: give exactly one of sampling_rate_hz and time_column")
+    regular_file(path, "record file", max_bytes=MAX_RECORD_BYTES)
     try:
-        text = Path(path).read_text()
-    except (OSError, UnicodeDecodeError) as exc:
-        raise HsiloopError(f"{name}: cannot read the file ({exc.__class__.__name__}: {exc})") from exc
+        text = Path(path).read_text(encoding="utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise HsiloopError(f"{name}: not a text file (undecodable byte at position {exc.start})") from None
+    except OSError as exc:
+        raise HsiloopError(f"{name}: cannot read the file ({exc.strerror})") from None
     try:
         data = np.loadtxt(io.StringIO(text), delimiter=delimiter, skiprows=skip_rows, ndmin=2)
     except ValueError as exc:
-        raise HsiloopError(f"{name}: expected rows of numbers with the same number of columns; {exc}") from exc
+        # numpy's message quotes the offending text; say where it is, never what the file holds.
+        where = re.search(r"row (\d+), column (\d+)", str(exc))
+        # numpy counts rows after the skipped ones from 0 and columns from 1; the study counts columns from 0.
+        at = f" (line {int(where[1]) + skip_rows + 1}, column {int(where[2]) - 1} counted from 0)" if where else ""
+        raise HsiloopError(f"{name}: expected rows of numbers with the same number of columns{at}") from None
     if data.size == 0:
         raise HsiloopError(f"{name}: the file holds no samples")
     n_cols = data.shape[1]

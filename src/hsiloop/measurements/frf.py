@@ -157,7 +157,7 @@ class FRF:
             )
         search = np.arange(1, values.size)
         if band_rad_s is not None:
-            search = self._band_indices(*band_rad_s, minimum=1)
+            search = self.band_indices(*band_rad_s, minimum=1)
         peak = int(search[np.argmax(np.abs(values[search]))])
         order = np.argsort(np.abs(np.arange(values.size) - peak), kind="stable")
         indices = np.sort(order[order > 0][:n_points])
@@ -165,10 +165,11 @@ class FRF:
 
     def select_band(self, omega_min: float, omega_max: float, *, estimator: str = "H1", min_points: int = 1) -> Observation:
         """Every grid point with omega_min <= omega <= omega_max [rad/s] (28–38 for configuration A)."""
-        indices = self._band_indices(omega_min, omega_max, minimum=min_points)
+        indices = self.band_indices(omega_min, omega_max, minimum=min_points)
         return self._observation(indices, self._estimate(estimator))
 
-    def _band_indices(self, omega_min: float, omega_max: float, minimum: int) -> NDArray[np.intp]:
+    def band_indices(self, omega_min: float, omega_max: float, minimum: int = 1) -> NDArray[np.intp]:
+        """Grid lines with omega_min <= omega <= omega_max [rad/s]; at least ``minimum`` of them, or an error."""
         nyquist = self.omega_rad_s[-1]
         if not (np.isfinite(omega_min) and np.isfinite(omega_max) and 0 <= omega_min < omega_max):
             raise HsiloopError(

@@ -19,6 +19,7 @@ from typing import Any
 
 from ..errors import HsiloopError
 from ..identification import Inventory
+from ..io.files import MAX_TEXT_BYTES, regular_file
 from ..inference.tables import derived_prior, distribution_from_spec, thesis_table_names
 from ..inference.update import BETWEEN_HITS, UpdateSettings
 from .schema import LineIndex, Where, check_distinct_file_names
@@ -225,17 +226,19 @@ def load_study(path: str | os.PathLike) -> Study:
         Naming the file, the key path and the line of the first problem.
     """
     path = Path(path)
+    regular_file(path, "study file", max_bytes=MAX_TEXT_BYTES)
     try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise HsiloopError(f"{path}: study file not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise HsiloopError(f"{path}: cannot read the study file ({exc})") from None
+        text = path.read_text(encoding="utf-8-sig")  # a byte-order mark, as some editors write, is accepted
+    except UnicodeDecodeError as exc:
+        raise HsiloopError(f"{path}: the study file is not UTF-8 text (undecodable byte at position {exc.start})") from None
+    except OSError as exc:
+        raise HsiloopError(f"{path}: cannot read the study file ({exc.strerror})") from None
     return parse_study(text, str(path), base=path.parent)
 
 
 def parse_study(text: str, source: str = "<study>", *, base: str | os.PathLike = ".") -> Study:
     """Validate the text of a study file; relative record paths are relative to ``base``."""
+    text = text.removeprefix("\ufeff")  # a byte-order mark
     try:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -255,6 +258,14 @@ def parse_study(text: str, source: str = "<study>", *, base: str | os.PathLike =
     people = _people(top / "people", raw.get("people", {}))
     models = _with_measured_masses(top / "people", _models(top / "models", raw["models"]), people)
     groups = _groups(top / "groups", raw.get("groups", {}), models)
+    for kind, names, where in (("study name", [name], w / "name"), ("model name", [m.name for m in models], top / "models"),
+                               ("group name", [g.name for g in groups], top / "groups"),
+                               ("condition", [structure.condition, *(m.condition for m in models)], top / "models"),
+                               ("person", list(people), top / "people")):
+        for text in names:
+            if len(text) > MAX_NAME_LENGTH or any(ord(ch) < 32 or ord(ch) == 127 for ch in text):
+                raise where.error(f"a {kind} must be at most {MAX_NAME_LENGTH} characters without control characters, "
+                                  f"received {text[:40]!r}{'...' if len(text) > 40 else ''} ({len(text)} characters)")
     # Names become file names (posteriors, figures, checkpoints): two that would share one are refused.
     check_distinct_file_names(top / "models", "model", [m.name for m in models], reserved=("structure",))
     check_distinct_file_names(top / "groups", "group", [g.name for g in groups])
@@ -354,6 +365,7 @@ def _data(w: Where, value: Any, base: Path) -> DataSpec:
             occ = o.table(lab["occupant"], ("model", *_OCCUPANT_PARAMETERS_ALL), ("model",))
             kind = (o / "model").string(occ["model"], OCCUPANT_KINDS)
             params = {k: (o / k).number(x) for k, x in occ.items() if k != "model"}
+            _check_lab_occupant(o, kind, params)
             out["occupant"] = {"model": kind, **params}
         return DataSpec(virtual_lab=out)
     records = value["records"]
@@ -379,6 +391,21 @@ def _data(w: Where, value: Any, base: Path) -> DataSpec:
         for k in options:
             if k not in allowed:
                 raise (e / k).error(f"not an option of the {fmt} format; its options are {', '.join(allowed)}")
+        for k, v in options.items():
+            if k in ("skip_rows", "time_column", "force_column", "force_set"):
+                (e / k).integer(v, minimum=0)
+            elif k == "delimiter":
+                if not isinstance(v, str) or not 1 <= len(v) <= 3:
+                    raise (e / k).error(f"expected one to three characters, e.g. \",\" or \";\", received {v!r}")
+            elif k in ("group", "force_channel"):
+                (e / k).string(v)
+            elif k == "response_sets":
+                if not isinstance(v, list) or not v:
+                    raise (e / k).error(f"expected a non-empty list of set numbers, received {v!r}")
+                for j, x in enumerate(v):
+                    (e / k / j).integer(x, minimum=0)
+            elif k == "response_channels" and fmt == "tdms":
+                (e / k).strings(v)
         if fmt == "delimited":
             for k in ("force_column", "response_columns"):
                 if k not in options:
@@ -399,6 +426,25 @@ def _data(w: Where, value: Any, base: Path) -> DataSpec:
             (e / "sampling_rate_hz").number(options["sampling_rate_hz"], positive=True)
         specs.append(RecordSpec(condition, role, path, fmt, options))
     return DataSpec(records=tuple(specs))
+
+
+def _check_lab_occupant(w: Where, kind: str, params: dict) -> None:
+    """The virtual lab's occupant: every parameter given, valid, and stable on configuration A's structure."""
+    from ..configurations import configuration_a
+    from .prepare import build_occupant
+
+    try:
+        occupant = build_occupant(kind, params)
+        missing = [p.name for p in occupant.parameters if p.name not in params]
+        if missing:
+            raise w.error(f"the {kind} occupant needs {', '.join(missing)}")
+        loop = configuration_a(occupant)
+        stable = bool(loop.is_stable())
+    except HsiloopError as exc:
+        raise w.error(str(exc)) from None
+    if not stable:
+        raise w.error(f"configuration A with this {kind} occupant ({', '.join(f'{k}={v:g}' for k, v in params.items())}) is "
+                      "unstable (Routh-Hurwitz): a virtual test would ring without bound")
 
 
 def _guess_format(path: Path) -> str:
@@ -468,12 +514,17 @@ def _priors_file(w: Where, value: Any, base: Path | None) -> tuple[str, dict]:
     """The path and the ``[structure.priors]`` entries of a priors file (as ``hsiloop priors`` writes)."""
     name = w.string(value)
     path = Path(name) if base is None or Path(name).is_absolute() else base / name
+    if not path.exists():
+        raise w.error(f"priors file {str(path)!r} not found")
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise w.error(f"priors file {str(path)!r} not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise w.error(f"cannot read the priors file {str(path)!r} ({exc})") from None
+        regular_file(path, "priors file", max_bytes=MAX_TEXT_BYTES)
+        data = tomllib.loads(path.read_text(encoding="utf-8-sig"))
+    except HsiloopError as exc:
+        raise w.error(str(exc)) from None
+    except UnicodeDecodeError as exc:
+        raise w.error(f"the priors file {str(path)!r} is not UTF-8 text (undecodable byte at position {exc.start})") from None
+    except OSError as exc:
+        raise w.error(f"cannot read the priors file {str(path)!r} ({exc.strerror})") from None
     except tomllib.TOMLDecodeError as exc:
         raise w.error(f"the priors file {str(path)!r} is not valid TOML: {exc}") from None
     entries = data.get("structure", {}).get("priors") if isinstance(data.get("structure"), Mapping) else None
@@ -569,6 +620,9 @@ def _structure(w: Where, value: Any, base: Path) -> StructureSpec:
     if kind == "PolesZeros":
         options = {"n_poles": (w / "n_poles").integer(value.get("n_poles", 2), minimum=1),
                    "n_zeros": (w / "n_zeros").integer(value.get("n_zeros", 1), minimum=0)}
+        for key, n in options.items():
+            if n > MAX_PAIRS:
+                raise (w / key).error(f"at most {MAX_PAIRS} pairs (a measured FRF band shows a few modes), received {n}")
         if options["n_zeros"] >= options["n_poles"] + 1:
             raise (w / "n_zeros").error(f"an accelerance needs n_zeros <= n_poles, received {options['n_zeros']} > {options['n_poles']}")
     else:
@@ -664,11 +718,55 @@ def _sampler(w: Where, value: Any) -> UpdateSettings:
     settings = UpdateSettings(**values)
     if settings.burn_in >= settings.n_iterations:
         raise (w / "burn_in").error(f"must be below n_iterations ({settings.n_iterations}), received {settings.burn_in}")
+    kept = (settings.n_iterations - settings.burn_in) // settings.thin
+    if kept < MIN_KEPT_PER_CHAIN:
+        raise w.error(f"(n_iterations - burn_in) / thin leaves {kept} draws per chain; the diagnostics (Geweke, ESS, R-hat) "
+                      f"need at least {MIN_KEPT_PER_CHAIN}: received n_iterations {settings.n_iterations}, burn_in "
+                      f"{settings.burn_in}, thin {settings.thin}")
+    need = _sampler_memory_bytes(settings)
+    have = _physical_memory_bytes()
+    if have is not None and need > 0.5 * have:
+        raise w.error(f"these settings need about {need / 2**30:.1f} GiB of memory for the draws alone, more than half of "
+                      f"this machine's {have / 2**30:.1f} GiB: reduce n_chains, max_kept or n_tmcmc")
+    evaluations = settings.n_chains * max(settings.n_iterations, settings.max_iterations or 0)
+    if evaluations > MAX_EVALUATIONS:
+        raise w.error(f"n_chains x n_iterations (or max_iterations) is {evaluations:.3g} likelihood evaluations per "
+                      f"calibration, about {evaluations * SECONDS_PER_EVALUATION / 3600:.0f} h on a core; the limit is "
+                      f"{MAX_EVALUATIONS:.0e}")
     if settings.sigma_alpha <= 1:
         raise (w / "sigma_alpha").error(f"must be > 1 (the prior mean of sigma must exist), received {settings.sigma_alpha}")
     if settings.n_chains < 2:
         raise (w / "n_chains").error(f"R-hat needs at least 2 chains, received {settings.n_chains}")
     return settings
+
+
+#: Likelihood evaluations one calibration may take at most, and the cost of one on this project's reference
+#: machine (a 25-point FRF, 32 draws a batch: 0.23 ms per batch, benchmarks/README.md).
+MAX_EVALUATIONS = 2e10
+SECONDS_PER_EVALUATION = 7e-6
+#: Longest name of a study, model, group, condition or person (they become file names and table headers).
+MAX_NAME_LENGTH = 100
+#: Most pole or zero pairs a PolesZeros structure may have.
+MAX_PAIRS = 20
+#: Fewest kept draws per chain the diagnostics work with (Geweke's first 10 % and last half, ESS, split R-hat).
+MIN_KEPT_PER_CHAIN = 200
+#: Parameters a model can have at most, the error model included (PID on a 3-pole structure is 13).
+_MAX_DIM = 24
+
+
+def _sampler_memory_bytes(settings: UpdateSettings) -> float:
+    """What one calibration's draws hold at their largest: the kept chains (samples, log-likelihood, log-prior, the
+    hits' scales) at max_kept per chain, their extension before thinning, and the TMCMC population."""
+    kept = min(settings.max_kept, settings.n_iterations)
+    chains = 8.0 * settings.n_chains * 2 * kept * (_MAX_DIM + 6)
+    return chains + 8.0 * settings.n_tmcmc * (_MAX_DIM + 4) * 4
+
+
+def _physical_memory_bytes() -> float | None:
+    try:
+        return float(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+    except (ValueError, OSError, AttributeError):
+        return None
 
 
 def _evidence(w: Where, value: Any) -> EvidenceSpec:
@@ -679,9 +777,12 @@ def _evidence(w: Where, value: Any) -> EvidenceSpec:
         values["methods"] = tuple((w / "methods").strings(value["methods"], METHODS))
     if "normalisation" in value:
         values["normalisation"] = (w / "normalisation").string(value["normalisation"], NORMALISATIONS)
-    for key, minimum in (("neval", 1000), ("n_repeats", 2), ("tmcmc_runs", 2), ("tmcmc_samples", 200)):
+    for key, minimum, maximum in (("neval", 1000, 10_000_000), ("n_repeats", 2, 1000), ("tmcmc_runs", 2, 1000),
+                                  ("tmcmc_samples", 200, 1_000_000)):
         if key in value:
             values[key] = (w / key).integer(value[key], minimum=minimum)
+            if values[key] > maximum:
+                raise (w / key).error(f"at most {maximum:,} (memory and time grow with it), received {values[key]:,}")
     if "prior_sensitivity" in value:
         factors = value["prior_sensitivity"]
         s = w / "prior_sensitivity"

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from ..inference import save_netcdf
-from ..inference.plots import _png, _pyplot, geweke_plot, pair_plot, predictive_plot
+from ..inference.plots import geweke_plot, pair_plot, plain, png, predictive_plot, subplots
 from ..inference.tables import distribution_parameters
 from ..io import atomic_write_bytes, atomic_write_text
 from .pipeline import StudyResult
@@ -183,8 +183,7 @@ def _tables(summary: dict, result: StudyResult) -> dict[str, Table]:
 
 def _frf_figure(result: StudyResult, best: dict[str, str]) -> bytes:
     """Measured |H1| of every condition (D2) with the posterior-mean model (Figure 4.1)."""
-    plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(7.0, 4.2), dpi=100)
+    fig, ax = subplots(figsize=(7.0, 4.2), dpi=100)
     prepared = result.prepared
     for i, (name, cond) in enumerate(prepared.conditions.items()):
         frf = cond.frfs[cond.first("D2")]
@@ -192,13 +191,13 @@ def _frf_figure(result: StudyResult, best: dict[str, str]) -> bytes:
         lo, hi = obs.omega_rad_s.min(), obs.omega_rad_s.max()
         pad = 0.5 * (hi - lo)
         keep = (frf.omega_rad_s >= max(lo - pad, 0)) & (frf.omega_rad_s <= hi + pad)
-        ax.plot(frf.omega_rad_s[keep], np.abs(frf.h1[keep]), ".", ms=3, color=f"C{i}", label=f"{name}: measured H1 (D2)")
+        ax.plot(frf.omega_rad_s[keep], np.abs(frf.h1[keep]), ".", ms=3, color=f"C{i}", label=plain(f"{name}: measured H1 (D2)"))
         fit = result.structure if name == prepared.study.structure.condition else result.models.get(best.get(name, ""))
         if fit is not None:
             theta = fit.model_means()
             s = frf.s[keep]
             ax.plot(frf.omega_rad_s[keep], np.abs(fit.model.evaluate(s, theta)), "-", lw=1, color=f"C{i}",
-                    label=f"{name}: {'structure' if fit is result.structure else best[name]} (posterior mean)")
+                    label=plain(f"{name}: {'structure' if fit is result.structure else best[name]} (posterior mean)"))
     ax.set_yscale("log")
     ax.set_xlabel("angular frequency ω [rad/s]")
     ax.set_ylabel("|accelerance| [1/kg]")
@@ -206,7 +205,7 @@ def _frf_figure(result: StudyResult, best: dict[str, str]) -> bytes:
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=7)
     fig.tight_layout()
-    return _png(fig)
+    return png(fig)
 
 
 def _apparent_mass_figure(result: StudyResult, condition: str) -> bytes | None:
@@ -220,12 +219,11 @@ def _apparent_mass_figure(result: StudyResult, condition: str) -> bytes | None:
     names = [m.name for m in result.prepared.study.models if m.condition == condition and m.name in result.models]
     if len(names) < 2:
         return None
-    plt = _pyplot()
     cond = result.prepared.conditions[condition]
     obs = cond.observations[cond.first("D2")]
     omega = obs.omega_rad_s
     s = obs.s
-    fig, (top, bottom) = plt.subplots(2, 1, figsize=(7.0, 6.0), dpi=100, sharex=True)
+    fig, (top, bottom) = subplots(2, 1, figsize=(7.0, 6.0), dpi=100, sharex=True)
     rng = np.random.default_rng(0)
     for i, name in enumerate(names):
         r = result.models[name]
@@ -237,7 +235,7 @@ def _apparent_mass_figure(result: StudyResult, condition: str) -> bytes | None:
         for ax, values in ((top, np.abs(h)), (bottom, np.degrees(np.angle(h)))):
             lo, mid, hi = np.quantile(values, [0.025, 0.5, 0.975], axis=0)
             ax.fill_between(omega, lo, hi, color=f"C{i}", alpha=0.25)
-            ax.plot(omega, mid, color=f"C{i}", lw=1.2, label=name)
+            ax.plot(omega, mid, color=f"C{i}", lw=1.2, label=plain(name))
     structure = result.structure
     theta = structure.model_means()
     g = structure.model.evaluate(s, theta)
@@ -254,32 +252,31 @@ def _apparent_mass_figure(result: StudyResult, condition: str) -> bytes | None:
     top.set_ylabel("|H| [kg]")
     bottom.set_ylabel("phase of H [deg]")
     bottom.set_xlabel("s = iω (+ 1/τ); ω [rad/s]")
-    top.set_title(f"Apparent mass of each candidate (95 % band), {condition}", fontsize=10)
+    top.set_title(plain(f"Apparent mass of each candidate (95 % band), {condition}"), fontsize=10)
     top.legend(fontsize=7)
     for ax in (top, bottom):
         ax.grid(alpha=0.3)
     fig.tight_layout()
-    return _png(fig)
+    return png(fig)
 
 
 def _bayes_figure(summary: dict) -> bytes | None:
-    plt = _pyplot()
     selections = [(c, s) for c, s in summary["model_selection"].items() if len(s["order"]) > 1]
     if not selections:
         return None
-    fig, axes = plt.subplots(1, len(selections), figsize=(6.5 * len(selections), 3.8), dpi=100, squeeze=False)
+    fig, axes = subplots(1, len(selections), figsize=(6.5 * len(selections), 3.8), dpi=100, squeeze=False)
     for ax, (condition, sel) in zip(axes[0], selections):
         best = sel["order"][0]
         values = [summary["bayes_factors_2lnK"][best][m] for m in sel["order"]]
-        ax.barh(sel["order"][::-1], values[::-1], color="C0")
+        ax.barh([plain(m) for m in sel["order"][::-1]], values[::-1], color="C0")
         for x, level in ((2, "positive"), (6, "strong"), (10, "very strong")):
             ax.axvline(x, color="k", lw=0.6, ls="--")
             ax.text(x, len(values) - 0.5, level, fontsize=7, rotation=90, va="top")
         ax.set_xscale("symlog", linthresh=10)
-        ax.set_xlabel(f"2 ln K of {best} over each model")
-        ax.set_title(f"Model selection, condition {condition}")
+        ax.set_xlabel(plain(f"2 ln K of {best} over each model"))
+        ax.set_title(plain(f"Model selection, condition {condition}"))
     fig.tight_layout()
-    return _png(fig)
+    return png(fig)
 
 
 def write_study_outputs(result: StudyResult, summary: dict, folder: Path, relative_to: Path) -> StudyFiles:

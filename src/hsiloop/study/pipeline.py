@@ -484,8 +484,12 @@ def worker_setup(parent: int, log_level: int) -> None:
     """In a worker: log as the study's process does; exit as soon as it is gone (killed), not at the stage's end."""
     import threading
 
+    import signal
+
     logging.basicConfig(level=log_level, format="%(levelname)s %(name)s: %(message)s")
     logging.getLogger("hsiloop").setLevel(log_level)
+    # Ctrl-C reaches the whole process group: the parent stops the workers, which print nothing.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
     def watch() -> None:
         while True:
@@ -501,29 +505,41 @@ def _run_pool(prepared, workers, pending, running, ready, start, finish) -> None
     import multiprocessing
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
-    with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
-                             initializer=worker_setup,
-                             initargs=(os.getpid(), logging.getLogger("hsiloop").getEffectiveLevel())) as pool:
-        def submit(i, stage, inputs):
-            running[pool.submit(_run_stage, prepared[i], stage, inputs)] = (i, stage)
+    before = set(multiprocessing.active_children())
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"), initializer=worker_setup,
+                               initargs=(os.getpid(), logging.getLogger("hsiloop").getEffectiveLevel()))
 
-        try:
-            while pending or running:
-                for i, stage in ready():
-                    if len(running) >= workers:
-                        break
-                    start(i, stage, submit)
-                if not running:
-                    continue
-                done, _ = wait(list(running), return_when=FIRST_COMPLETED)
-                for future in done:
-                    i, stage = running.pop(future)
+    def submit(i, stage, inputs):
+        running[pool.submit(_run_stage, prepared[i], stage, inputs)] = (i, stage)
+
+    try:
+        while pending or running:
+            for i, stage in ready():
+                if len(running) >= workers:
+                    break
+                start(i, stage, submit)
+            if not running:
+                continue
+            done, _ = wait(list(running), return_when=FIRST_COMPLETED)
+            for future in done:
+                i, stage = running.pop(future)
+                finish(i, stage, *future.result())
+    except BaseException:
+        # Interrupted (Ctrl-C, SIGTERM) or failed: keep every stage that completed meanwhile, then stop the
+        # running ones at once instead of waiting for them to end.
+        for future, (i, stage) in list(running.items()):
+            if future.done() and not future.cancelled() and future.exception() is None:
+                try:
                     finish(i, stage, *future.result())
-        except BaseException:
-            for future in running:
-                future.cancel()
-            pool.shutdown(wait=False, cancel_futures=True)
-            raise
+                except BaseException:  # noqa: BLE001 - the original interruption is what to report
+                    logger.warning("%s: completed but could not be checkpointed", stage)
+        for future in running:
+            future.cancel()
+        for child in set(multiprocessing.active_children()) - before:  # this pool's workers, started on demand
+            child.terminate()
+        pool.shutdown(wait=True, cancel_futures=True)
+        raise
+    pool.shutdown(wait=True)
 
 
 def run_pipeline(prepared: PreparedStudy, checkpoints: Checkpoints, *, workers: int = 1) -> StudyResult:

@@ -17,6 +17,7 @@ import numpy as np
 from ..configurations import CONFIGURATION_A_PI
 from ..errors import HsiloopError
 from ..identification import RecordPriors, structure_priors
+from ..io.files import MAX_RECORD_BYTES, regular_file
 from ..inference.distributions import Normal
 from ..inference.prior import JointPrior, body_damping_constraint, total_mass_prior
 from ..inference.tables import (
@@ -109,6 +110,10 @@ def read_record(spec: RecordSpec) -> Record:
     where = f"{spec.path} (condition '{spec.condition}', {spec.role})"
     if not spec.path.exists():
         raise HsiloopError(f"{where}: file not found")
+    try:
+        regular_file(spec.path, "record file", max_bytes=MAX_RECORD_BYTES)
+    except HsiloopError as exc:
+        raise HsiloopError(f"{where}: {str(exc).removeprefix(f'{spec.path}: ')}") from None
     o = spec.options
     try:
         if spec.format == "delimited":
@@ -186,6 +191,9 @@ def _conditions(study: Study, wanted: list[str] | None = None) -> dict[str, Cond
         frfs, observations = [], []
         for role, record in zip(roles[c], recs):
             where = f"{study.source}: condition '{c}', {role} ({record.source})"
+            if settings.pretrigger_s >= record.duration_s:
+                raise HsiloopError(f"{where}: frf.pretrigger_s ({settings.pretrigger_s:g} s) must be shorter than the record "
+                                   f"({record.duration_s:g} s)")
             try:
                 frf = estimate_frf([record], channel=settings.channel, exponential_tau_s=settings.exponential_tau_s,
                                    force_window_s=settings.force_window_s, pretrigger_s=settings.pretrigger_s,

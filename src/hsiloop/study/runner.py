@@ -7,7 +7,8 @@ Layout of the folder::
     <study>/tables/*.csv|md  the thesis' tables for this study
     <study>/figures/*.png
     <study>/posteriors/*.nc  ArviZ InferenceData, one per model
-    .hsiloop/checkpoints/    one file per completed stage (for --resume)
+    .hsiloop/checkpoints/    one data file (.npz, hashed, no pickle) per completed stage (for --resume)
+    .hsiloop/lock            held while a run writes here
 
 All inputs are checked before anything is written; every file is written
 atomically (temporary file, then rename).
@@ -107,10 +108,14 @@ def run_studies(
     began = time.perf_counter()
     prepared: list[PreparedStudy] = [prepare(s) for s in loaded]  # all input checks, before any output
     phases = {"prepare": time.perf_counter() - began}
-    out.mkdir(parents=True, exist_ok=True)
-    (out / MARKER).mkdir(exist_ok=True)
-    with folder_lock(out / MARKER / "lock", label=f"--out {out}"):
-        return _run_locked(prepared, out, resume=resume, progress=progress, workers=workers, began=began, phases=phases)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / MARKER).mkdir(exist_ok=True)
+        with folder_lock(out / MARKER / "lock", label=f"--out {out}"):
+            return _run_locked(prepared, out, resume=resume, progress=progress, workers=workers, began=began, phases=phases)
+    except OSError as exc:  # unwritable, inside a file, disk full, over a size limit: one line, never a traceback
+        where = f" ({exc.filename})" if getattr(exc, "filename", None) else ""
+        raise HsiloopError(f"--out {out}: cannot write the results: {exc.strerror or exc}{where}") from None
 
 
 def _run_locked(prepared: list[PreparedStudy], out: Path, *, resume: bool, progress: bool, workers: int | None,
