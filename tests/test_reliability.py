@@ -184,7 +184,7 @@ def test_checkpoints_hold_no_pickle_and_files_follow_the_umask(tiny_run):
             assert "__tree__" in npz.files and all(npz[k].dtype != object for k in npz.files)
     mask = os.umask(0o022)
     os.umask(mask)
-    for path in (out / "summary.json", out / "report.html", out / CHECKPOINTS / "structure.npz"):
+    for path in (out / "summary.json", out / "report.html", out / CHECKPOINTS / "structure.npz", out / "tiny" / "posteriors" / "PI.nc"):
         assert path.stat().st_mode & 0o777 == 0o666 & ~mask
 
 

@@ -211,6 +211,10 @@ def test_outputs_tables_figures_posteriors(small_run):
         assert (out / rel).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     idata = az.from_netcdf(out / files["posteriors"]["PI"])
     assert "occupant1.kp" in idata.posterior and idata.posterior.attrs["seed"] >= 0
+    # Lean files: evenly thinned to at most 8000 draws ([outputs] posterior_draws), the thinning recorded.
+    stride = idata.posterior.attrs["output_stride"]
+    assert idata.posterior.sizes["chain"] * idata.posterior.sizes["draw"] <= 8000 and stride >= 1
+    assert idata.log_likelihood["frf"].shape[:2] == (idata.posterior.sizes["chain"], idata.posterior.sizes["draw"])
     md = (out / "small_A" / "tables" / "bayes_factors_occupied.md").read_text()
     assert "PI" in md and "SDOF body" in md
     assert (out / "small_A" / "tables" / "predictive_scores.csv").stat().st_size > 0

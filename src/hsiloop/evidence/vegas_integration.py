@@ -140,7 +140,7 @@ def vegas_evidence(
     check_normalisation(normalisation)
     if not (isinstance(neval, (int, np.integer)) and neval > 0) or not (isinstance(n_repeats, (int, np.integer)) and n_repeats >= 2):
         raise HsiloopError(f"vegas_evidence: neval must be > 0 and n_repeats >= 2, received neval={neval!r}, n_repeats={n_repeats!r}")
-    for cols, dist in target.prior._columns:
+    for cols, dist in target.prior.column_blocks:
         if not np.all(np.isfinite(dist.log_pdf(dist.mean[None, :]))):
             raise HsiloopError(f"vegas_evidence: the prior {dist!r} of {[target.names[c] for c in cols]} is improper or degenerate")
     rng = np.random.default_rng(seed)

@@ -468,6 +468,16 @@ class JointPrior:
             return None
         return float(np.log(mean)), float(sdev / mean)
 
+    @property
+    def column_blocks(self) -> tuple[tuple[list[int], Distribution], ...]:
+        """Each block prior with the columns of theta it covers, in the order of the blocks."""
+        return tuple(self._columns)
+
+    @property
+    def stability_columns(self) -> list[int] | None:
+        """The columns of theta the stability model reads (None without a stability constraint)."""
+        return self._stability_columns
+
     def _columns_dist(self, column: int) -> Distribution:
         for cols, dist in self._columns:
             if column in cols:

@@ -43,9 +43,9 @@ def stable_probability(
     sqrt(sum_j (1 - p_j) / (p_j N) (1 + gamma_j)) with gamma_j = 2 for the
     chains' correlation (a conservative choice).
     """
-    columns = prior._columns
+    columns = prior.column_blocks
     dim = prior.dim
-    model_cols = prior._stability_columns
+    model_cols = prior.stability_columns
 
     def theta_of(u):
         theta = np.empty((u.shape[0], dim))

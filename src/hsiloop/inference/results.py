@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from ..io.atomic import default_file_mode
 from .diagnostics import _arviz
 from .likelihood import FRFLikelihood
 from .metropolis import MCMCResult
@@ -94,6 +95,7 @@ def save_netcdf(idata, path: str | os.PathLike) -> Path:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             idata.to_netcdf(tmp)
+        os.chmod(tmp, default_file_mode())  # mkstemp's 0600 is for secrets; results are shared
         os.replace(tmp, target)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

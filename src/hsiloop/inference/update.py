@@ -145,7 +145,7 @@ class UpdateResult:
 
     @property
     def idata(self):
-        """The ArviZ InferenceData (posterior, sample stats, log-likelihood, prior, observed data).
+        """The ArviZ InferenceData (posterior, sample stats, log-likelihood, prior, observed data) of every kept draw.
 
         Built on first use and not pickled or checkpointed: its pointwise
         log-likelihood is most of a result's size (50 MB for 128,000 draws at
@@ -153,10 +153,26 @@ class UpdateResult:
         """
         cached = self.__dict__.get("_idata")
         if cached is None:
-            cached = to_inference_data(self.mcmc, self.likelihood, self.prior_draws, attrs=self.idata_attrs,
-                                       hit_scales=self.hit_scales)
+            cached = self.inference_data()
             object.__setattr__(self, "_idata", cached)
         return cached
+
+    def inference_data(self, max_draws: int | None = None):
+        """The ArviZ InferenceData, the kept draws evenly thinned to at most ``max_draws`` in all (None: every one).
+
+        The thinning is the file's only (the posterior attribute
+        ``output_stride`` says by how much); the summaries, diagnostics and
+        scores of this result come from every kept draw.
+        """
+        mcmc, scales, stride = self.mcmc, self.hit_scales, 1
+        total = mcmc.samples.shape[0] * mcmc.samples.shape[1]
+        if max_draws is not None and total > max_draws:
+            stride = -(-total // max_draws)
+            mcmc = replace(mcmc, samples=mcmc.samples[:, ::stride], log_likelihood=mcmc.log_likelihood[:, ::stride],
+                           log_prior=mcmc.log_prior[:, ::stride], thin=mcmc.thin * stride)
+            scales = None if scales is None else scales[:, ::stride]
+        return to_inference_data(mcmc, self.likelihood, self.prior_draws, attrs={**self.idata_attrs, "output_stride": stride},
+                                 hit_scales=scales)
 
     def __getstate__(self) -> dict:
         state = dict(self.__dict__)

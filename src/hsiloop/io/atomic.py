@@ -6,10 +6,10 @@ import os
 import tempfile
 from pathlib import Path
 
-__all__ = ["atomic_write_bytes", "atomic_write_text"]
+__all__ = ["atomic_write_bytes", "atomic_write_text", "default_file_mode"]
 
 
-def _file_mode() -> int:
+def default_file_mode() -> int:
     """0o666 less the process' umask, as open() would create a file (mkstemp's 0o600 is for secrets).
 
     Read from /proc where it exists: setting and restoring the umask to learn
@@ -36,7 +36,7 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
     fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
     try:
         if hasattr(os, "fchmod"):  # POSIX
-            os.fchmod(fd, _file_mode())
+            os.fchmod(fd, default_file_mode())
         with os.fdopen(fd, "wb") as handle:
             handle.write(data)
             handle.flush()

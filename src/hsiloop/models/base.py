@@ -170,6 +170,10 @@ class TransferModel(abc.ABC):
     def _rational(self, theta: NDArray[np.float64]) -> RationalBatch:
         """The transfer function for a validated batch (n_draws, n_params)."""
 
+    def as_batch(self, theta: ArrayLike | None = None, *, check: bool = True) -> tuple[NDArray[np.float64], bool]:
+        """``theta`` as a validated 2-D batch (n_draws, n_params), and whether a single vector was given."""
+        return self._batch(theta, check)
+
     def rational(self, theta: ArrayLike | None = None, *, check: bool = True) -> RationalBatch:
         """Numerator and denominator coefficients for a batch of parameters.
 

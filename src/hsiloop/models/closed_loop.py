@@ -98,6 +98,11 @@ class ClosedLoop(TransferModel):
         if all(model.values is not None for _, model in parts):
             self._values = np.concatenate([model.values for _, model in parts]) if params else np.zeros(0)
 
+    @property
+    def parameter_slices(self) -> tuple[slice, ...]:
+        """Where each component's parameters sit in theta: the structure's, then each occupant's."""
+        return tuple(self._slices)
+
     def occupant_polynomials(self, theta: NDArray[np.float64]) -> tuple[NDArray, int, NDArray, int]:
         """prod_i dH_i and sum_i nH_i prod_{j != i} dH_j of a batch, each as (coefficients, power of s).
 
@@ -105,7 +110,7 @@ class ClosedLoop(TransferModel):
         characteristic polynomial is dG prod dH + nG sum (the continuation of
         :func:`~hsiloop.models.tracking.track_modes` scales the second term).
         """
-        hs = [h._rational(theta[:, sl]) for h, sl in zip(self.occupants.values(), self._slices[1:])]
+        hs = [h.rational(theta[:, sl], check=False) for h, sl in zip(self.occupants.values(), self._slices[1:])]
         prod_den, prod_power = hs[0].denominator, hs[0].denominator_s_power
         sum_num, sum_power = hs[0].numerator, hs[0].numerator_s_power
         for h in hs[1:]:
@@ -120,7 +125,7 @@ class ClosedLoop(TransferModel):
         return prod_den, prod_power, sum_num, sum_power
 
     def _rational(self, theta: NDArray[np.float64]) -> RationalBatch:
-        g = self.structure._rational(theta[:, self._slices[0]])
+        g = self.structure.rational(theta[:, self._slices[0]], check=False)
         if not self.occupants:
             return g
         prod_den, prod_power, sum_num, sum_power = self.occupant_polynomials(theta)

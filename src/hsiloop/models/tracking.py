@@ -69,7 +69,7 @@ def _horner(coefficients: NDArray, s: NDArray) -> tuple[NDArray, NDArray]:
 
 def _parts(loop: ClosedLoop, theta: NDArray) -> tuple[NDArray, NDArray]:
     """A = dG prod dH and B = nG sum nH prod_{j!=i} dH, as full coefficient arrays of one length."""
-    g = loop.structure._rational(theta[:, loop._slices[0]])
+    g = loop.structure.rational(theta[:, loop.parameter_slices[0]], check=False)
     prod_den, prod_power, sum_num, sum_power = loop.occupant_polynomials(theta)
     a = _with_power(poly_mul(g.denominator, prod_den), g.denominator_s_power + prod_power)
     b = _with_power(poly_mul(g.numerator, sum_num), g.numerator_s_power + sum_power)
@@ -138,8 +138,8 @@ def track_modes(loop: ClosedLoop, theta: ArrayLike | None = None, *, n_steps: in
         raise HsiloopError("track_modes: expected a ClosedLoop with at least one occupant")
     if not (isinstance(n_steps, int) and n_steps >= 1):
         raise HsiloopError(f"track_modes: n_steps must be an integer >= 1, received {n_steps!r}")
-    batch, single = loop._batch(theta, check)
-    empty = modal_properties(loop.structure.poles(batch[:, loop._slices[0]], check=False))
+    batch, single = loop.as_batch(theta, check=check)
+    empty = modal_properties(loop.structure.poles(batch[:, loop.parameter_slices[0]], check=False))
     start = empty.pole
     a, b = _parts(loop, batch)
     ends, ok = _follow(a, b, start, n_steps)

@@ -205,6 +205,7 @@ class Study:
     source: str
     raw: dict
     people: dict = field(default_factory=dict)
+    outputs: dict = field(default_factory=dict)
 
     @property
     def fingerprint(self) -> str:
@@ -244,7 +245,7 @@ def parse_study(text: str, source: str = "<study>", *, base: str | os.PathLike =
     except tomllib.TOMLDecodeError as exc:
         raise HsiloopError(f"{source}: not valid TOML: {exc}") from None
     top = Where(source, LineIndex(text))
-    top.table(raw, ("study", "data", "frf", "structure", "models", "groups", "sampler", "evidence", "people"),
+    top.table(raw, ("study", "data", "frf", "structure", "models", "groups", "sampler", "evidence", "people", "outputs"),
               ("study", "data", "structure", "models"))
     w = top / "study"
     study = w.table(raw["study"], ("name", "description", "seed", "error"), ("name", "seed"))
@@ -293,7 +294,22 @@ def parse_study(text: str, source: str = "<study>", *, base: str | os.PathLike =
             if key != "*" and key not in conditions:
                 raise (top / "people" / person.name / "mass_kg" / key).error(
                     f"no such condition; conditions are {', '.join(dict.fromkeys(conditions))}")
-    return Study(name, description, seed, error, data, frf, structure, models, groups, sampler, evidence, source, raw, people)
+    outputs = _outputs(top / "outputs", raw.get("outputs", {}))
+    return Study(name, description, seed, error, data, frf, structure, models, groups, sampler, evidence, source, raw, people,
+                 outputs)
+
+
+#: Kept draws a posterior file holds by default (evenly thinned; the summaries use every draw).
+POSTERIOR_FILE_DRAWS = 8000
+
+
+def _outputs(w: Where, value: Any) -> dict:
+    value = w.table(value, ("posterior_draws",))
+    out = {"posterior_draws": POSTERIOR_FILE_DRAWS}
+    if "posterior_draws" in value:
+        v = value["posterior_draws"]
+        out["posterior_draws"] = None if v == "all" else (w / "posterior_draws").integer(v, minimum=1000)
+    return out
 
 
 def _people(w: Where, value: Any) -> dict[str, PersonSpec]:

@@ -14,6 +14,7 @@ from ..inference import save_netcdf
 from ..inference.plots import geweke_plot, pair_plot, plain, png, predictive_plot, subplots
 from ..inference.tables import distribution_parameters
 from ..io import atomic_write_bytes, atomic_write_text
+from .config import POSTERIOR_FILE_DRAWS
 from .pipeline import StudyResult
 from .schema import file_name
 
@@ -317,7 +318,9 @@ def write_study_outputs(result: StudyResult, summary: dict, folder: Path, relati
         files.figures[key] = rel(path)
     for name, r in fits.items():
         path = folder / "posteriors" / f"{file_name(name)}.nc"
-        save_netcdf(r.idata, path)
+        # Thinned to what the diagnostics and the predictive scores need ([outputs] posterior_draws = "all": every draw).
+        save_netcdf(r.inference_data(max_draws=result.prepared.study.outputs.get("posterior_draws", POSTERIOR_FILE_DRAWS)),
+                    path)
         files.posteriors[name] = rel(path)
     return files
 
