@@ -395,3 +395,24 @@ def test_a_name_with_mathtext_runs_and_is_drawn_as_written(tmp_path):
     assert main(["run", str(study), "--out", str(out), "--quiet", "--workers", "1"]) == 0
     summary = json.loads((out / "summary.json").read_text())
     assert "PI $\\frac{1}{2}$" in summary["studies"]["tiny"]["models"]
+
+
+def test_a_file_size_limit_mid_run_is_one_line_and_leaves_no_partial_file(tmp_path):
+    """RLIMIT_FSIZE below a checkpoint's size: the write fails with EFBIG (Python ignores SIGXFSZ) in a stage."""
+    import resource
+    import subprocess
+    import sys
+
+    study = _study(tmp_path)
+    out = tmp_path / "out"
+
+    def limit():
+        resource.setrlimit(resource.RLIMIT_FSIZE, (100_000, 100_000))
+
+    proc = subprocess.run([sys.executable, "-m", "hsiloop.cli", "run", str(study), "--out", str(out), "--quiet", "-j", "1"],
+                          capture_output=True, text=True, preexec_fn=limit, timeout=300)
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "cannot write the results: File too large" in lines[0]
+    assert not [p for p in out.rglob("*") if p.name.endswith(".tmp")]
+    assert not (out / "summary.json").exists()

@@ -439,9 +439,14 @@ def test_a_run_killed_by_sigterm_resumes_to_the_same_summary(small_run, tmp_path
     assert proc.poll() is None, "the run ended before it could be killed"
     workers = [p for p in _children_of(proc.pid) if "spawn_main" in _command_line(p)]
     assert len(workers) == 2
+    done = {p.name for p in checkpoints.iterdir()}
     proc.send_signal(signal.SIGTERM)
+    signalled = time.monotonic()
     _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130 and "--resume" in err.strip().splitlines()[-1]
+    # Issue 12: the running stages are stopped, not waited for, and every completed one is kept; one line.
+    assert time.monotonic() - signalled < 2.0
+    assert done <= {p.name for p in checkpoints.iterdir()}
+    assert proc.returncode == 130 and len(err.strip().splitlines()) == 1 and "--resume" in err
     assert not (out / "summary.json").exists()
     time.sleep(1.5)  # the workers watch their parent every 0.5 s
     assert [w for w in workers if "spawn_main" in _command_line(w)] == []
