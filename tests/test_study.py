@@ -144,7 +144,15 @@ def test_unknown_key_names_file_key_line_and_suggestion(tmp_path):
 
 def test_summary_has_the_documented_shape(small_run):
     _, a, b = small_run
-    assert a["schema_version"] == 2 and set(a["software"]) >= {"python", "hsiloop", "numpy"}
+    assert a["schema_version"] == 3 and set(a["software"]) >= {"python", "hsiloop", "numpy"}
+    from hsiloop.study import validate_summary
+
+    validate_summary(a)  # the shipped JSON Schema
+    validate_summary(b)
+    broken = json.loads(json.dumps(a))
+    broken["studies"]["small A"]["models"]["PI"]["ppc_coverage"] = 1.5
+    with pytest.raises(HsiloopError, match=r"studies/small A/models/PI/ppc_coverage: 1.5 is greater than the maximum of 1"):
+        validate_summary(broken)
     study = a["studies"]["small A"]
     for name, p in study["structure"]["parameters"].items():
         assert p["hdi_95"][0] <= p["mean"] <= p["hdi_95"][1] and p["sd"] > 0, name

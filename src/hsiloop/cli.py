@@ -70,17 +70,21 @@ def demo(out_dir: str, resume: bool, quiet: bool, workers: int | None) -> None:
     _finish(summary, out_dir)
 
 
-@cli.command(short_help="Run a study file: calibration, evidence, groups, report.")
-@click.argument("study", type=click.Path(dir_okay=False))
+@cli.command(short_help="Run study files: calibration, evidence, groups, report.")
+@click.argument("studies", nargs=-1, required=True, type=click.Path(dir_okay=False), metavar="STUDY...")
 @click.option("--out", "out_dir", default=None, type=click.Path(file_okay=False),
-              help=_OUT_HELP + "  [default: results-<study file name>]")
+              help=_OUT_HELP + "  [default: results-<study file name>, or results for several]")
 @click.option("--resume", is_flag=True, help="Continue an interrupted run from its last completed stage.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 @click.option("-j", "--workers", type=click.IntRange(min=1), default=None,
               help="Stages run at a time, each in its own process; the numbers do not depend on it.  "
-                   "[default: the number of cores, at most 4]")
-def run(study: str, out_dir: str | None, resume: bool, quiet: bool, workers: int | None) -> None:
-    """Run the study described by the file STUDY (TOML).
+                   "[default: the number of cores, at most 4; with --scheduler, the cluster's threads]")
+@click.option("--scheduler", default=None, metavar="ADDRESS",
+              help="Run the stages on a Dask distributed cluster (tcp://host:8786); needs hsiloop[dask]. "
+                   "Checkpoints and outputs are written here; the numbers are the same.")
+def run(studies: tuple[str, ...], out_dir: str | None, resume: bool, quiet: bool, workers: int | None,
+        scheduler: str | None) -> None:
+    """Run the studies described by the files STUDY... (TOML), as one graph of stages.
 
     Stages: empty structure (fit on D1, calibration on D2, check on D3); each
     candidate occupant model with the structure's posterior as prior; the
@@ -88,8 +92,8 @@ def run(study: str, out_dir: str | None, resume: bool, quiet: bool, workers: int
     """
     from .study import run_studies
 
-    out = out_dir or f"results-{Path(study).stem}"
-    summary = run_studies([study], out, resume=resume, progress=not quiet, workers=workers)
+    out = out_dir or (f"results-{Path(studies[0]).stem}" if len(studies) == 1 else "results")
+    summary = run_studies(list(studies), out, resume=resume, progress=not quiet, workers=workers, scheduler=scheduler)
     _finish(summary, out)
 
 

@@ -4,7 +4,7 @@ from .config import Study, load_study, parse_study
 from .pipeline import Checkpoints, GroupPrediction, StudyResult, run_pipeline, run_pipelines, stage_seed
 from .prepare import PreparedStudy, prepare
 from .runner import run_studies
-from .summary import SCHEMA_VERSION, study_summary
+from .summary import SCHEMA_VERSION, study_summary, validate_summary
 
 __all__ = [
     "SCHEMA_VERSION",
@@ -21,4 +21,5 @@ __all__ = [
     "run_studies",
     "stage_seed",
     "study_summary",
+    "validate_summary",
 ]

@@ -22,6 +22,7 @@ import os
 import time
 import zlib
 from collections.abc import Callable, Mapping
+from concurrent.futures import Executor
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -53,14 +54,10 @@ from .config import GroupSpec
 from .prepare import PreparedStudy, build_occupant
 from .schema import file_name
 
-__all__ = ["Checkpoints", "GroupPrediction", "StudyResult", "predict_group", "run_pipeline", "run_pipelines", "stage_fingerprints",
-           "stage_graph", "stage_seed", "worker_setup"]
+__all__ = ["Checkpoints", "GroupPrediction", "StudyResult", "predict_group", "run_pipeline", "run_pipelines", "run_stage",
+           "stage_fingerprints", "stage_graph", "stage_seed", "worker_setup"]
 
 logger = logging.getLogger(__name__)
-
-
-#: Environment variables that cap a worker's BLAS / OpenMP threads.
-_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 
 
 #: Scheduling order of stage kinds (longest work first).
@@ -396,15 +393,20 @@ def run_pipelines(
     *,
     workers: int = 1,
     progress: Callable[[str, str], None] | None = None,
+    executor: Executor | None = None,
 ) -> list[StudyResult]:
     """Run (or resume) every stage of several prepared studies, ``workers`` stages at a time.
 
     Stages form a graph (structure -> each model -> its evidence; structure and
     members -> each group); a stage starts as soon as what it needs is done, in
-    a worker process when ``workers > 1``. Every stage's numbers depend only on
-    the study's seed and the stage's name, so the schedule does not change
-    them. ``progress(study, stage)`` is called as each stage finishes. A stage
-    that needs a failed model is recorded as failed without running.
+    a worker process when ``workers > 1``, or on ``executor`` when one is given
+    (any ``concurrent.futures.Executor``, e.g. a Dask cluster's
+    ``Client.get_executor()``). Every stage's numbers depend only on the
+    study's seed and the stage's name, and each stage runs with single-threaded
+    BLAS wherever it runs, so neither the schedule nor the executor changes
+    them. Checkpoints are written here, in the calling process.
+    ``progress(study, stage)`` is called as each stage finishes. A stage that
+    needs a failed model is recorded as failed without running.
     """
     if len(prepared) != len(checkpoints):
         raise HsiloopError("run_pipelines: one Checkpoints per study is needed")
@@ -455,29 +457,73 @@ def run_pipelines(
         inputs = {n: values[i][n] for n in graphs[i][stage]}
         submit(i, stage, inputs)
 
-    if workers <= 1:
+    if executor is not None:
+        _run_on(executor, prepared, max(1, workers), pending, running, ready, start, finish)
+    elif workers <= 1:
         def run_here(i, stage, inputs):
-            finish(i, stage, *_run_stage(prepared[i], stage, inputs))
+            finish(i, stage, *run_stage(prepared[i], stage, inputs))
 
         while pending:
             for i, stage in ready()[:1]:
                 start(i, stage, run_here)
     else:
-        # Fresh interpreters with single-threaded BLAS: workers with OpenBLAS'
-        # default thread pool ran each stage 3-4x slower, two of them on two cores.
-        # The pool starts its processes on demand, so the variables stay set
-        # until it is shut down.
-        saved = {k: os.environ.get(k) for k in _THREAD_VARIABLES}
-        os.environ.update({k: "1" for k in _THREAD_VARIABLES})
-        try:
-            _run_pool(prepared, workers, pending, running, ready, start, finish)
-        finally:
-            for k, v in saved.items():
-                if v is None:
-                    os.environ.pop(k, None)
-                else:
-                    os.environ[k] = v
+        _run_pool(prepared, workers, pending, running, ready, start, finish)
     return [_collect(p, v, s) for p, v, s in zip(prepared, values, seconds)]
+
+
+def run_stage(prepared: PreparedStudy, stage: str, inputs: dict[str, Any]) -> tuple[Any, float]:
+    """One stage's work with single-threaded BLAS, wherever it runs (this process, a worker, a Dask worker).
+
+    Workers with OpenBLAS' default thread pool ran each stage 3-4x slower, two
+    of them on two cores; one thread everywhere also keeps the numbers the same
+    whichever executor runs the stage. The limit is threadpoolctl's, for this
+    call only: nothing in the process' environment changes.
+    """
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1):
+        return _run_stage(prepared, stage, inputs)
+
+
+def _schedule(submit, workers: int, pending, running, ready, start, finish) -> None:
+    """Submit ready stages while fewer than ``workers`` run; finish each as it completes."""
+    from concurrent.futures import FIRST_COMPLETED, wait
+
+    while pending or running:
+        for i, stage in ready():
+            if len(running) >= workers:
+                break
+            start(i, stage, submit)
+        if not running:
+            continue
+        done, _ = wait(list(running), return_when=FIRST_COMPLETED)
+        for future in done:
+            i, stage = running.pop(future)
+            finish(i, stage, *future.result())
+
+
+def _keep_completed(running, finish) -> None:
+    """After an interruption: checkpoint every stage that completed meanwhile; cancel the rest."""
+    for future, (i, stage) in list(running.items()):
+        if future.done() and not future.cancelled() and future.exception() is None:
+            try:
+                finish(i, stage, *future.result())
+            except BaseException:  # noqa: BLE001 - the original interruption is what to report
+                logger.warning("%s: completed but could not be checkpointed", stage)
+    for future in running:
+        future.cancel()
+
+
+def _run_on(executor: Executor, prepared, workers, pending, running, ready, start, finish) -> None:
+    """The scheduling loop on a caller's executor (a Dask cluster, say), ``workers`` stages at a time."""
+    def submit(i, stage, inputs):
+        running[executor.submit(run_stage, prepared[i], stage, inputs)] = (i, stage)
+
+    try:
+        _schedule(submit, workers, pending, running, ready, start, finish)
+    except BaseException:
+        _keep_completed(running, finish)
+        raise
 
 
 def worker_setup(parent: int, log_level: int) -> None:
@@ -503,38 +549,21 @@ def worker_setup(parent: int, log_level: int) -> None:
 def _run_pool(prepared, workers, pending, running, ready, start, finish) -> None:
     """The scheduling loop with a pool of ``workers`` spawned processes."""
     import multiprocessing
-    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+    from concurrent.futures import ProcessPoolExecutor
 
     before = set(multiprocessing.active_children())
     pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"), initializer=worker_setup,
                                initargs=(os.getpid(), logging.getLogger("hsiloop").getEffectiveLevel()))
 
     def submit(i, stage, inputs):
-        running[pool.submit(_run_stage, prepared[i], stage, inputs)] = (i, stage)
+        running[pool.submit(run_stage, prepared[i], stage, inputs)] = (i, stage)
 
     try:
-        while pending or running:
-            for i, stage in ready():
-                if len(running) >= workers:
-                    break
-                start(i, stage, submit)
-            if not running:
-                continue
-            done, _ = wait(list(running), return_when=FIRST_COMPLETED)
-            for future in done:
-                i, stage = running.pop(future)
-                finish(i, stage, *future.result())
+        _schedule(submit, workers, pending, running, ready, start, finish)
     except BaseException:
         # Interrupted (Ctrl-C, SIGTERM) or failed: keep every stage that completed meanwhile, then stop the
         # running ones at once instead of waiting for them to end.
-        for future, (i, stage) in list(running.items()):
-            if future.done() and not future.cancelled() and future.exception() is None:
-                try:
-                    finish(i, stage, *future.result())
-                except BaseException:  # noqa: BLE001 - the original interruption is what to report
-                    logger.warning("%s: completed but could not be checkpointed", stage)
-        for future in running:
-            future.cancel()
+        _keep_completed(running, finish)
         for child in set(multiprocessing.active_children()) - before:  # this pool's workers, started on demand
             child.terminate()
         pool.shutdown(wait=True, cancel_futures=True)

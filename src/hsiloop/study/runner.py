@@ -2,7 +2,7 @@
 
 Layout of the folder::
 
-    summary.json             every number, schema_version 2 (README "Outputs")
+    summary.json             every number, schema_version 3 (README "Outputs"; data/summary.schema.json)
     report.html              self-contained page: figures embedded
     <study>/tables/*.csv|md  the thesis' tables for this study
     <study>/figures/*.png
@@ -16,6 +16,7 @@ atomically (temporary file, then rename).
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import os
@@ -33,7 +34,7 @@ from .pipeline import Checkpoints, StudyResult, run_pipelines, stage_fingerprint
 from .prepare import PreparedStudy, prepare
 from .report import render_report
 from .schema import file_name
-from .summary import SCHEMA_VERSION, software_versions, study_summary
+from .summary import SCHEMA_VERSION, software_versions, study_summary, validate_summary
 
 __all__ = ["MARKER", "default_workers", "run_studies", "study_folder_name"]
 
@@ -81,6 +82,7 @@ def run_studies(
     resume: bool = False,
     progress: bool = True,
     workers: int | None = None,
+    scheduler: str | None = None,
 ) -> dict:
     """Run studies (objects or study-file paths) into ``out_dir`` and return the summary.
 
@@ -98,6 +100,11 @@ def run_studies(
         Stages run at a time, each in its own process (default: the number of
         cores, at most 4); 1 runs everything in this process. The numbers do
         not depend on it.
+    scheduler : str, optional
+        The address of a Dask distributed scheduler (``tcp://host:8786``):
+        the stages of every study run on its workers as one graph (``workers``
+        then defaults to the cluster's threads); checkpoints and outputs are
+        written here. Needs the ``dask`` extra. The numbers are the same.
     """
     loaded = [s if isinstance(s, Study) else load_study(s) for s in studies]
     names = [s.name for s in loaded]
@@ -109,17 +116,41 @@ def run_studies(
     prepared: list[PreparedStudy] = [prepare(s) for s in loaded]  # all input checks, before any output
     phases = {"prepare": time.perf_counter() - began}
     try:
-        out.mkdir(parents=True, exist_ok=True)
-        (out / MARKER).mkdir(exist_ok=True)
-        with folder_lock(out / MARKER / "lock", label=f"--out {out}"):
-            return _run_locked(prepared, out, resume=resume, progress=progress, workers=workers, began=began, phases=phases)
+        with _executor(scheduler) as (executor, threads):  # connected before anything is written
+            if executor is not None and workers is None:
+                workers = threads
+            out.mkdir(parents=True, exist_ok=True)
+            (out / MARKER).mkdir(exist_ok=True)
+            with folder_lock(out / MARKER / "lock", label=f"--out {out}"):
+                return _run_locked(prepared, out, resume=resume, progress=progress, workers=workers, began=began,
+                                   phases=phases, executor=executor)
     except OSError as exc:  # unwritable, inside a file, disk full, over a size limit: one line, never a traceback
         where = f" ({exc.filename})" if getattr(exc, "filename", None) else ""
         raise HsiloopError(f"--out {out}: cannot write the results: {exc.strerror or exc}{where}") from None
 
 
+@contextlib.contextmanager
+def _executor(scheduler: str | None):
+    """A Dask cluster's executor and its thread count, or (None, 0) without a scheduler."""
+    if scheduler is None:
+        yield None, 0
+        return
+    try:
+        from distributed import Client
+    except ImportError:
+        raise HsiloopError("--scheduler: Dask is not installed; pip install \"hsiloop[dask]\"") from None
+    try:
+        client = Client(scheduler, timeout="10s")
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise HsiloopError(f"--scheduler {scheduler}: cannot connect ({type(exc).__name__}: {exc})") from None
+    try:
+        yield client.get_executor(), max(1, sum(client.nthreads().values()))
+    finally:
+        client.close()
+
+
 def _run_locked(prepared: list[PreparedStudy], out: Path, *, resume: bool, progress: bool, workers: int | None,
-                began: float, phases: dict) -> dict:
+                began: float, phases: dict, executor=None) -> dict:
     """The stages and the outputs, with the output folder locked."""
     for stale in _temporaries(out):  # a run killed in the middle of a write leaves its temporary file
         stale.unlink(missing_ok=True)
@@ -144,7 +175,7 @@ def _run_locked(prepared: list[PreparedStudy], out: Path, *, resume: bool, progr
         workers = default_workers() if workers is None else workers
         results: list[StudyResult] = run_pipelines(
             prepared, [Checkpoints(f, stage_fingerprints(p), resume) for f, p in zip(folders, prepared)],
-            workers=workers, progress=tick)
+            workers=workers, progress=tick, executor=executor)
     finally:
         bar.close()
     phases["stages"] = time.perf_counter() - started
@@ -163,6 +194,10 @@ def _run_locked(prepared: list[PreparedStudy], out: Path, *, resume: bool, progr
     summary["phase_times_s"] = phases
     summary["workers"] = workers
     summary["total_run_time_s"] = time.perf_counter() - began
+    try:
+        validate_summary(summary)
+    except HsiloopError as exc:  # hsiloop's own bug, not the user's input: say so, keep the results
+        logger.error("%s; this is a bug in hsiloop (please report it); the file is written as it is", exc)
     atomic_write_text(out / "summary.json", json.dumps(summary, indent=2, allow_nan=False, default=_json_default))
     atomic_write_text(out / "report.html", render_report(out, summary, files))
     return summary

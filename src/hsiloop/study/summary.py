@@ -8,6 +8,7 @@ import warnings
 import numpy as np
 from numpy.typing import NDArray
 
+from ..errors import HsiloopError
 from ..evidence import bayes_factor_table, kass_raftery
 from ..inference import UpdateResult
 from ..inference.diagnostics import _arviz
@@ -18,12 +19,12 @@ from .doubts import result_doubts
 from .pipeline import StudyResult
 from .verdict import condition_verdict
 
-__all__ = ["SCHEMA_VERSION", "between_hits_note", "model_label", "mode_summary", "occupied_modes", "prediction_ranking", "software_versions", "study_summary",
+__all__ = ["SCHEMA_VERSION", "validate_summary", "between_hits_note", "model_label", "mode_summary", "occupied_modes", "prediction_ranking", "software_versions", "study_summary",
            "update_summary"]
 
 #: Version of the layout of summary.json; bumped when a key changes meaning, goes away or joins.
 #: 2: per model ``predictive_scores`` (held-out D3 log score, PSIS-LOO), per condition ``prediction`` and ``verdict``.
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 
 
 def _hdi(x: NDArray, prob: float = 0.95) -> list[float]:
@@ -140,6 +141,36 @@ def between_hits_note(mode: str) -> str:
                 "posterior describes the structure's typical (population) value and D3 is predicted as a new hit")
     return ("the thesis' reading: every hit is the same structure; calibrated on D2 alone (over-confident when hits "
             "scatter)")
+
+
+def validate_summary(summary: dict) -> None:
+    """Check a summary (as ``summary.json`` holds it) against the JSON Schema shipped with hsiloop.
+
+    Raises
+    ------
+    HsiloopError
+        Naming the first offending entry by its path, and what the schema expected.
+    """
+    import json
+    from importlib import resources
+
+    import jsonschema
+
+    schema = json.loads(resources.files("hsiloop.data").joinpath("summary.schema.json").read_text(encoding="utf-8"))
+    document = json.loads(json.dumps(summary, default=_plain))
+    errors = sorted(jsonschema.Draft202012Validator(schema).iter_errors(document), key=lambda e: list(e.path))
+    if errors:
+        first = errors[0]
+        raise HsiloopError(f"summary.json: {'/'.join(map(str, first.path)) or '(top)'}: {first.message}"
+                           + (f" (and {len(errors) - 1} more)" if len(errors) > 1 else ""))
+
+
+def _plain(value):
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    raise TypeError(f"not JSON serialisable: {type(value).__name__}")
 
 
 def software_versions() -> dict[str, str]:
