@@ -1,0 +1,268 @@
+"""A crowd on a modal structure: N occupants, each with its own H(s) at its own position, in the m x m modal form.
+
+With Lambda(s) the modal accelerances s^2 / (s^2 + 2 zeta_r omega_r s + omega_r^2)
+and psi_j the mass-normalised shapes at occupant j, the occupied accelerance
+between points o and i is
+
+    T_oi(s) = psi_o^T [Lambda(s)^-1 + sum_j H_j(s) psi_j psi_j^T]^-1 psi_i,
+
+an m x m system whatever N is (the N x N form is never built). The sum is one
+matrix product per block of frequencies: the occupants' H_j(s) (n_s x N)
+times their shapes' outer products (N x m(m+1)/2). For one mode and one point
+it is eq. 2.8 (``ClosedLoop``).
+
+The occupied structural modes are the roots of
+det(diag(s^2 + 2 zeta_r omega_r s + omega_r^2) + lambda s^2 sum_j H_j(s) psi_j psi_j^T),
+followed from the empty poles (lambda = 0) to the crowd (lambda = 1) by
+Newton's method on the determinant (det / det' = 1 / tr(D^-1 D')), with
+Aberth's deflation of the other modes' roots, a secant predictor and an
+adaptive lambda step that is taken only if every root stays nearest its own
+prediction: all modes at once, one-to-one with the empty modes. The
+occupants' own modes (a body's resonance) are other roots, not followed.
+
+Hand-written: no maintained package couples a modal model to many frequency-
+dependent apparent masses (python-control's feedback builds the N-input state
+space, scipy's eigensolvers need the dense N-degree-of-freedom model).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..errors import HsiloopError
+from ..models import Occupant, SDOFBody
+from ..models.modal import ModalProperties
+from ..polynomial import poly_eval
+from .modal import ModalStructure
+
+__all__ = ["Crowd", "OccupantGroup", "istructe_active", "istructe_passive"]
+
+#: Frequencies evaluated at a time (bounds the memory of the occupants' H(s): N x block complex values).
+_BLOCK = 256
+
+
+def istructe_passive(mass_kg: float = 75.0) -> SDOFBody:
+    """A passive (seated or standing) spectator: an SDOF body of 5.0 Hz and damping ratio 0.40.
+
+    IStructE (2008), *Dynamic performance requirements for permanent
+    grandstands subject to crowd action*, models the passive part of a crowd
+    this way. The mass per person is the user's: the guidance scales the
+    model to the crowd's mass; 75 kg is Table 1.1's person.
+    """
+    return SDOFBody.from_modal(mass_kg, 5.0, 0.40)
+
+
+def istructe_active(mass_kg: float = 75.0) -> SDOFBody:
+    """An active (jumping, bobbing) spectator: 2.3 Hz, damping ratio 0.25 (IStructE 2008; mass as :func:`istructe_passive`)."""
+    return SDOFBody.from_modal(mass_kg, 2.3, 0.25)
+
+
+@dataclass(frozen=True)
+class OccupantGroup:
+    """Occupants of one model kind, each with its own parameters and position.
+
+    Attributes
+    ----------
+    model : Occupant
+        The kind (its own parameter values, if any, are not used).
+    theta : ndarray, shape (n, n_params)
+        Each occupant's parameters, in the model's order.
+    shapes : ndarray, shape (n, n_modes)
+        The mass-normalised mode shapes psi at each occupant's position.
+    """
+
+    model: Occupant
+    theta: NDArray[np.float64]
+    shapes: NDArray[np.float64]
+
+    def __post_init__(self) -> None:
+        theta = np.atleast_2d(np.asarray(self.theta, dtype=float))
+        shapes = np.atleast_2d(np.asarray(self.shapes, dtype=float))
+        if theta.shape[0] != shapes.shape[0] or theta.shape[1] != self.model.n_params:
+            raise HsiloopError(f"OccupantGroup: theta must be (n, {self.model.n_params}) and shapes (n, n_modes) for the same "
+                               f"n occupants, received {theta.shape} and {shapes.shape}")
+        if not (np.all(np.isfinite(shapes)) and np.all(self.model.in_domain(theta))):
+            raise HsiloopError(f"OccupantGroup: every {self.model.kind} occupant needs valid parameters and finite shapes")
+        object.__setattr__(self, "theta", theta)
+        object.__setattr__(self, "shapes", shapes)
+
+    @property
+    def n(self) -> int:
+        """Number of occupants."""
+        return int(self.theta.shape[0])
+
+
+class Crowd:
+    """Occupants at positions on a modal structure.
+
+    Parameters
+    ----------
+    structure : ModalStructure
+    groups : sequence of OccupantGroup
+        Occupants by model kind (any number, any mix).
+
+    Examples
+    --------
+    >>> from hsiloop import PI
+    >>> floor = ModalStructure.from_sdof(m=350.8, c=28.9, k=383e3)
+    >>> crowd = Crowd.at_points(floor, [(PI(kp=33.7, ti=0.036), "point")])
+    >>> modes = crowd.modes()
+    >>> round(float(modes.natural_frequency_hz[0]), 3), round(float(modes.damping_ratio[0]), 4)
+    (5.023, 0.0398)
+    """
+
+    def __init__(self, structure: ModalStructure, groups: Sequence[OccupantGroup]) -> None:
+        groups = [g for g in groups if g.n > 0]
+        for g in groups:
+            if g.shapes.shape[1] != structure.n_modes:
+                raise HsiloopError(f"Crowd: shapes have {g.shapes.shape[1]} modes, the structure {structure.n_modes}")
+        self.structure, self.groups = structure, tuple(groups)
+        m = structure.n_modes
+        self._upper = np.triu_indices(m)
+        # Each occupant's psi psi^T, upper triangle: the coupling is H(s) @ this, one product per block of frequencies.
+        self._outer = [g.shapes[:, self._upper[0]] * g.shapes[:, self._upper[1]] for g in groups]
+        self._rational = [self._coefficients(g) for g in groups]
+
+    @classmethod
+    def at_points(cls, structure: ModalStructure, occupants: Sequence[tuple[Occupant, str]]) -> Crowd:
+        """Occupants with their own (fixed) parameters, each at a named point of the structure."""
+        by_kind: dict[type, list[tuple[Occupant, str]]] = {}
+        for occupant, point in occupants:
+            if occupant.values is None:
+                raise HsiloopError(f"Crowd.at_points: the {occupant.kind} occupant at {point!r} needs parameter values")
+            by_kind.setdefault(type(occupant), []).append((occupant, point))
+        groups = [OccupantGroup(items[0][0], np.array([o.values for o, _ in items]),
+                                structure.mass_normalised([p for _, p in items])) for items in by_kind.values()]
+        return cls(structure, groups)
+
+    @property
+    def n_occupants(self) -> int:
+        """Number of occupants."""
+        return sum(g.n for g in self.groups)
+
+    @staticmethod
+    def _coefficients(group: OccupantGroup) -> tuple[NDArray, NDArray, NDArray, NDArray]:
+        """Full numerator and denominator coefficients of each occupant's H, and their derivatives."""
+        r = group.model.rational(group.theta, check=False).cancel_common_s()
+        num, den = r.full_numerator(), r.full_denominator()
+        return num, den, _derivative(num), _derivative(den)
+
+    def coupling(self, s: ArrayLike, *, derivative: bool = False) -> NDArray[np.complex128]:
+        """sum_j H_j(s) psi_j psi_j^T at each point of ``s``: shape (n_points, n_modes, n_modes).
+
+        With ``derivative``, also the same sum of H_j'(s), as a second array
+        (both from one pass over the occupants).
+        """
+        s = np.asarray(s, dtype=complex).reshape(-1)
+        m = self.structure.n_modes
+        k = 2 if derivative else 1
+        out = np.zeros((k, s.size, m, m), dtype=complex)
+        for start in range(0, s.size, _BLOCK):
+            part = s[start : start + _BLOCK]
+            upper = np.zeros((k * part.size, len(self._upper[0])), dtype=complex)
+            for (num, den, dnum, dden), outer in zip(self._rational, self._outer):
+                n, d = poly_eval(num, part), poly_eval(den, part)
+                h = n / d
+                if derivative:
+                    h = np.concatenate([h, (poly_eval(dnum, part) - h * poly_eval(dden, part)) / d], axis=1)
+                # Complex H times real outer products as two real products: half the work of a complex one.
+                upper += h.real.T @ outer + 1j * (h.imag.T @ outer)
+            for i in range(k):
+                block = out[i, start : start + part.size]
+                rows = upper[i * part.size : (i + 1) * part.size]
+                block[:, self._upper[0], self._upper[1]] = rows
+                block[:, self._upper[1], self._upper[0]] = rows
+        return (out[0], out[1]) if derivative else out[0]
+
+    def frf(self, s: ArrayLike, output: str, input: str) -> NDArray[np.complex128]:
+        """The occupied accelerance from ``input`` to ``output`` at ``s`` [1/kg]: shape (n_points,)."""
+        s = np.asarray(s, dtype=complex).reshape(-1)
+        psi_o, psi_i = self.structure.mass_normalised(output), self.structure.mass_normalised(input)
+        system = self.coupling(s)
+        idx = np.arange(self.structure.n_modes)
+        system[:, idx, idx] += self.structure.modal_stiffness(s) / s[:, None] ** 2
+        return np.linalg.solve(system, np.broadcast_to(psi_i, (s.size, psi_i.size))[..., None])[..., 0] @ psi_o
+
+    def _newton(self, s: NDArray, scale: float, tolerance: float, max_iterations: int) -> tuple[NDArray, bool]:
+        """Newton's method on det(D(s)) from ``s`` (one start per mode), the crowd scaled by ``scale``."""
+        idx = np.arange(self.structure.n_modes)
+        w, z = self.structure.omega_rad_s, self.structure.damping_ratio
+        for _ in range(max_iterations):
+            c, dc = self.coupling(s, derivative=True)
+            s2 = s[:, None, None] ** 2
+            d = scale * s2 * c
+            d[:, idx, idx] += self.structure.modal_stiffness(s)
+            dd = scale * (2 * s[:, None, None] * c + s2 * dc)
+            dd[:, idx, idx] += 2 * s[:, None] + 2 * z * w
+            try:
+                newton = 1.0 / np.trace(np.linalg.solve(d, dd), axis1=1, axis2=2)  # det / det'
+            except np.linalg.LinAlgError:
+                return s, False
+            # Aberth's correction: the other modes' roots are roots of the same determinant; deflating them keeps
+            # the convergence quadratic when modes are close.
+            others = np.where(np.eye(s.size, dtype=bool), 0.0, 1.0 / np.where(np.eye(s.size, dtype=bool), 1.0,
+                                                                              s[:, None] - s[None, :])).sum(axis=1)
+            step = -newton / (1.0 - newton * others)
+            s = s + step
+            if np.all(np.abs(step) <= tolerance * np.abs(s)):
+                return s, True
+        return s, False
+
+    def modes(self, *, tolerance: float = 1e-11, max_iterations: int = 40, initial_step: float = 0.25) -> ModalProperties:
+        """The occupied structural modes, one per empty mode, by continuation from the empty poles.
+
+        Returns
+        -------
+        ModalProperties
+            Arrays of shape (n_modes,), in the order of the empty modes.
+
+        Raises
+        ------
+        HsiloopError
+            The continuation could not follow a mode (steps shrank below 1e-6),
+            or two modes ended on one root.
+        """
+        w, z = self.structure.omega_rad_s, self.structure.damping_ratio
+        s = -z * w + 1j * w * np.sqrt(np.clip(1 - z**2, 0, None))
+        if self.n_occupants == 0:
+            return _properties(s)
+        scale, step, last = 0.0, initial_step, 0.0
+        previous = s.copy()
+        while scale < 1.0:
+            target = min(1.0, scale + step)
+            # A secant predictor along the path, then Newton's corrector.
+            guess = s + (s - previous) * (target - scale) / last if last > 0 else s
+            found, ok = self._newton(guess, target, tolerance, max_iterations)
+            # A step is taken only if every root is nearest its own prediction (no mode landed on another's root)
+            # and none moved by more than a fifth of itself.
+            nearest = np.argmin(np.abs(found[:, None] - guess[None, :]), axis=1)
+            moved = np.abs(found - s)
+            if ok and np.all(nearest == np.arange(s.size)) and np.all(moved < 0.2 * np.abs(s)):
+                previous, s, last, scale = s, found, target - scale, target
+                step = min(2 * step, 1.0)
+            else:
+                step /= 2
+                if step < 1e-6:
+                    raise HsiloopError(f"Crowd.modes: the continuation could not follow the modes past {100 * scale:.4g} % "
+                                       "of the crowd")
+        gaps = np.where(np.eye(s.size, dtype=bool), np.inf, np.abs(s[:, None] - s[None, :]))
+        if np.any(gaps < 1e-6 * np.abs(s)[:, None]):
+            raise HsiloopError("Crowd.modes: two modes ended on one root; the modes are too close for the continuation")
+        return _properties(s)
+
+
+def _derivative(c: NDArray) -> NDArray:
+    """Coefficients (highest power first) of each polynomial's derivative."""
+    degree = c.shape[1] - 1
+    if degree == 0:
+        return np.zeros_like(c)
+    return c[:, :-1] * np.arange(degree, 0, -1)
+
+
+def _properties(poles: NDArray) -> ModalProperties:
+    modulus = np.abs(poles)
+    return ModalProperties(modulus / (2 * np.pi), -poles.real / modulus, poles)

@@ -1,0 +1,132 @@
+"""Crowds on modal structures (issue 14) against what hsiloop did not write: eq. 2.8 for one point, the assembled
+M, C, K of structure plus bodies, the dense state matrix's eigenvalues, and the closed-form two-DOF system."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hsiloop import PD, PI, PID, SDOF, ClosedLoop, SDOFBody
+from hsiloop.crowds import Crowd, ModalStructure, OccupantGroup, istructe_passive
+from hsiloop.errors import HsiloopError
+
+
+def _chain(n: int = 4):
+    """A supported chain of n masses with Rayleigh damping (classical), 3-25 Hz."""
+    masses = np.linspace(800.0, 1400.0, n)
+    k = np.zeros((n, n))
+    springs = np.linspace(4e6, 2e6, n + 1)
+    for i in range(n):
+        k[i, i] += springs[i] + springs[i + 1]
+        if i + 1 < n:
+            k[i, i + 1] = k[i + 1, i] = -springs[i + 1]
+    m = np.diag(masses)
+    c = 0.4 * m + 2e-4 * k
+    return m, c, k
+
+
+@pytest.mark.parametrize("occupants", [[PI(kp=33.7, ti=0.036)], [PID(kp=250.0, td=0.07, ti=0.02), SDOFBody(m=75.0, c=1800.0, k=7.1e4)],
+                                       [PD(kp=20.0, td=0.002), PI(kp=121.1, ti=1.23), PI(kp=129.8, ti=0.218)]])
+def test_colocated_occupants_on_one_mode_are_eq_2_8(occupants):
+    """One mode, one point: the modal form is ClosedLoop's G / (1 + G sum H) to 1e-10."""
+    floor = ModalStructure.from_sdof(m=350.8, c=28.9, k=383e3)
+    crowd = Crowd.at_points(floor, [(o, "point") for o in occupants])
+    loop = ClosedLoop(SDOF(m=350.8, c=28.9, k=383e3), {f"p{i}": o for i, o in enumerate(occupants)})
+    s = 1j * np.linspace(5.0, 80.0, 300) + 1.0 / 1.5
+    np.testing.assert_allclose(crowd.frf(s, "point", "point"), loop.evaluate(s), rtol=1e-10)
+    if loop.is_stable():
+        structural = loop.modes()
+        f = crowd.modes().natural_frequency_hz[0]
+        nearest = structural.natural_frequency_hz[np.argmin(np.abs(structural.natural_frequency_hz - f))]
+        assert f == pytest.approx(nearest, rel=1e-9)
+
+
+def _dense(m, c, k, dofs, bodies):
+    """Structure plus SDOF bodies, each its own degree of freedom tied to the structure by (k_b, c_b)."""
+    n, nb = m.shape[0], len(bodies)
+    big = [np.zeros((n + nb, n + nb)) for _ in range(3)]
+    for a, base in zip(big, (m, c, k)):
+        a[:n, :n] = base
+    for j, (d, (mb, cb, kb)) in enumerate(zip(dofs, bodies)):
+        b = n + j
+        big[0][b, b] = mb
+        for a, v in ((big[1], cb), (big[2], kb)):
+            a[d, d] += v
+            a[b, b] += v
+            a[d, b] -= v
+            a[b, d] -= v
+    return big
+
+
+@pytest.mark.parametrize("n_bodies", [1, 7, 50])
+def test_bodies_at_distinct_points_against_the_assembled_dense_model(n_bodies):
+    rng = np.random.default_rng(n_bodies)
+    m, c, k = _chain()
+    floor = ModalStructure.from_mdof(m, c, k, {f"dof{i}": i for i in range(4)})
+    dofs = rng.integers(0, 4, n_bodies)
+    bodies = [(rng.uniform(50, 100), rng.uniform(500, 3000), rng.uniform(3e4, 1.5e5)) for _ in range(n_bodies)]
+    crowd = Crowd.at_points(floor, [(SDOFBody(m=b[0], c=b[1], k=b[2]), f"dof{d}") for d, b in zip(dofs, bodies)])
+    big = _dense(m, c, k, dofs, bodies)
+    s = 1j * np.linspace(10.0, 200.0, 120) + 0.3
+    dense = np.array([x**2 * np.linalg.solve(big[0] * x**2 + big[1] * x + big[2], np.eye(len(big[0]))[:, 1])[3] for x in s])
+    np.testing.assert_allclose(crowd.frf(s, "dof3", "dof1"), dense, rtol=1e-9)
+
+
+@pytest.mark.parametrize("n_bodies", [3, 200])
+def test_occupied_modes_are_the_dense_eigenvalues_one_to_one(n_bodies):
+    rng = np.random.default_rng(100 + n_bodies)
+    m, c, k = _chain()
+    floor = ModalStructure.from_mdof(m, c, k, {f"dof{i}": i for i in range(4)})
+    dofs = rng.integers(0, 4, n_bodies)
+    bodies = [(rng.uniform(50, 100), rng.uniform(500, 3000), rng.uniform(3e4, 1.5e5)) for _ in range(n_bodies)]
+    crowd = Crowd.at_points(floor, [(SDOFBody(m=b[0], c=b[1], k=b[2]), f"dof{d}") for d, b in zip(dofs, bodies)])
+    found = crowd.modes().pole
+    big_m, big_c, big_k = _dense(m, c, k, dofs, bodies)
+    size = big_m.shape[0]
+    minv = np.linalg.inv(big_m)
+    state = np.block([[np.zeros((size, size)), np.eye(size)], [-minv @ big_k, -minv @ big_c]])
+    eig = np.linalg.eigvals(state)
+    for p in found:
+        assert np.min(np.abs(eig - p)) <= 1e-8 * abs(p)
+    assert len(set(np.round(found, 6))) == 4  # one-to-one with the four empty modes
+
+
+def test_the_istructe_passive_crowd_on_one_mode_is_the_closed_form_two_dof_system():
+    # A grandstand mode (6 Hz, 2 %, 40 t modal mass) and 150 spectators of 80 kg at its antinode.
+    mode = ModalStructure(np.array([6.0]), np.array([0.02]), np.array([40e3]), {"antinode": np.ones(1)})
+    person = istructe_passive(80.0)
+    assert np.sqrt(person.values[2] / person.values[0]) / (2 * np.pi) == pytest.approx(5.0)
+    crowd = Crowd.at_points(mode, [(person, "antinode")] * 150)
+    modes = crowd.modes()
+    # The crowd as one SDOF of 150 x 80 kg on the modal mass: a 2-DOF system's eigenvalues, by hand.
+    w, z, mc = 2 * np.pi * 6.0, 0.02, 150 * 80.0
+    wc, zc = 2 * np.pi * 5.0, 0.40
+    kc, cc = wc**2 * mc, 2 * zc * wc * mc
+    big_m = np.diag([40e3, mc])
+    big_k = np.array([[w**2 * 40e3 + kc, -kc], [-kc, kc]])
+    big_c = np.array([[2 * z * w * 40e3 + cc, -cc], [-cc, cc]])
+    minv = np.linalg.inv(big_m)
+    eig = np.linalg.eigvals(np.block([[np.zeros((2, 2)), np.eye(2)], [-minv @ big_k, -minv @ big_c]]))
+    p = modes.pole[0]
+    nearest = eig[np.argmin(np.abs(eig - p))]
+    assert modes.natural_frequency_hz[0] == pytest.approx(abs(nearest) / (2 * np.pi), rel=1e-8)
+    assert modes.damping_ratio[0] == pytest.approx(-nearest.real / abs(nearest), rel=1e-8)
+    assert modes.damping_ratio[0] > 0.05  # the crowd adds damping: a mass would not
+
+
+def test_groups_of_individually_different_people_and_bad_input():
+    floor = ModalStructure.from_mdof(*_chain(), {"a": 0, "b": 3})
+    theta = np.column_stack([np.full(10, 75.0), np.linspace(1000, 2000, 10), np.linspace(5e4, 9e4, 10)])
+    group = OccupantGroup(SDOFBody(), theta, np.tile(floor.mass_normalised("a"), (10, 1)))
+    one_by_one = Crowd.at_points(floor, [(SDOFBody(m=t[0], c=t[1], k=t[2]), "a") for t in theta])
+    s = 1j * np.linspace(10, 150, 40)
+    np.testing.assert_allclose(Crowd(floor, [group]).frf(s, "b", "a"), one_by_one.frf(s, "b", "a"), rtol=1e-12)
+    with pytest.raises(HsiloopError, match="no point 'c'"):
+        floor.mass_normalised("c")
+    with pytest.raises(HsiloopError, match="theta must be"):
+        OccupantGroup(SDOFBody(), theta[:, :2], np.zeros((10, 4)))
+    with pytest.raises(HsiloopError, match="not classical"):
+        m, c, k = _chain()
+        c = c.copy()
+        c[0, 3] = c[3, 0] = 500.0
+        ModalStructure.from_mdof(m, c, k, {"a": 0})
