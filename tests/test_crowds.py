@@ -130,3 +130,37 @@ def test_groups_of_individually_different_people_and_bad_input():
         c = c.copy()
         c[0, 3] = c[3, 0] = 500.0
         ModalStructure.from_mdof(m, c, k, {"a": 0})
+
+
+@pytest.mark.parametrize("n_people", [2, 20, 50])
+def test_controllers_at_distinct_points_against_python_control_mimo_feedback(n_people):
+    """PI controllers and SDOF bodies (the proper occupants) at distinct points: python-control's MIMO feedback of
+    the modal state space (inputs and outputs at the load and every occupant) with the occupants' block diagonal."""
+    control = pytest.importorskip("control")
+    rng = np.random.default_rng(n_people)
+    m, c, k = _chain()
+    points = {f"dof{i}": i for i in range(4)}
+    floor = ModalStructure.from_mdof(m, c, k, points)
+    where = [f"dof{d}" for d in rng.integers(0, 4, n_people)]
+    people = [PI(kp=rng.uniform(20, 130), ti=rng.uniform(0.05, 1.2)) if i % 2 else
+              SDOFBody(m=rng.uniform(50, 100), c=rng.uniform(500, 3000), k=rng.uniform(3e4, 1.5e5)) for i in range(n_people)]
+    crowd = Crowd.at_points(floor, list(zip(people, where)))
+    # Modal state space, inputs [f_1 .. f_n, load], outputs [a_1 .. a_n, a_out]:
+    # q'' = -w^2 q - 2 z w q' + Psi_in^T f;  a = Psi_out q''.
+    psi_in = floor.mass_normalised([*where, "dof1"])
+    psi_out = floor.mass_normalised([*where, "dof3"])
+    w, z = floor.omega_rad_s, floor.damping_ratio
+    nm = w.size
+    stiff = np.hstack([-np.diag(w**2), -np.diag(2 * z * w)])
+    structure = control.ss(np.vstack([np.hstack([np.zeros((nm, nm)), np.eye(nm)]), stiff]),
+                           np.vstack([np.zeros((nm, n_people + 1)), psi_in.T]), psi_out @ stiff, psi_out @ psi_in.T)
+    # The occupants block-diagonal (and a zero gain for the load), in negative feedback: f_j = -H_j a_j.
+    blocks = []
+    for p in people:
+        r = p.rational().cancel_common_s()
+        blocks.append(control.tf2ss(control.tf(r.full_numerator()[0], r.full_denominator()[0])))
+    blocks.append(control.ss([], [], [], [[0.0]]))
+    loop = control.feedback(structure, control.append(*blocks), sign=-1)
+    s = 1j * np.linspace(10.0, 200.0, 60) + 0.2
+    reference = np.array([loop(x)[n_people, n_people] for x in s])
+    np.testing.assert_allclose(crowd.frf(s, "dof3", "dof1"), reference, rtol=1e-8)
