@@ -75,6 +75,7 @@ def main() -> None:
     parser.add_argument("--people", type=int, default=10_000)
     parser.add_argument("--modes", type=int, default=20)
     parser.add_argument("--frequencies", type=int, default=1000)
+    parser.add_argument("--draws", type=int, default=200)
     args = parser.parse_args()
     rng = np.random.default_rng(2026)
     floor, shapes = structure(args.modes, args.people, rng)
@@ -97,6 +98,21 @@ def main() -> None:
         times.append(timed(lambda c=c: c.frf(s, "response", "load")) + timed(lambda c=c: c.modes(), 1))
     slope = np.polyfit(np.log(sizes), np.log(times), 1)[0]
     print("  growth: " + ", ".join(f"N={n}: {t:.3f} s" for n, t in zip(sizes, times)) + f"; fitted exponent {slope:.2f}")
+    # 200 crowds drawn from a population (its own uncertainty included): modes and FRF of each.
+    from hsiloop.crowds import fit_population, predict_crowd
+
+    people = []
+    for _ in range(12):  # twelve calibrated people's posteriors (normal in log space around their truths)
+        centre = np.array([np.log(80.0), np.log(0.3)]) + np.array([0.3, 0.5]) * rng.standard_normal(2)
+        people.append(np.exp(rng.multivariate_normal(centre, np.diag([0.05, 0.2]) ** 2, 2000)))
+    population = fit_population(PI(), people, rng=rng)
+    psi = shapes[: args.people] / np.sqrt(floor.modal_mass_kg)
+    start = time.perf_counter()
+    prediction = predict_crowd(floor, population, psi, n_draws=args.draws, rng=rng, s=s, output="response", input="load")
+    elapsed = time.perf_counter() - start
+    lo, mid, hi = prediction.band(prediction.damping_ratio[:, 0])
+    print(f"  {args.draws} population draws of the {args.people}-person crowd (modes and FRF each): {elapsed:.1f} s "
+          f"(target < 60 s); mode 1 damping {100 * mid:.2f} % [{100 * lo:.2f}, {100 * hi:.2f}]")
     for n in (50, 200, 400):
         fl, sh = structure(args.modes, n, np.random.default_rng(9))
         bodies = OccupantGroup(SDOFBody(), np.column_stack([np.full(n, 75.0), np.full(n, 2000.0), np.full(n, 8e4)]),

@@ -164,3 +164,51 @@ def test_controllers_at_distinct_points_against_python_control_mimo_feedback(n_p
     s = 1j * np.linspace(10.0, 200.0, 60) + 0.2
     reference = np.array([loop(x)[n_people, n_people] for x in s])
     np.testing.assert_allclose(crowd.frf(s, "dof3", "dof1"), reference, rtol=1e-8)
+
+
+def _synthetic_people(rng, n, mu, tau):
+    """People drawn from a known population, each 'calibrated' to a correlated normal posterior around the truth."""
+    phi = mu + tau * rng.standard_normal((n, 2))
+    people = []
+    for i in range(n):
+        sd = np.array([0.05, 0.2]) * rng.uniform(0.5, 2.0)
+        cov = np.diag(sd) @ np.array([[1.0, 0.5], [0.5, 1.0]]) @ np.diag(sd)
+        centre = rng.multivariate_normal(phi[i], cov)
+        people.append(np.exp(rng.multivariate_normal(centre, cov, 2000)))
+    return people
+
+
+def test_the_population_intervals_cover_the_known_population_over_replicates():
+    """12 people of a known PI population (log kp ~ N(ln 80, 0.3), log ti ~ N(ln 0.3, 0.5)), 25 replicates: the 95 %
+    intervals of the population mean and sd contain the truth in >= 88 % of them (each quantity)."""
+    from hsiloop.crowds import fit_population
+
+    mu, tau = np.array([np.log(80.0), np.log(0.3)]), np.array([0.3, 0.5])
+    hits = np.zeros((2, 2))
+    for rep in range(25):
+        rng = np.random.default_rng(1000 + rep)
+        population = fit_population(PI(), _synthetic_people(rng, 12, mu, tau), rng=rng, n_iterations=2000, burn_in=500)
+        assert population.log_scale == (True, True)
+        for j, name in enumerate(population.names):
+            iv = population.intervals()[name]
+            hits[0, j] += iv["mean"][0] <= mu[j] <= iv["mean"][1]
+            hits[1, j] += iv["sd"][0] <= tau[j] <= iv["sd"][1]
+    assert np.all(hits / 25 >= 0.88), hits / 25
+
+
+def test_crowds_drawn_from_a_population_give_bands_of_modes():
+    from hsiloop.crowds import fit_population, predict_crowd
+
+    rng = np.random.default_rng(5)
+    population = fit_population(PI(), _synthetic_people(rng, 10, np.array([np.log(80.0), np.log(0.3)]), np.array([0.3, 0.5])),
+                                rng=rng, n_iterations=1500, burn_in=500)
+    floor = ModalStructure.from_mdof(*_chain(), {f"dof{i}": i for i in range(4)})
+    psi = floor.mass_normalised([f"dof{i % 4}" for i in range(40)])
+    s = 1j * np.linspace(10, 150, 30)
+    prediction = predict_crowd(floor, population, psi, n_draws=30, rng=rng, s=s, output="dof3", input="dof1")
+    assert prediction.natural_frequency_hz.shape == (30, 4) and prediction.frf.shape == (30, 30)
+    lo, mid, hi = prediction.band(prediction.damping_ratio)
+    assert np.all(lo <= mid) and np.all(mid <= hi) and np.all(hi > lo)
+    assert np.all(mid > floor.damping_ratio)  # forty PI people add damping to every mode
+    with pytest.raises(HsiloopError, match="at least three people"):
+        fit_population(PI(), _synthetic_people(rng, 2, np.zeros(2), np.ones(2)), rng=rng)

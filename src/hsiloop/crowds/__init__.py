@@ -3,5 +3,8 @@ in the m x m modal form and the occupied modes by continuation."""
 
 from .crowd import Crowd, OccupantGroup, istructe_active, istructe_passive
 from .modal import ModalStructure
+from .population import Population, fit_population
+from .predict import CrowdPrediction, predict_crowd
 
-__all__ = ["Crowd", "ModalStructure", "OccupantGroup", "istructe_active", "istructe_passive"]
+__all__ = ["Crowd", "CrowdPrediction", "ModalStructure", "OccupantGroup", "Population", "fit_population", "istructe_active",
+           "istructe_passive", "predict_crowd"]
