@@ -416,3 +416,18 @@ def test_a_file_size_limit_mid_run_is_one_line_and_leaves_no_partial_file(tmp_pa
     assert len(lines) == 1 and "cannot write the results: File too large" in lines[0]
     assert not [p for p in out.rglob("*") if p.name.endswith(".tmp")]
     assert not (out / "summary.json").exists()
+
+
+def test_a_record_shorter_than_one_period_of_its_band_is_refused(tmp_path):
+    # 0.9 s of records, a band from 0.5 Hz: the FRF's lines are 1.1 Hz apart, the band's lowest period 2 s.
+    t = np.arange(0, 0.9, 1 / 200.0)
+    force = np.where(t < 0.005, 1000.0, 0.0) + 1e-3 * np.random.default_rng(0).standard_normal(t.size)
+    response = np.sin(2 * np.pi * 5 * t) * np.exp(-t) + 1e-3 * np.random.default_rng(1).standard_normal(t.size)
+    path = tmp_path / "r.csv"
+    path.write_text("t,f,a\n" + "\n".join(f"{a},{b},{c}" for a, b, c in zip(t, force, response)) + "\n")
+    study = _records_study(tmp_path, "r.csv")
+    text = study.read_text().replace('[structure]', '[frf]\npretrigger_s = 0.0\nselection = { method = "band", '
+                                                   'omega_min_rad_s = 3.0, omega_max_rad_s = 60.0 }\n[structure]')
+    study.write_text(text)
+    with pytest.raises(HsiloopError, match="shorter than one period of the lowest frequency"):
+        prepare(load_study(study))

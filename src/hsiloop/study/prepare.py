@@ -201,6 +201,10 @@ def _conditions(study: Study, wanted: list[str] | None = None) -> dict[str, Cond
             except HsiloopError as exc:
                 raise HsiloopError(f"{where}: {exc}") from None
             frfs.append(frf)
+            band = _selection_band(settings)
+            if band is not None and band[0] > 0 and record.duration_s * band[0] / (2 * np.pi) < 1.0:
+                raise HsiloopError(f"{where}: the record ({record.duration_s:g} s) is shorter than one period of the lowest "
+                                   f"frequency of the band ({band[0] / (2 * np.pi):.4g} Hz): its FRF's first line lies above it")
             observations.append(_observation(frf, settings, where))
         out[c] = Condition(c, tuple(recs), tuple(frfs), tuple(observations), settings, tuple(roles[c]))
     return out
