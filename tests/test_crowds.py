@@ -212,3 +212,88 @@ def test_crowds_drawn_from_a_population_give_bands_of_modes():
     assert np.all(mid > floor.damping_ratio)  # forty PI people add damping to every mode
     with pytest.raises(HsiloopError, match="at least three people"):
         fit_population(PI(), _synthetic_people(rng, 2, np.zeros(2), np.ones(2)), rng=rng)
+
+
+CROWD_SECTION = """
+[crowd]
+natural_frequency_hz = [4.2, 9.0]
+damping_ratio = [0.012, 0.015]
+modal_mass_kg = [9000.0, 12000.0]
+shapes = {{ midspan = [1.0, 0.05], quarter = [0.71, 1.0] }}
+positions = {{ midspan = 20, quarter = 10 }}
+scale = [0.5, 1.0, 2.0]
+n_draws = {n_draws}
+{who}
+frf = {{ output = "midspan", input = "quarter", frequency_hz = [2.0, 12.0], n_points = 80 }}
+"""
+
+
+def test_a_study_crowd_runs_from_the_command_line_checkpoints_and_resumes(tmp_path):
+    import json
+
+    from hsiloop.cli import main
+    from hsiloop.study import load_study, validate_summary
+
+    from .test_reliability import _study
+
+    study = _study(tmp_path)
+    study.write_text(study.read_text() + CROWD_SECTION.format(n_draws=12, who='model = "PI"'))
+    out = tmp_path / "out"
+    assert main(["crowd", str(study), "--out", str(out), "--quiet", "--workers", "1"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    validate_summary(summary)
+    crowd = summary["studies"]["tiny"]["crowd"]
+    assert [s["n_people"] for s in crowd["sizes"]] == [15, 30, 60] and crowd["n_draws"] == 12
+    for r in range(2):  # more people: lower frequencies and more damping, mode by mode
+        f = [s["modes"][r]["frequency_hz"]["median"] for s in crowd["sizes"]]
+        z = [s["modes"][r]["damping_ratio"]["median"] for s in crowd["sizes"]]
+        assert f[0] > f[1] > f[2] and z[0] < z[1] < z[2] and z[0] > crowd["empty_modes"][r]["damping_ratio"]
+    files = summary["studies"]["tiny"]["files"]["figures"]
+    assert {"crowd_modes", "crowd_frf"} <= set(files)
+    assert "The crowd" in (out / "report.html").read_text()
+    assert (out / ".hsiloop" / "checkpoints" / "tiny" / "crowd.npz").exists()
+    # Resumed: the crowd stage comes from its checkpoint, the same numbers.
+    assert main(["crowd", str(study), "--out", str(out), "--quiet", "--workers", "1", "--resume"]) == 0
+    assert json.loads((out / "summary.json").read_text())["studies"]["tiny"]["crowd"] == crowd
+    # A reference crowd needs no calibration of its own; a study without [crowd] is one clear line.
+    reference = load_study(study).crowd
+    assert reference.model == "PI"
+
+
+@pytest.mark.parametrize("who, message", [('model = "PJ"', "expected one of 'PI', 'PD'"),
+                                          ('population = ["PI", "PD"]', "three or more different candidates"),
+                                          ('reference = "istructe_passive"\nmodel = "PI"', "exactly one of")])
+def test_bad_crowd_sections_are_one_line(tmp_path, who, message):
+    from hsiloop.study import load_study
+
+    from .test_reliability import _study
+
+    study = _study(tmp_path)
+    study.write_text(study.read_text() + CROWD_SECTION.format(n_draws=5, who=who))
+    with pytest.raises(HsiloopError, match=message):
+        load_study(study)
+
+
+def test_the_crowd_command_needs_a_crowd_section(tmp_path, capsys):
+    from hsiloop.cli import main
+
+    from .test_reliability import _study
+
+    assert main(["crowd", str(_study(tmp_path)), "--out", str(tmp_path / "o")]) == 2
+    assert "no [crowd] section" in capsys.readouterr().err and not (tmp_path / "o").exists()
+
+
+def test_a_reference_crowd_needs_no_calibration(tmp_path):
+    from hsiloop.study import load_study, prepare
+    from hsiloop.study.crowd_stage import run_crowd
+    from hsiloop.study.pipeline import stage_graph
+
+    from .test_reliability import _study
+
+    study = _study(tmp_path)
+    study.write_text(study.read_text() + CROWD_SECTION.format(n_draws=50, who='reference = "istructe_passive"\nmass_kg = 80.0'))
+    prepared = prepare(load_study(study))
+    assert stage_graph(prepared)["crowd"] == ()
+    result = run_crowd(prepared, {}, seed=1)
+    assert result.natural_frequency_hz.shape == (3, 1, 2)  # one draw: the reference is deterministic
+    assert "istructe_passive" in result.who

@@ -1,4 +1,4 @@
-"""The ``hsiloop`` command line: ``demo``, ``run``, ``check``, ``priors``, ``simulate``, ``frf``.
+"""The ``hsiloop`` command line: ``demo``, ``run``, ``crowd``, ``check``, ``priors``, ``simulate``, ``frf``.
 
 Bad input of any kind ends with one line on stderr and exit status 2, and
 leaves the output folder untouched: every input is checked before the first
@@ -95,6 +95,35 @@ def run(studies: tuple[str, ...], out_dir: str | None, resume: bool, quiet: bool
     out = out_dir or (f"results-{Path(studies[0]).stem}" if len(studies) == 1 else "results")
     summary = run_studies(list(studies), out, resume=resume, progress=not quiet, workers=workers, scheduler=scheduler)
     _finish(summary, out)
+
+
+@cli.command(short_help="Predict a study's [crowd]: its people on a modal structure, by crowd size.")
+@click.argument("study", type=click.Path(dir_okay=False))
+@click.option("--out", "out_dir", default=None, type=click.Path(file_okay=False),
+              help=_OUT_HELP + "  [default: crowd-<study file name>]")
+@click.option("--resume", is_flag=True, help="Continue an interrupted run from its last completed stage.")
+@click.option("--quiet", is_flag=True, help="No progress bar.")
+@click.option("-j", "--workers", type=click.IntRange(min=1), default=None,
+              help="Stages run at a time, each in its own process.  [default: the number of cores, at most 4]")
+def crowd(study: str, out_dir: str | None, resume: bool, quiet: bool, workers: int | None) -> None:
+    """Run STUDY with its [crowd] section: the calibrations the crowd needs, then the crowd's occupied modes and
+    FRF over draws, for each crowd size; the same checks, checkpoints and outputs as `run`.
+    """
+    from .study import load_study, run_studies
+
+    parsed = load_study(study)
+    if parsed.crowd is None:
+        raise HsiloopError(f"{study}: no [crowd] section; see examples/README.md for one")
+    out = out_dir or f"crowd-{Path(study).stem}"
+    summary = run_studies([parsed], out, resume=resume, progress=not quiet, workers=workers)
+    _finish(summary, out)
+    c = summary["studies"][parsed.name].get("crowd")
+    if c is not None:
+        click.echo(f"\nCrowd: {c['who']}")
+        for s in c["sizes"]:
+            modes = "; ".join(f"{m['frequency_hz']['median']:.3f} Hz / {100 * m['damping_ratio']['median']:.2f} %"
+                              for m in s["modes"])
+            click.echo(f"  {s['n_people']} people: {modes}")
 
 
 @cli.command(short_help="Validate a study file and its records; run nothing.")

@@ -45,7 +45,7 @@ __all__ = ["CHECKPOINT_FORMAT", "decode", "encode", "read_checkpoint", "write_ch
 #: Version of the layout; a file of another layout is refused (run without --resume).
 CHECKPOINT_FORMAT = 1
 
-_ALLOWED_KINDS = "biuf"  # bool, int, unsigned, float: no object, void or string arrays
+_ALLOWED_KINDS = "biufc"  # bool, int, unsigned, float, complex: no object, void or string arrays
 
 
 def encode(value: Any, context: Mapping[type, str] | None = None) -> tuple[Any, dict[str, np.ndarray]]:

@@ -26,6 +26,7 @@ from .schema import LineIndex, Where, check_distinct_file_names
 
 __all__ = [
     "OCCUPANT_KINDS",
+    "CrowdSpec",
     "STRUCTURE_KINDS",
     "DataSpec",
     "EvidenceSpec",
@@ -168,6 +169,31 @@ class PersonSpec:
 
 
 @dataclass(frozen=True)
+class CrowdSpec:
+    """A crowd on a modal structure, predicted from the study's calibrated people (``[crowd]``).
+
+    Exactly one of ``model`` (a calibrated candidate: one posterior draw per
+    crowd, shared by its people), ``population`` (three or more calibrated
+    candidates of one occupant kind: a population fitted to them, each crowd
+    drawn from it) and ``reference`` (an IStructE spectator with
+    ``mass_kg``) says who the people are.
+    """
+
+    natural_frequency_hz: tuple[float, ...]
+    damping_ratio: tuple[float, ...]
+    modal_mass_kg: tuple[float, ...]
+    shapes: dict
+    positions: dict
+    model: str | None = None
+    population: tuple[str, ...] = ()
+    reference: str | None = None
+    mass_kg: float = 75.0
+    scale: tuple[float, ...] = (1.0,)
+    n_draws: int = 200
+    frf: dict | None = None
+
+
+@dataclass(frozen=True)
 class GroupSpec:
     """A group of people predicted from their individual models (eq. 4.2)."""
 
@@ -206,6 +232,7 @@ class Study:
     raw: dict
     people: dict = field(default_factory=dict)
     outputs: dict = field(default_factory=dict)
+    crowd: CrowdSpec | None = None
 
     @property
     def fingerprint(self) -> str:
@@ -245,7 +272,8 @@ def parse_study(text: str, source: str = "<study>", *, base: str | os.PathLike =
     except tomllib.TOMLDecodeError as exc:
         raise HsiloopError(f"{source}: not valid TOML: {exc}") from None
     top = Where(source, LineIndex(text))
-    top.table(raw, ("study", "data", "frf", "structure", "models", "groups", "sampler", "evidence", "people", "outputs"),
+    top.table(raw, ("study", "data", "frf", "structure", "models", "groups", "sampler", "evidence", "people", "outputs",
+                    "crowd"),
               ("study", "data", "structure", "models"))
     w = top / "study"
     study = w.table(raw["study"], ("name", "description", "seed", "error"), ("name", "seed"))
@@ -295,8 +323,77 @@ def parse_study(text: str, source: str = "<study>", *, base: str | os.PathLike =
                 raise (top / "people" / person.name / "mass_kg" / key).error(
                     f"no such condition; conditions are {', '.join(dict.fromkeys(conditions))}")
     outputs = _outputs(top / "outputs", raw.get("outputs", {}))
+    crowd = _crowd(top / "crowd", raw["crowd"], models) if "crowd" in raw else None
     return Study(name, description, seed, error, data, frf, structure, models, groups, sampler, evidence, source, raw, people,
-                 outputs)
+                 outputs, crowd)
+
+
+#: The reference spectators a crowd may be made of (hsiloop.crowds).
+CROWD_REFERENCES = ("istructe_passive", "istructe_active")
+#: Most people a crowd may hold (memory: the occupants' H(s) in blocks of 256 frequencies).
+MAX_CROWD = 100_000
+
+
+def _numbers(w: Where, value: Any, *, positive: bool = False, nonnegative: bool = False) -> tuple[float, ...]:
+    if not isinstance(value, list) or not value:
+        raise w.error(f"expected a non-empty list of numbers, received {value!r}")
+    return tuple((w / i).number(x, positive=positive, nonnegative=nonnegative) for i, x in enumerate(value))
+
+
+def _crowd(w: Where, value: Any, models: tuple[ModelSpec, ...]) -> CrowdSpec:
+    value = w.table(value, ("natural_frequency_hz", "damping_ratio", "modal_mass_kg", "shapes", "positions", "model",
+                            "population", "reference", "mass_kg", "scale", "n_draws", "frf"),
+                    ("natural_frequency_hz", "damping_ratio", "modal_mass_kg", "shapes", "positions"))
+    f = _numbers(w / "natural_frequency_hz", value["natural_frequency_hz"], positive=True)
+    z = _numbers(w / "damping_ratio", value["damping_ratio"], nonnegative=True)
+    m = _numbers(w / "modal_mass_kg", value["modal_mass_kg"], positive=True)
+    if not len(f) == len(z) == len(m) or len(f) > 200:
+        raise w.error(f"natural_frequency_hz, damping_ratio and modal_mass_kg need one value per mode (at most 200 modes), "
+                      f"received {len(f)}, {len(z)}, {len(m)}")
+    s = w / "shapes"
+    shapes = {str(k): _numbers(s / k, v) for k, v in s.table(value["shapes"], list(value["shapes"]) if isinstance(value["shapes"], Mapping) else ()).items()}
+    for k, v in shapes.items():
+        if len(v) != len(f):
+            raise (s / k).error(f"expected {len(f)} shape values, one per mode, received {len(v)}")
+    if not shapes:
+        raise s.error("expected the mode shapes at one point at least, e.g. { midspan = [1.0, 0.0] }")
+    p = w / "positions"
+    positions = {str(k): (p / k).integer(v, minimum=1) for k, v in p.table(value["positions"], list(shapes)).items()}
+    if not positions:
+        raise p.error(f"expected people per point, e.g. {{ {next(iter(shapes))} = 100 }}")
+    who = [k for k in ("model", "population", "reference") if k in value]
+    if len(who) != 1:
+        raise w.error("give exactly one of 'model' (a calibrated candidate), 'population' (three or more of them) and "
+                      f"'reference' ({', '.join(CROWD_REFERENCES)}), received {who or 'none'}")
+    names = {mm.name: mm for mm in models}
+    model = population = reference = None
+    if "model" in value:
+        model = (w / "model").string(value["model"], tuple(names))
+    elif "population" in value:
+        population = tuple((w / "population").strings(value["population"], tuple(names)))
+        kinds = {names[n].occupant for n in population}
+        if len(population) < 3 or len(kinds) != 1 or len(set(population)) != len(population):
+            raise (w / "population").error(f"expected three or more different candidates of one occupant kind, received "
+                                           f"{list(population)} ({', '.join(sorted(kinds))})")
+    else:
+        reference = (w / "reference").string(value["reference"], CROWD_REFERENCES)
+    mass = (w / "mass_kg").number(value.get("mass_kg", 75.0), positive=True)
+    scale = _numbers(w / "scale", value.get("scale", [1.0]), positive=True)
+    n_draws = (w / "n_draws").integer(value.get("n_draws", 200), minimum=1)
+    if max(scale) * sum(positions.values()) > MAX_CROWD:
+        raise w.error(f"at most {MAX_CROWD:,} people in a crowd, received {max(scale) * sum(positions.values()):,.0f}")
+    frf = None
+    if "frf" in value:
+        fw = w / "frf"
+        entry = fw.table(value["frf"], ("output", "input", "frequency_hz", "n_points"), ("output", "input", "frequency_hz"))
+        band = _numbers(fw / "frequency_hz", entry["frequency_hz"], positive=True)
+        if len(band) != 2 or not band[0] < band[1]:
+            raise (fw / "frequency_hz").error(f"expected [low, high] in Hz, received {list(band)}")
+        frf = {"output": (fw / "output").string(entry["output"], tuple(shapes)),
+               "input": (fw / "input").string(entry["input"], tuple(shapes)), "frequency_hz": band,
+               "n_points": (fw / "n_points").integer(entry.get("n_points", 400), minimum=2)}
+    return CrowdSpec(f, z, m, shapes, positions, model, population or (), reference, mass, scale,
+                     1 if reference else n_draws, frf)
 
 
 #: Kept draws a posterior file holds by default (evenly thinned; the summaries use every draw).

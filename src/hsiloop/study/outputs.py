@@ -261,6 +261,44 @@ def _apparent_mass_figure(result: StudyResult, condition: str) -> bytes | None:
     return png(fig)
 
 
+def _crowd_modes_figure(crowd: dict) -> bytes:
+    """Each occupied mode's frequency and damping ratio against the number of people, with 95 % bands."""
+    fig, (top, bottom) = subplots(2, 1, figsize=(7.0, 6.0), dpi=100, sharex=True)
+    n = [s["n_people"] for s in crowd["sizes"]]
+    for r, empty in enumerate(crowd["empty_modes"]):
+        for ax, key, factor in ((top, "frequency_hz", 1.0), (bottom, "damping_ratio", 100.0)):
+            mid = [factor * s["modes"][r][key]["median"] for s in crowd["sizes"]]
+            lo = [factor * s["modes"][r][key]["interval_95"][0] for s in crowd["sizes"]]
+            hi = [factor * s["modes"][r][key]["interval_95"][1] for s in crowd["sizes"]]
+            ax.plot([0, *n], [factor * empty[key], *mid], "o-", color=f"C{r % 10}", ms=3, label=f"mode {r + 1}")
+            ax.fill_between(n, lo, hi, color=f"C{r % 10}", alpha=0.2)
+    top.set_ylabel("natural frequency [Hz]")
+    bottom.set_ylabel("damping ratio [%]")
+    bottom.set_xlabel("people in the crowd")
+    top.set_title(plain(f"Occupied modes against crowd size: {crowd['who']}"), fontsize=9)
+    top.legend(fontsize=7)
+    fig.tight_layout()
+    return png(fig)
+
+
+def _crowd_frf_figure(crowd: dict) -> bytes | None:
+    frf = crowd.get("frf")
+    if frf is None:
+        return None
+    fig, ax = subplots(figsize=(7.0, 4.2), dpi=100)
+    f = frf["frequency_hz"]
+    ax.semilogy(f, frf["abs_empty"], color="k", lw=1, label="empty")
+    ax.fill_between(f, frf["abs_lower_95"], frf["abs_upper_95"], color="C0", alpha=0.3, label="occupied, 95 % band")
+    ax.semilogy(f, frf["abs_median"], color="C0", lw=1, label="occupied, median")
+    ax.set_xlabel("frequency [Hz]")
+    ax.set_ylabel(plain(f"|accelerance| {frf['output']} / {frf['input']} [1/kg]"))
+    ax.set_title(plain(f"The largest crowd ({crowd['sizes'][-1]['n_people']} people)"), fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return png(fig)
+
+
 def _bayes_figure(summary: dict) -> bytes | None:
     selections = [(c, s) for c, s in summary["model_selection"].items() if len(s["order"]) > 1]
     if not selections:
@@ -310,6 +348,9 @@ def write_study_outputs(result: StudyResult, summary: dict, folder: Path, relati
     for name, g in result.groups.items():
         figures[f"group_{name}"] = predictive_plot(g.check, title=f"{name} predicted from {' + '.join(g.members)}: "
                                                          f"{100 * g.check.coverage:.0f} % inside (cf. Figure 4.22)")
+    if "crowd" in summary:
+        figures["crowd_modes"] = _crowd_modes_figure(summary["crowd"])
+        figures["crowd_frf"] = _crowd_frf_figure(summary["crowd"])
     for key, png in figures.items():
         if png is None:
             continue

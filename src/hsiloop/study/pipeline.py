@@ -61,7 +61,7 @@ logger = logging.getLogger(__name__)
 
 
 #: Scheduling order of stage kinds (longest work first).
-_KIND_ORDER = {"structure": 0, "model": 1, "sensitivity": 2, "evidence": 3, "group": 4}
+_KIND_ORDER = {"structure": 0, "model": 1, "crowd": 2, "sensitivity": 3, "evidence": 4, "group": 5}
 
 
 def stage_seed(seed: int, stage: str) -> int:
@@ -176,6 +176,8 @@ def stage_fingerprints(prepared: PreparedStudy) -> dict[str, str]:
         out[f"group/{g.name}"] = _digest("group", common, out["structure"], raw["groups"][g.name],
                                          [out[f"model/{m}"] for m in g.members], condition(g.condition))
     for stage, needs in stage_graph(prepared).items():
+        if stage == "crowd":
+            out[stage] = _digest("crowd", __version__, study.seed, raw["crowd"], [out[n] for n in needs])
         if stage.startswith("sensitivity/"):
             out[stage] = _digest("sensitivity", evidence, raw.get("evidence", {}).get("prior_sensitivity"),
                                  [out[n] for n in needs])
@@ -214,6 +216,15 @@ class GroupPrediction:
 _REGISTRY[GroupPrediction.__name__] = GroupPrediction
 
 
+def _register_crowd() -> None:
+    from .crowd_stage import CrowdResult
+
+    _REGISTRY[CrowdResult.__name__] = CrowdResult
+
+
+_register_crowd()
+
+
 @dataclass
 class StudyResult:
     """What a study produced, stage by stage."""
@@ -226,6 +237,7 @@ class StudyResult:
     groups: dict[str, GroupPrediction] = field(default_factory=dict)
     sensitivity: dict[str, dict] = field(default_factory=dict)
     seconds: dict[str, float] = field(default_factory=dict)
+    crowd: Any = None
 
 
 def _calibrate_structure(prepared: PreparedStudy) -> UpdateResult:
@@ -337,6 +349,14 @@ def _run_stage(prepared: PreparedStudy, stage: str, inputs: dict[str, Any]) -> t
         except HsiloopError as exc:
             logger.warning("prior sensitivity on %s failed: %s", name, exc)
             value = str(exc)
+    elif kind == "crowd":
+        from .crowd_stage import run_crowd
+
+        try:
+            value = run_crowd(prepared, inputs, stage_seed(prepared.study.seed, stage))
+        except HsiloopError as exc:
+            logger.warning("crowd failed: %s", exc)
+            value = str(exc)
     else:
         group = next(g for g in prepared.study.groups if g.name == name)
         members = {m: inputs[f"model/{m}"] for m in group.members}
@@ -354,6 +374,9 @@ def stage_graph(prepared: PreparedStudy) -> dict[str, tuple[str, ...]]:
         out[f"evidence/{name}"] = (f"model/{name}",)
     for group in prepared.study.groups:
         out[f"group/{group.name}"] = ("structure", *(f"model/{m}" for m in group.members))
+    crowd = prepared.study.crowd
+    if crowd is not None:
+        out["crowd"] = tuple(f"model/{m}" for m in ([crowd.model] if crowd.model else list(crowd.population)))
     if prepared.study.evidence.prior_sensitivity:
         for condition in dict.fromkeys(m.condition for m in prepared.study.models):
             if len(_candidates(prepared, condition)) > 1:
@@ -372,13 +395,15 @@ def _collect(prepared: PreparedStudy, values: dict[str, Any], seconds: dict[str,
         if kind == "structure":
             continue
         if isinstance(value, str):
-            result.failures[name if kind == "model" else f"{kind} {name}"] = value
+            result.failures[name if kind == "model" else f"{kind} {name}".strip()] = value
         elif kind == "model":
             result.models[name] = value
         elif kind == "evidence":
             result.evidence[name] = value
         elif kind == "sensitivity":
             result.sensitivity[name] = value
+        elif kind == "crowd":
+            result.crowd = value
         else:
             result.groups[name] = value
     order = list(stage_graph(prepared))

@@ -129,6 +129,20 @@ def _study_section(out_dir: Path, name: str, summary: dict, files: StudyFiles) -
                 "own posterior, and compared with the group's three records, none of them used for fitting.</p>",
                 _table(t["groups"])]
         out += [_figure(out_dir, f.get(f"group_{g}"), f"Group {g}: prediction and records") for g in summary["groups"]]
+    if "crowd" in summary:
+        c = summary["crowd"]
+        rows = "".join(f"<tr><td>{s['n_people']}</td><td>{r + 1}</td><td>{m['frequency_hz']['median']:.3f} "
+                       f"[{m['frequency_hz']['interval_95'][0]:.3f}, {m['frequency_hz']['interval_95'][1]:.3f}]</td>"
+                       f"<td>{100 * m['damping_ratio']['median']:.2f} [{100 * m['damping_ratio']['interval_95'][0]:.2f}, "
+                       f"{100 * m['damping_ratio']['interval_95'][1]:.2f}]</td></tr>"
+                       for s in c["sizes"] for r, m in enumerate(s["modes"]))
+        out += ["<h3>The crowd</h3>",
+                f"<p>{_esc(c['who'])}; {c['n_draws']} draw(s). Each occupied mode is followed from its empty mode "
+                "(one-to-one); medians and 95 % intervals over the draws.</p>",
+                "<table><caption>Occupied modes by crowd size</caption><thead><tr><th>people</th><th>mode</th>"
+                f"<th>frequency [Hz]</th><th>damping ratio [%]</th></tr></thead><tbody>{rows}</tbody></table>",
+                _figure(out_dir, f.get("crowd_modes"), "Occupied modes against crowd size"),
+                _figure(out_dir, f.get("crowd_frf"), "The crowd's FRF")]
     out.append("<h3>Each model in detail</h3>")
     for model, m in summary["models"].items():
         if m["status"] != "ok":

@@ -19,7 +19,7 @@ from .doubts import result_doubts
 from .pipeline import StudyResult
 from .verdict import condition_verdict
 
-__all__ = ["SCHEMA_VERSION", "validate_summary", "between_hits_note", "model_label", "mode_summary", "occupied_modes", "prediction_ranking", "software_versions", "study_summary",
+__all__ = ["SCHEMA_VERSION", "crowd_summary", "validate_summary", "between_hits_note", "model_label", "mode_summary", "occupied_modes", "prediction_ranking", "software_versions", "study_summary",
            "update_summary"]
 
 #: Version of the layout of summary.json; bumped when a key changes meaning, goes away or joins.
@@ -141,6 +141,29 @@ def between_hits_note(mode: str) -> str:
                 "posterior describes the structure's typical (population) value and D3 is predicted as a new hit")
     return ("the thesis' reading: every hit is the same structure; calibrated on D2 alone (over-confident when hits "
             "scatter)")
+
+
+def _band(values: NDArray) -> dict:
+    lo, mid, hi = np.percentile(values, [2.5, 50, 97.5])
+    return {"median": float(mid), "interval_95": [float(lo), float(hi)]}
+
+
+def crowd_summary(crowd, spec) -> dict:
+    """The crowd stage's predictions: per crowd size, each occupied mode's median and 95 % interval over draws."""
+    out = {"who": crowd.who, "n_draws": int(crowd.natural_frequency_hz.shape[1]),
+           "empty_modes": [{"frequency_hz": float(f), "damping_ratio": float(z)}
+                           for f, z in zip(spec.natural_frequency_hz, spec.damping_ratio)],
+           "sizes": [{"scale": float(k), "n_people": int(n),
+                      "modes": [{"frequency_hz": _band(crowd.natural_frequency_hz[j, :, r]),
+                                 "damping_ratio": _band(crowd.damping_ratio[j, :, r])}
+                                for r in range(crowd.natural_frequency_hz.shape[2])]}
+                     for j, (k, n) in enumerate(zip(crowd.scale, crowd.n_people))]}
+    if crowd.frf is not None:
+        q = np.percentile(np.abs(crowd.frf), [2.5, 50, 97.5], axis=0)
+        out["frf"] = {"output": spec.frf["output"], "input": spec.frf["input"], "frequency_hz": crowd.frequency_hz.tolist(),
+                      "abs_lower_95": q[0].tolist(), "abs_median": q[1].tolist(), "abs_upper_95": q[2].tolist(),
+                      "abs_empty": np.abs(crowd.empty_frf).tolist()}
+    return out
 
 
 def validate_summary(summary: dict) -> None:
@@ -299,6 +322,7 @@ def study_summary(result: StudyResult) -> dict:
         "model_selection": selection,
         "groups": groups,
         "people": {p.name: {"mass_kg": dict(p.mass_kg), "height_m": p.height_m} for p in study.people.values()},
+        **({"crowd": crowd_summary(result.crowd, study.crowd)} if result.crowd is not None else {}),
         "failures": dict(result.failures),
         "between_hits": between_hits_note(study.sampler.between_hits),
         "warnings": [*result.prepared.warnings,
