@@ -15,7 +15,12 @@ import time
 
 import numpy as np
 
-from hsiloop.configurations import CONFIGURATION_A_STRUCTURE, CONFIGURATION_B_STRUCTURE, configuration_a, configuration_b
+from hsiloop.configurations import (
+    CONFIGURATION_A_STRUCTURE,
+    CONFIGURATION_B_STRUCTURE,
+    configuration_a,
+    configuration_b,
+)
 from hsiloop.identification import structure_priors
 from hsiloop.literature import literature_table, table_1_1_predictions
 from hsiloop.measurements import estimate_frf, measured_like, simulate_hits

@@ -409,7 +409,7 @@ def test_a_file_size_limit_mid_run_is_one_line_and_leaves_no_partial_file(tmp_pa
     def limit():
         resource.setrlimit(resource.RLIMIT_FSIZE, (100_000, 100_000))
 
-    proc = subprocess.run([sys.executable, "-m", "hsiloop.cli", "run", str(study), "--out", str(out), "--quiet", "-j", "1"],
+    proc = subprocess.run([sys.executable, "-m", "hsiloop.cli", "run", str(study), "--out", str(out), "--quiet", "-j", "1"], check=False,
                           capture_output=True, text=True, preexec_fn=limit, timeout=300)
     assert proc.returncode == 2, proc.stderr
     lines = proc.stderr.strip().splitlines()

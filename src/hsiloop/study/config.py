@@ -19,15 +19,15 @@ from typing import Any
 
 from ..errors import HsiloopError
 from ..identification import Inventory
-from ..io.files import MAX_TEXT_BYTES, regular_file
 from ..inference.tables import derived_prior, distribution_from_spec, thesis_table_names
 from ..inference.update import BETWEEN_HITS, UpdateSettings
+from ..io.files import MAX_TEXT_BYTES, regular_file
 from .schema import LineIndex, Where, check_distinct_file_names
 
 __all__ = [
     "OCCUPANT_KINDS",
-    "CrowdSpec",
     "STRUCTURE_KINDS",
+    "CrowdSpec",
     "DataSpec",
     "EvidenceSpec",
     "FRFSpec",
@@ -92,7 +92,7 @@ class FRFSpec:
     selection: dict = field(default_factory=lambda: {"method": "peak", "n_points": 25})
     overrides: dict = field(default_factory=dict)
 
-    def for_condition(self, condition: str) -> "FRFSpec":
+    def for_condition(self, condition: str) -> FRFSpec:
         """The settings of one condition, its overrides applied."""
         extra = self.overrides.get(condition, {})
         values = {k: getattr(self, k) for k in ("exponential_tau_s", "force_window_s", "pretrigger_s", "resample_to_hz",

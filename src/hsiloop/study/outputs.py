@@ -351,11 +351,11 @@ def write_study_outputs(result: StudyResult, summary: dict, folder: Path, relati
     if "crowd" in summary:
         figures["crowd_modes"] = _crowd_modes_figure(summary["crowd"])
         figures["crowd_frf"] = _crowd_frf_figure(summary["crowd"])
-    for key, png in figures.items():
-        if png is None:
+    for key, data in figures.items():
+        if data is None:
             continue
         path = folder / "figures" / f"{file_name(key)}.png"
-        atomic_write_bytes(path, png)
+        atomic_write_bytes(path, data)
         files.figures[key] = rel(path)
     for name, r in fits.items():
         path = folder / "posteriors" / f"{file_name(name)}.nc"

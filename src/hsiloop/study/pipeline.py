@@ -553,9 +553,8 @@ def _run_on(executor: Executor, prepared, workers, pending, running, ready, star
 
 def worker_setup(parent: int, log_level: int) -> None:
     """In a worker: log as the study's process does; exit as soon as it is gone (killed), not at the stage's end."""
-    import threading
-
     import signal
+    import threading
 
     logging.basicConfig(level=log_level, format="%(levelname)s %(name)s: %(message)s")
     logging.getLogger("hsiloop").setLevel(log_level)

@@ -17,7 +17,6 @@ import numpy as np
 from ..configurations import CONFIGURATION_A_PI
 from ..errors import HsiloopError
 from ..identification import RecordPriors, structure_priors
-from ..io.files import MAX_RECORD_BYTES, regular_file
 from ..inference.distributions import Normal
 from ..inference.prior import JointPrior, body_damping_constraint, total_mass_prior
 from ..inference.tables import (
@@ -28,6 +27,7 @@ from ..inference.tables import (
     table_parameters,
     thesis_priors,
 )
+from ..io.files import MAX_RECORD_BYTES, regular_file
 from ..measurements import FRF, MEASURED_LIKE, ImpactTest, Observation, Record, estimate_frf, thesis_conditions
 from ..models import PD, PI, PID, SDOF, ClosedLoop, Mass, Occupant, PolesZeros, SDOFBody, TwoDOFBody
 from .config import FRFSpec, ModelSpec, PriorSource, RecordSpec, Study

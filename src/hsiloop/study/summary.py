@@ -19,8 +19,19 @@ from .doubts import result_doubts
 from .pipeline import StudyResult
 from .verdict import condition_verdict
 
-__all__ = ["SCHEMA_VERSION", "crowd_summary", "validate_summary", "between_hits_note", "model_label", "mode_summary", "occupied_modes", "prediction_ranking", "software_versions", "study_summary",
-           "update_summary"]
+__all__ = [
+    "SCHEMA_VERSION",
+    "between_hits_note",
+    "crowd_summary",
+    "mode_summary",
+    "model_label",
+    "occupied_modes",
+    "prediction_ranking",
+    "software_versions",
+    "study_summary",
+    "update_summary",
+    "validate_summary",
+]
 
 #: Version of the layout of summary.json; bumped when a key changes meaning, goes away or joins.
 #: 2: per model ``predictive_scores`` (held-out D3 log score, PSIS-LOO), per condition ``prediction`` and ``verdict``.
