@@ -1,0 +1,50 @@
+"""Vibration measures of ISO 2631-1:1997: r.m.s., running r.m.s. (1 s), MTVV and VDV of a weighted acceleration."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..errors import HsiloopError
+
+__all__ = ["mtvv", "rms", "running_rms", "vdv"]
+
+
+def _check(a: ArrayLike, rate: float) -> NDArray[np.float64]:
+    x = np.asarray(a, dtype=float)
+    if x.shape[-1] < 1 or not np.all(np.isfinite(x)):
+        raise HsiloopError("expected a finite acceleration time history")
+    if not (np.isfinite(rate) and rate > 0):
+        raise HsiloopError(f"sampling_rate_hz must be > 0, received {rate!r}")
+    return x
+
+
+def rms(acceleration: ArrayLike, sampling_rate_hz: float) -> NDArray[np.float64]:
+    """[1/T int a^2 dt]^(1/2) over the whole record (eq. 1), along the last axis."""
+    a = _check(acceleration, sampling_rate_hz)
+    return np.sqrt(np.mean(a**2, axis=-1))
+
+
+def running_rms(acceleration: ArrayLike, sampling_rate_hz: float, *, integration_time_s: float = 1.0) -> NDArray[np.float64]:
+    """The running r.m.s. with linear integration over the last ``integration_time_s`` (eq. 2, tau = 1 s).
+
+    Values start once a whole window is available: shape (..., n - window + 1).
+    """
+    a = _check(acceleration, sampling_rate_hz)
+    window = int(round(integration_time_s * sampling_rate_hz))
+    if not 1 <= window <= a.shape[-1]:
+        raise HsiloopError(f"running_rms: the {integration_time_s:g} s window must fit the record "
+                           f"({a.shape[-1] / sampling_rate_hz:g} s)")
+    c = np.cumsum(np.concatenate([np.zeros(a.shape[:-1] + (1,)), a**2], axis=-1), axis=-1)
+    return np.sqrt(np.maximum(c[..., window:] - c[..., :-window], 0.0) / window)
+
+
+def mtvv(acceleration: ArrayLike, sampling_rate_hz: float, *, integration_time_s: float = 1.0) -> NDArray[np.float64]:
+    """The maximum transient vibration value: the largest running r.m.s. (eq. 3)."""
+    return np.max(running_rms(acceleration, sampling_rate_hz, integration_time_s=integration_time_s), axis=-1)
+
+
+def vdv(acceleration: ArrayLike, sampling_rate_hz: float) -> NDArray[np.float64]:
+    """The fourth-power vibration dose value [int a^4 dt]^(1/4) [m/s^1.75] (eq. 5)."""
+    a = _check(acceleration, sampling_rate_hz)
+    return (np.sum(a**4, axis=-1) / sampling_rate_hz) ** 0.25

@@ -1,0 +1,51 @@
+"""Human-response weightings against the standards' tabulated factors, and the measures against closed forms."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hsiloop.errors import HsiloopError
+from hsiloop.serviceability import apply_weighting, mtvv, rms, running_rms, vdv, weighting_response
+
+THIRD_OCTAVES = np.array([0.5, 0.63, 0.8, 1.0, 1.25, 1.6, 2.0, 2.5, 3.15, 4.0, 5.0, 6.3, 8.0, 10.0, 12.5, 16.0, 20.0, 25.0,
+                          31.5, 40.0, 50.0, 63.0, 80.0])
+#: ISO 2631-1:1997 Table 3, Wk (factors x 1000 / 1000), at the one-third-octave centres above.
+WK_TABLE = np.array([0.418, 0.459, 0.477, 0.482, 0.484, 0.494, 0.531, 0.631, 0.804, 0.967, 1.039, 1.054, 1.036, 0.988,
+                     0.902, 0.768, 0.636, 0.513, 0.405, 0.314, 0.246, 0.186, 0.132])
+#: ISO 2631-1:1997 Table 3, Wd, at 0.5, 1, 2, 4, 8, 16 and 31.5 Hz.
+WD_POINTS = {0.5: 0.853, 1.0: 1.011, 2.0: 0.890, 4.0: 0.512, 8.0: 0.253, 16.0: 0.125, 31.5: 0.0631}
+
+
+def test_wk_reproduces_the_standards_table():
+    # At the nominal band centres; the table rounds to three digits, and where a nominal centre differs from the
+    # exact one (1.25 against 1.259 Hz) the last digit moves by one: 0.6e-3 at most.
+    np.testing.assert_allclose(np.abs(weighting_response("Wk", THIRD_OCTAVES)), WK_TABLE, rtol=0, atol=6e-4)
+
+
+def test_wd_and_wb_shapes():
+    for f, value in WD_POINTS.items():
+        assert abs(weighting_response("Wd", f)) == pytest.approx(value, rel=0.01)
+    wb = np.abs(weighting_response("Wb", np.array([1.0, 8.0, 80.0])))
+    assert 0.35 < wb[0] < 0.42 and wb[1] == pytest.approx(1.0, abs=0.02) and wb[2] < 0.2
+    with pytest.raises(HsiloopError, match="unknown weighting 'Wz'"):
+        weighting_response("Wz", 1.0)
+
+
+def test_rms_vdv_and_mtvv_of_a_sinusoid_are_the_closed_forms():
+    rate, seconds, amplitude = 1000.0, 8.0, 0.3
+    t = np.arange(int(rate * seconds)) / rate
+    a = amplitude * np.sin(2 * np.pi * 5.0 * t)
+    assert rms(a, rate) == pytest.approx(amplitude / np.sqrt(2), rel=1e-6)
+    assert vdv(a, rate) == pytest.approx(amplitude * (3 * seconds / 8) ** 0.25, rel=1e-6)
+    assert mtvv(a, rate) == pytest.approx(amplitude / np.sqrt(2), rel=1e-6)  # whole periods in every second
+    assert running_rms(a, rate).shape == (t.size - 999,)
+
+
+def test_weighting_a_time_history_scales_a_sinusoid_by_the_response():
+    rate = 400.0
+    t = np.arange(int(rate * 20)) / rate
+    a = np.sin(2 * np.pi * 6.3 * t)
+    weighted = apply_weighting("Wk", a, rate)
+    steady = weighted[int(5 * rate): int(15 * rate)]  # away from the ends' transients
+    assert rms(steady, rate) * np.sqrt(2) == pytest.approx(abs(weighting_response("Wk", 6.3)), rel=0.01)
