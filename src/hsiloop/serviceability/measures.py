@@ -31,7 +31,7 @@ def running_rms(acceleration: ArrayLike, sampling_rate_hz: float, *, integration
     Values start once a whole window is available: shape (..., n - window + 1).
     """
     a = _check(acceleration, sampling_rate_hz)
-    window = int(round(integration_time_s * sampling_rate_hz))
+    window = round(integration_time_s * sampling_rate_hz)
     if not 1 <= window <= a.shape[-1]:
         raise HsiloopError(f"running_rms: the {integration_time_s:g} s window must fit the record "
                            f"({a.shape[-1] / sampling_rate_hz:g} s)")
