@@ -49,3 +49,35 @@ def test_weighting_a_time_history_scales_a_sinusoid_by_the_response():
     weighted = apply_weighting("Wk", a, rate)
     steady = weighted[int(5 * rate): int(15 * rate)]  # away from the ends' transients
     assert rms(steady, rate) * np.sqrt(2) == pytest.approx(abs(weighting_response("Wk", 6.3)), rel=0.01)
+
+
+def test_the_resonant_response_of_an_sdof_is_f_over_2_zeta_m():
+    from hsiloop import SDOF
+    from hsiloop.serviceability import harmonic_acceleration
+
+    m, zeta, f0 = 350.8, 0.012, 5.26
+    w = 2 * np.pi * f0
+    floor = SDOF(m=m, c=2 * zeta * w * m, k=w**2 * m)
+    assert harmonic_acceleration(floor.evaluate, f0, 280.0)[0] == pytest.approx(280.0 / (2 * zeta * m), rel=1e-12)
+
+
+def test_the_periodic_response_matches_a_time_domain_simulation():
+    """A walking-like periodic force (three harmonics of 1.8 Hz) on an occupied SDOF: the FFT-exact steady state
+    against scipy.signal.lsim run from rest until the transient has died out."""
+    from scipy import signal
+
+    from hsiloop import PI, SDOF, ClosedLoop
+    from hsiloop.serviceability import periodic_acceleration
+
+    loop = ClosedLoop(SDOF(m=350.8, c=28.9 * 20, k=383e3), [PI(kp=33.7, ti=0.036)])
+    # 1 kHz: lsim interpolates the force linearly between samples, an error of (omega dt)^2 / 12 = 1e-4 at 5.4 Hz.
+    rate, period = 1000.0, 1 / 1.8 * 9  # nine steps of 1.8 Hz: 5 s
+    n = int(round(rate * period))
+    t = np.arange(n) / rate
+    pace = 1.8
+    force = 280.0 * (0.4 * np.sin(2 * np.pi * pace * t) + 0.1 * np.sin(4 * np.pi * pace * t) + 0.06 * np.sin(6 * np.pi * pace * t))
+    steady = periodic_acceleration(loop.evaluate, force, rate)
+    num, den = loop.rational().full_numerator()[0], loop.rational().full_denominator()[0]
+    repeats = 40
+    _, y, _ = signal.lsim((num, den), np.tile(force, repeats), np.arange(n * repeats) / rate)
+    np.testing.assert_allclose(y[-n:], steady, atol=2e-3 * np.max(np.abs(steady)))
