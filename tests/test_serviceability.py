@@ -72,7 +72,7 @@ def test_the_periodic_response_matches_a_time_domain_simulation():
     loop = ClosedLoop(SDOF(m=350.8, c=28.9 * 20, k=383e3), [PI(kp=33.7, ti=0.036)])
     # 1 kHz: lsim interpolates the force linearly between samples, an error of (omega dt)^2 / 12 = 1e-4 at 5.4 Hz.
     rate, period = 1000.0, 1 / 1.8 * 9  # nine steps of 1.8 Hz: 5 s
-    n = int(round(rate * period))
+    n = round(rate * period)
     t = np.arange(n) / rate
     pace = 1.8
     force = 280.0 * (0.4 * np.sin(2 * np.pi * pace * t) + 0.1 * np.sin(4 * np.pi * pace * t) + 0.06 * np.sin(6 * np.pi * pace * t))
