@@ -80,15 +80,23 @@ def main() -> None:
     # The two agree (the test suite checks this to 1e-9 on random loops).
     np.testing.assert_allclose(per_draw()[:50], loop.frequency_response(omega, sub[:50]), rtol=1e-9)
 
-    print(f"machine: {platform.machine()} {platform.processor() or ''}, python {platform.python_version()}, "
-          f"numpy {np.__version__}, control {control.__version__}")
-    print(f"hsiloop batch ({args.draws} draws x {omega.size} freq), fresh output array: {ours_rate:,.0f} evaluations/s "
-          f"({t_batch * 1e3:.1f} ms; with input checks {checked_rate:,.0f}/s)")
-    print(f"hsiloop batch, output buffer reused as a sampler does (out=): {reused_rate:,.0f} evaluations/s "
-          f"({t_reused * 1e3:.1f} ms)")
+    print(
+        f"machine: {platform.machine()} {platform.processor() or ''}, python {platform.python_version()}, "
+        f"numpy {np.__version__}, control {control.__version__}"
+    )
+    print(
+        f"hsiloop batch ({args.draws} draws x {omega.size} freq), fresh output array: {ours_rate:,.0f} evaluations/s "
+        f"({t_batch * 1e3:.1f} ms; with input checks {checked_rate:,.0f}/s)"
+    )
+    print(
+        f"hsiloop batch, output buffer reused as a sampler does (out=): {reused_rate:,.0f} evaluations/s "
+        f"({t_reused * 1e3:.1f} ms)"
+    )
     print(f"python-control per draw ({sub.shape[0]} draws): {control_rate:,.0f} evaluations/s")
-    print(f"ratio, fresh output: {ours_rate / control_rate:,.0f}x; reused buffer: {reused_rate / control_rate:,.0f}x "
-          f"(targets: >= 2,000,000/s and >= 500x)")
+    print(
+        f"ratio, fresh output: {ours_rate / control_rate:,.0f}x; reused buffer: {reused_rate / control_rate:,.0f}x "
+        f"(targets: >= 2,000,000/s and >= 500x)"
+    )
 
 
 if __name__ == "__main__":

@@ -27,7 +27,9 @@ def structure(n_modes: int, n_points: int, rng: np.random.Generator) -> tuple[Mo
     shapes = np.sin(np.pi * orders[:, 0] * x[:, None]) * np.sin(np.pi * orders[:, 1] * y[:, None])
     points = {"response": shapes[0], "load": shapes[1]}
     # Modal masses of a grandstand that carries such a crowd: the crowd is a fifth of each mode's mass.
-    return ModalStructure(f, rng.uniform(0.01, 0.02, n_modes), np.full(n_modes, 75.0 * n_points / 4 / 0.2), points), shapes
+    return ModalStructure(
+        f, rng.uniform(0.01, 0.02, n_modes), np.full(n_modes, 75.0 * n_points / 4 / 0.2), points
+    ), shapes
 
 
 def crowd(floor: ModalStructure, shapes: np.ndarray, n: int, rng: np.random.Generator) -> Crowd:
@@ -84,12 +86,16 @@ def main() -> None:
     t_frf = timed(lambda: big.frf(s, "response", "load"))
     t_modes = timed(lambda: big.modes(), 1)
     modes = big.modes()
-    print(f"{args.people} people, {args.modes} modes, {args.frequencies} frequencies: FRF {t_frf:.3f} s, "
-          f"modes {t_modes:.3f} s, together {t_frf + t_modes:.3f} s (target < 1 s)")
-    print(f"  frequency shifts {np.min(modes.natural_frequency_hz / floor.natural_frequency_hz - 1):+.2%} to "
-          f"{np.max(modes.natural_frequency_hz / floor.natural_frequency_hz - 1):+.2%}; damping "
-          f"{100 * modes.damping_ratio.min():.2f}-{100 * modes.damping_ratio.max():.2f} % (empty "
-          f"{100 * floor.damping_ratio.min():.2f}-{100 * floor.damping_ratio.max():.2f} %)")
+    print(
+        f"{args.people} people, {args.modes} modes, {args.frequencies} frequencies: FRF {t_frf:.3f} s, "
+        f"modes {t_modes:.3f} s, together {t_frf + t_modes:.3f} s (target < 1 s)"
+    )
+    print(
+        f"  frequency shifts {np.min(modes.natural_frequency_hz / floor.natural_frequency_hz - 1):+.2%} to "
+        f"{np.max(modes.natural_frequency_hz / floor.natural_frequency_hz - 1):+.2%}; damping "
+        f"{100 * modes.damping_ratio.min():.2f}-{100 * modes.damping_ratio.max():.2f} % (empty "
+        f"{100 * floor.damping_ratio.min():.2f}-{100 * floor.damping_ratio.max():.2f} %)"
+    )
     sizes = np.array([1000, 2000, 4000, 8000, 16000])
     times = []
     for n in sizes:
@@ -97,7 +103,9 @@ def main() -> None:
         c = crowd(fl, sh, int(n), np.random.default_rng(8))
         times.append(timed(lambda c=c: c.frf(s, "response", "load")) + timed(lambda c=c: c.modes(), 1))
     slope = np.polyfit(np.log(sizes), np.log(times), 1)[0]
-    print("  growth: " + ", ".join(f"N={n}: {t:.3f} s" for n, t in zip(sizes, times)) + f"; fitted exponent {slope:.2f}")
+    print(
+        "  growth: " + ", ".join(f"N={n}: {t:.3f} s" for n, t in zip(sizes, times)) + f"; fitted exponent {slope:.2f}"
+    )
     # 200 crowds drawn from a population (its own uncertainty included): modes and FRF of each.
     from hsiloop.crowds import fit_population, predict_crowd
 
@@ -108,20 +116,29 @@ def main() -> None:
     population = fit_population(PI(), people, rng=rng)
     psi = shapes[: args.people] / np.sqrt(floor.modal_mass_kg)
     start = time.perf_counter()
-    prediction = predict_crowd(floor, population, psi, n_draws=args.draws, rng=rng, s=s, output="response", input="load")
+    prediction = predict_crowd(
+        floor, population, psi, n_draws=args.draws, rng=rng, s=s, output="response", input="load"
+    )
     elapsed = time.perf_counter() - start
     lo, mid, hi = prediction.band(prediction.damping_ratio[:, 0])
-    print(f"  {args.draws} population draws of the {args.people}-person crowd (modes and FRF each): {elapsed:.1f} s "
-          f"(target < 60 s); mode 1 damping {100 * mid:.2f} % [{100 * lo:.2f}, {100 * hi:.2f}]")
+    print(
+        f"  {args.draws} population draws of the {args.people}-person crowd (modes and FRF each): {elapsed:.1f} s "
+        f"(target < 60 s); mode 1 damping {100 * mid:.2f} % [{100 * lo:.2f}, {100 * hi:.2f}]"
+    )
     for n in (50, 200, 400):
         fl, sh = structure(args.modes, n, np.random.default_rng(9))
-        bodies = OccupantGroup(SDOFBody(), np.column_stack([np.full(n, 75.0), np.full(n, 2000.0), np.full(n, 8e4)]),
-                               sh / np.sqrt(fl.modal_mass_kg))
+        bodies = OccupantGroup(
+            SDOFBody(),
+            np.column_stack([np.full(n, 75.0), np.full(n, 2000.0), np.full(n, 8e4)]),
+            sh / np.sqrt(fl.modal_mass_kg),
+        )
         modal = Crowd(fl, [bodies])
         t_modal = timed(lambda modal=modal: modal.frf(s, "response", "load"))
         t_dense = dense_frf(fl, sh, bodies, s)
-        print(f"  N={n} bodies, FRF at {args.frequencies} frequencies: modal form {t_modal:.4f} s, dense direct form "
-              f"{t_dense:.3f} s, ratio {t_dense / t_modal:.0f}x")
+        print(
+            f"  N={n} bodies, FRF at {args.frequencies} frequencies: modal form {t_modal:.4f} s, dense direct form "
+            f"{t_dense:.3f} s, ratio {t_dense / t_modal:.0f}x"
+        )
 
 
 if __name__ == "__main__":

@@ -28,10 +28,12 @@ def main() -> None:
             stage_total += seconds
             print(f"| {name} | {stage} | {seconds:.1f} |")
     phases = summary["phase_times_s"]
-    print(f"\nsum of stage times: {stage_total:.1f} s, run in {phases['stages']:.1f} s of wall time by "
-          f"{summary['workers']} worker processes; simulating the records, FRFs and input checks: "
-          f"{phases['prepare']:.1f} s; tables, figures, netCDF and report: {phases['outputs']:.1f} s; "
-          f"total: {total:.1f} s (target: 180 s)")
+    print(
+        f"\nsum of stage times: {stage_total:.1f} s, run in {phases['stages']:.1f} s of wall time by "
+        f"{summary['workers']} worker processes; simulating the records, FRFs and input checks: "
+        f"{phases['prepare']:.1f} s; tables, figures, netCDF and report: {phases['outputs']:.1f} s; "
+        f"total: {total:.1f} s (target: 180 s)"
+    )
 
 
 if __name__ == "__main__":

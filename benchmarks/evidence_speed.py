@@ -41,7 +41,9 @@ def main() -> None:
     logging.disable(logging.WARNING)
     hits = simulate_hits(configuration_a(None), seed=0)
     data = [estimate_frf([h], exponential_tau_s=1.0, force_window_s=0.2).select_peak(25) for h in hits]
-    structure = structure_prior_from(calibrate(ClosedLoop(SDOF()), thesis_priors("table_3_1", "structure"), *data, seed=0))
+    structure = structure_prior_from(
+        calibrate(ClosedLoop(SDOF()), thesis_priors("table_3_1", "structure"), *data, seed=0)
+    )
     hits = simulate_hits(configuration_a(), seed=1)
     data = [estimate_frf([h], force_window_s=0.2).select_peak(25) for h in hits]
     models = {
@@ -64,30 +66,38 @@ def main() -> None:
         neval = 5000
         while True:
             try:
-                ev, t = _timed(lambda: vegas_evidence(target, samples, 4, neval=neval, normalisation="thesis"))
+                ev, t = _timed(lambda: vegas_evidence(target, samples, 4, neval=neval, normalisation="thesis"))  # noqa: B023 - timed at once
                 if ev.error <= GOAL or neval >= 200_000:
                     break
             except HsiloopError:  # refused: chi-square Q < 0.05
                 pass
             neval *= 2
         total["vegas"] += t
-        print(f"{name:8} {'vegas, neval=' + str(neval):22} {ev.log_evidence:10.3f} {ev.error:7.4f} {ev.n_evaluations:12,} {t:7.2f}")
+        print(
+            f"{name:8} {'vegas, neval=' + str(neval):22} {ev.log_evidence:10.3f} {ev.error:7.4f} {ev.n_evaluations:12,} {t:7.2f}"
+        )
         n = 250
         while True:
-            tm, t = _timed(lambda: tmcmc_evidence(target, samples, 5, n_samples=n, normalisation="thesis"))
+            tm, t = _timed(lambda: tmcmc_evidence(target, samples, 5, n_samples=n, normalisation="thesis"))  # noqa: B023 - timed at once
             if tm.error <= GOAL or n >= 8000:
                 break
             n *= 2
         total["tmcmc"] += t
-        print(f"{name:8} {'tmcmc, 5 runs x ' + str(n):22} {tm.log_evidence:10.3f} {tm.error:7.4f} {tm.n_evaluations:12,} {t:7.2f}")
-        th, t = _timed(lambda: vegas_evidence(target, samples, 6, neval=100_000, n_repeats=20, normalisation="thesis"))
+        print(
+            f"{name:8} {'tmcmc, 5 runs x ' + str(n):22} {tm.log_evidence:10.3f} {tm.error:7.4f} {tm.n_evaluations:12,} {t:7.2f}"
+        )
+        th, t = _timed(lambda: vegas_evidence(target, samples, 6, neval=100_000, n_repeats=20, normalisation="thesis"))  # noqa: B023 - timed at once
         total["thesis"] += t
-        print(f"{name:8} {'vegas, thesis 20x1e5':22} {th.log_evidence:10.3f} {th.error:7.4f} {th.n_evaluations:12,} {t:7.2f}")
-        (mass, mass_error), t = _timed(lambda: result.prior.log_normaliser(np.random.default_rng(7)))
+        print(
+            f"{name:8} {'vegas, thesis 20x1e5':22} {th.log_evidence:10.3f} {th.error:7.4f} {th.n_evaluations:12,} {t:7.2f}"
+        )
+        (mass, mass_error), t = _timed(lambda: result.prior.log_normaliser(np.random.default_rng(7)))  # noqa: B023 - timed at once
         total["mass"] += t
         print(f"{name:8} {'prior mass (renorm.)':22} {mass:10.3f} {mass_error:7.4f} {'':>12} {t:7.2f}")
-    print(f"five-model comparison: Vegas to 0.05 {total['vegas']:.1f} s, TMCMC to 0.05 {total['tmcmc']:.1f} s, "
-          f"thesis setting {total['thesis']:.1f} s; renormalisation adds {total['mass']:.1f} s")
+    print(
+        f"five-model comparison: Vegas to 0.05 {total['vegas']:.1f} s, TMCMC to 0.05 {total['tmcmc']:.1f} s, "
+        f"thesis setting {total['thesis']:.1f} s; renormalisation adds {total['mass']:.1f} s"
+    )
 
 
 if __name__ == "__main__":

@@ -41,17 +41,21 @@ def main() -> None:
     for r in records:
         force = scipy.signal.resample_poly(r.force, 75, 826)
         accel = scipy.signal.resample_poly(r.responses[0], 75, 826)
-        opts = dict(fs=150.0, window="boxcar", nperseg=force.size, noverlap=0, detrend=False)
+        opts = {"fs": 150.0, "window": "boxcar", "nperseg": force.size, "noverlap": 0, "detrend": False}
         _, pxy = scipy.signal.csd(force, accel, **opts)
         _, pxx = scipy.signal.welch(force, **opts)
         _ = pxy / pxx
     t_scipy = time.perf_counter() - t0
 
     assert all(f.n_hits == 1 for f in frfs)
-    print(f"machine: {platform.machine()}, python {platform.python_version()}, numpy {np.__version__}, scipy {scipy.__version__}")
+    print(
+        f"machine: {platform.machine()}, python {platform.python_version()}, numpy {np.__version__}, scipy {scipy.__version__}"
+    )
     print(f"simulating {args.records} raw records (20 s at 1652 Hz): {t_sim / args.records * 1e3:.1f} ms per record")
-    print(f"hsiloop (checks + resample + H1/H2/coherence + windows): {t_ours / args.records * 1e3:.2f} ms per record, "
-          f"{args.records / t_ours:.0f} records/s")
+    print(
+        f"hsiloop (checks + resample + H1/H2/coherence + windows): {t_ours / args.records * 1e3:.2f} ms per record, "
+        f"{args.records / t_ours:.0f} records/s"
+    )
     print(f"scipy baseline (resample + csd/welch H1 only): {t_scipy / args.records * 1e3:.2f} ms per record")
     print(f"ratio hsiloop / baseline time: {t_ours / t_scipy:.2f} (target: well under 1 s per record)")
 

@@ -25,7 +25,8 @@ MODELS = {
 
 
 def study_text() -> str:
-    parts = ['''
+    parts = [
+        """
 [study]
 name = "measured-like B"
 seed = 7
@@ -41,7 +42,8 @@ selection = { method = "band", omega_min_rad_s = 17.0, omega_max_rad_s = 29.5 }
 [structure]
 model = "PolesZeros"
 priors = { table = "table_3_2", K = { distribution = "Uniform", lower = 1.0e-6, upper = 0.5 } }
-''']
+"""
+    ]
     for person in ("P1", "P2", "P3"):
         for label, (occupant, priors) in MODELS.items():
             parts.append(f'''
@@ -51,7 +53,7 @@ occupant_name = "{person}"
 condition = "{person}"
 priors = {priors}
 ''')
-    parts.append('''
+    parts.append("""
 [sampler]
 n_tmcmc = 1000
 n_chains = 32
@@ -64,7 +66,7 @@ neval = 5000
 n_repeats = 10
 tmcmc_runs = 3
 tmcmc_samples = 1000
-''')
+""")
     return "".join(parts)
 
 
@@ -78,8 +80,10 @@ def main() -> None:
     ok = [m for m, e in s["models"].items() if e["status"] == "ok"]
     converged = [m for m in ok if s["models"][m]["diagnostics"]["converged"]]
     print(f"phases: {summary['phase_times_s']}; workers {summary['workers']}; total {total:.0f} s")
-    print(f"calibrated {len(ok)} of {len(s['models'])}, converged {len(converged)}; failed: "
-          f"{', '.join(m for m in s['models'] if m not in ok) or 'none'}")
+    print(
+        f"calibrated {len(ok)} of {len(s['models'])}, converged {len(converged)}; failed: "
+        f"{', '.join(m for m in s['models'] if m not in ok) or 'none'}"
+    )
     for stage, seconds in s["run_times_s"].items():
         print(f"  {stage}: {seconds:.1f} s")
     for condition, sel in s["model_selection"].items():

@@ -86,8 +86,10 @@ def _mode_covered(result, occupant, seed: int) -> list[bool]:
     draws = samples[np.random.default_rng(seed).choice(samples.shape[0], min(2000, samples.shape[0]), replace=False)]
     tracked = track_modes(result.model, draws, check=False)
     out = []
-    for values, true in ((tracked.occupied.natural_frequency_hz[:, 0], truth.occupied.natural_frequency_hz[0]),
-                         (tracked.occupied.damping_ratio[:, 0], truth.occupied.damping_ratio[0])):
+    for values, true in (
+        (tracked.occupied.natural_frequency_hz[:, 0], truth.occupied.natural_frequency_hz[0]),
+        (tracked.occupied.damping_ratio[:, 0], truth.occupied.damping_ratio[0]),
+    ):
         lo, hi = az.hdi(values[np.isfinite(values)], hdi_prob=0.95)
         out.append(bool(lo <= float(true) <= hi))
     return out
@@ -96,22 +98,42 @@ def _mode_covered(result, occupant, seed: int) -> list[bool]:
 def dataset(generator: str, seed: int, settings: UpdateSettings = SETTINGS) -> dict:
     """Every candidate fitted to one replicate of one generating occupant: its scores, evidence and status."""
     structure = SDOF(**CONFIGURATION_A_STRUCTURE)
-    empty = calibrate(ClosedLoop(SDOF()), thesis_priors("table_3_1", "structure"), *_observations(ClosedLoop(structure), seed),
-                      seed=seed, settings=settings, label="structure")
+    empty = calibrate(
+        ClosedLoop(SDOF()),
+        thesis_priors("table_3_1", "structure"),
+        *_observations(ClosedLoop(structure), seed),
+        seed=seed,
+        settings=settings,
+        label="structure",
+    )
     records = _observations(ClosedLoop(structure, [GENERATORS[generator]]), seed + 10_000)
     out: dict = {"generator": generator, "seed": seed, "candidates": {}}
     for name, (kind, prior) in CANDIDATES.items():
         start = time.perf_counter()
         try:
-            r = calibrate(ClosedLoop(SDOF(), [kind()]), structure_prior_from(empty).merged(prior()), *records, seed=seed,
-                          settings=settings, label=name)
+            r = calibrate(
+                ClosedLoop(SDOF(), [kind()]),
+                structure_prior_from(empty).merged(prior()),
+                *records,
+                seed=seed,
+                settings=settings,
+                label=name,
+            )
             z = model_evidence(r, seed, methods=("vegas",), neval=10_000, n_repeats=10)["vegas"]
             covered = _mode_covered(r, GENERATORS[generator], seed) if name == generator else None
             out["candidates"][name] = {
-                "status": "ok", "converged": bool(r.convergence.converged), "coverage": float(r.predictive.coverage),
-                "log_z": z.log_evidence, "log_z_error": z.error, "log_z_thesis": z.log_evidence + z.log_prior_mass,
-                "heldout": r.heldout.pointwise.tolist(), "loo": r.loo.pointwise.tolist(),
-                "loo_max_k": r.loo.max_pareto_k, "mode_covered": covered, "seconds": time.perf_counter() - start}
+                "status": "ok",
+                "converged": bool(r.convergence.converged),
+                "coverage": float(r.predictive.coverage),
+                "log_z": z.log_evidence,
+                "log_z_error": z.error,
+                "log_z_thesis": z.log_evidence + z.log_prior_mass,
+                "heldout": r.heldout.pointwise.tolist(),
+                "loo": r.loo.pointwise.tolist(),
+                "loo_max_k": r.loo.max_pareto_k,
+                "mode_covered": covered,
+                "seconds": time.perf_counter() - start,
+            }
         except HsiloopError as exc:
             out["candidates"][name] = {"status": "failed", "reason": str(exc), "seconds": time.perf_counter() - start}
     return out
@@ -166,8 +188,10 @@ def report(results: list[dict]) -> None:
     print("|---|---|---|")
     for n in names:
         entries = [r["candidates"][n] for r in results if n in r["candidates"]]
-        print(f"| {n} | {sum(e['status'] == 'failed' for e in entries)} | "
-              f"{sum(e['status'] == 'ok' and not e['converged'] for e in entries)} |")
+        print(
+            f"| {n} | {sum(e['status'] == 'failed' for e in entries)} | "
+            f"{sum(e['status'] == 'ok' and not e['converged'] for e in entries)} |"
+        )
 
 
 def _run(job: tuple[str, int, str, dict]) -> str:
@@ -187,18 +211,30 @@ def main() -> None:
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--out", default="benchmarks/model_selection_results")
     parser.add_argument("--report-only", action="store_true", help="print the matrices of the cached results")
-    parser.add_argument("--between-hits", default=SETTINGS.between_hits, choices=["gain", "gain_and_drift", "none"],
-                        help="the calibrations' model of the variability between hits (use a separate --out)")
-    parser.add_argument("--test", nargs="*", default=[], metavar="KEY=VALUE",
-                        help="override a measured-like setting, e.g. frequency_drift=0 (use a separate --out)")
+    parser.add_argument(
+        "--between-hits",
+        default=SETTINGS.between_hits,
+        choices=["gain", "gain_and_drift", "none"],
+        help="the calibrations' model of the variability between hits (use a separate --out)",
+    )
+    parser.add_argument(
+        "--test",
+        nargs="*",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a measured-like setting, e.g. frequency_drift=0 (use a separate --out)",
+    )
     args = parser.parse_args()
     TEST_OVERRIDES.update({k: float(v) for k, v in (item.split("=", 1) for item in args.test)})
     overrides = {"test": dict(TEST_OVERRIDES), "between_hits": args.between_hits}
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     # Replicates outermost: a stopped run has the same number of replicates of every generator.
-    jobs = [(g, 100 + r, str(out / f"{g}_{100 + r}.json"), overrides)
-            for r in range(args.replicates) for g in args.generators]
+    jobs = [
+        (g, 100 + r, str(out / f"{g}_{100 + r}.json"), overrides)
+        for r in range(args.replicates)
+        for g in args.generators
+    ]
     todo = [j for j in jobs if not Path(j[2]).exists()]
     if todo and not args.report_only:
         with ProcessPoolExecutor(max_workers=args.jobs) as pool:

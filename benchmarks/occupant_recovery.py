@@ -54,19 +54,32 @@ def _observations(model, seed: int, tau: float | None):
 def replicate(kind: str, seed: int, settings: UpdateSettings = SETTINGS) -> tuple[bool, bool, str]:
     occupant, prior = OCCUPANTS[kind]
     structure = SDOF(**CONFIGURATION_A_STRUCTURE)
-    empty = calibrate(ClosedLoop(SDOF()), thesis_priors("table_3_1", "structure"), *_observations(ClosedLoop(structure), seed, 1.0),
-                      seed=seed, settings=settings)
+    empty = calibrate(
+        ClosedLoop(SDOF()),
+        thesis_priors("table_3_1", "structure"),
+        *_observations(ClosedLoop(structure), seed, 1.0),
+        seed=seed,
+        settings=settings,
+    )
     truth_loop = ClosedLoop(structure, [occupant])
     truth = track_modes(truth_loop)
     model = ClosedLoop(SDOF(), [type(occupant)()])
     try:
         # The exponential window on the occupied records too: a mass leaves the structure lightly damped,
         # ringing past the record (the model is fitted at the window's shifted s, so the window is exact).
-        result = calibrate(model, structure_prior_from(empty).merged(prior()), *_observations(truth_loop, seed + 10_000, 1.0),
-                           seed=seed, settings=settings, label=kind)
+        result = calibrate(
+            model,
+            structure_prior_from(empty).merged(prior()),
+            *_observations(truth_loop, seed + 10_000, 1.0),
+            seed=seed,
+            settings=settings,
+            label=kind,
+        )
     except HsiloopError as exc:
         return False, False, str(exc)
-    draws = result.model_samples()[np.random.default_rng(seed).choice(result.model_samples().shape[0], 2000, replace=False)]
+    draws = result.model_samples()[
+        np.random.default_rng(seed).choice(result.model_samples().shape[0], 2000, replace=False)
+    ]
     tracked = track_modes(model, draws, check=False)
     f, z = tracked.occupied.natural_frequency_hz[:, 0], tracked.occupied.damping_ratio[:, 0]
     ok = np.isfinite(f)
@@ -81,8 +94,13 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--replicates", type=int, default=20)
     parser.add_argument("--occupants", nargs="+", default=list(OCCUPANTS), choices=list(OCCUPANTS))
-    parser.add_argument("--test", nargs="*", default=[], metavar="KEY=VALUE",
-                        help="override a measured-like setting, e.g. frequency_drift=0")
+    parser.add_argument(
+        "--test",
+        nargs="*",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a measured-like setting, e.g. frequency_drift=0",
+    )
     parser.add_argument("--between-hits", default=SETTINGS.between_hits, choices=["gain", "gain_and_drift", "none"])
     args = parser.parse_args()
     settings = replace(SETTINGS, between_hits=args.between_hits)
@@ -96,7 +114,9 @@ def main() -> None:
         unconverged = sum(1 for _, _, note in results if note == "not converged")
         f = np.mean([r[0] for r in results])
         z = np.mean([r[1] for r in results])
-        print(f"| {kind} | {f:.2f} | {z:.2f} | {failed} | {unconverged} | {time.perf_counter() - start:.0f} |", flush=True)
+        print(
+            f"| {kind} | {f:.2f} | {z:.2f} | {failed} | {unconverged} | {time.perf_counter() - start:.0f} |", flush=True
+        )
 
 
 if __name__ == "__main__":

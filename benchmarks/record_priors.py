@@ -37,9 +37,20 @@ def coverage(seeds: int) -> None:
     print("| configuration | records | D1 hits | parameter: max abs z, seeds beyond 2 sd |")
     print("|---|---|---|---|")
     for config, truth, make, frf_options, options in (
-        ("A", CONFIGURATION_A_STRUCTURE, lambda: configuration_a(None), {"exponential_tau_s": 1.0, "force_window_s": 0.2}, {}),
-        ("B", CONFIGURATION_B_STRUCTURE, configuration_b, {"exponential_tau_s": 4.0, "force_window_s": 0.2},
-         {"model": "PolesZeros", "band_rad_s": (18.0, 28.0)}),
+        (
+            "A",
+            CONFIGURATION_A_STRUCTURE,
+            lambda: configuration_a(None),
+            {"exponential_tau_s": 1.0, "force_window_s": 0.2},
+            {},
+        ),
+        (
+            "B",
+            CONFIGURATION_B_STRUCTURE,
+            configuration_b,
+            {"exponential_tau_s": 4.0, "force_window_s": 0.2},
+            {"model": "PolesZeros", "band_rad_s": (18.0, 28.0)},
+        ),
     ):
         for realism in ("thesis", "measured-like"):
             test = measured_like() if realism == "measured-like" else None
@@ -60,8 +71,10 @@ def tables() -> None:
     print("|---|---|---|---|")
     for row in literature_table(person_mass_kg=75.0):
         params = ", ".join(f"{k} {v:.4g}" for k, v in row["parameters"].items())
-        print(f"| {row['name']} | {params} | {', '.join(f'{f:.2f}' for f in row['natural_frequency_hz'])} | "
-              f"{', '.join(f'{z:.3f}' for z in row['damping_ratio'])} |")
+        print(
+            f"| {row['name']} | {params} | {', '.join(f'{f:.2f}' for f in row['natural_frequency_hz'])} | "
+            f"{', '.join(f'{z:.3f}' for z in row['damping_ratio'])} |"
+        )
     rows = table_1_1_predictions()
     names = list(rows[0]["predicted"])
     print("\nTable 1.1 predicted from the empty and mass rows alone (frequency Hz / damping %):\n")
@@ -69,8 +82,10 @@ def tables() -> None:
     print("|---|---|---|" + "---|" * len(names))
     for r in rows:
         cells = " | ".join(f"{f:.2f} / {100 * z:.2f}" for f, z in (r["predicted"][n] for n in names))
-        print(f"| {r['slab']}, {r['row']} | {r['modal_mass_kg']:.0f} | {r['measured'][0]:.1f} / {100 * r['measured'][1]:.1f} | "
-              f"{cells} |")
+        print(
+            f"| {r['slab']}, {r['row']} | {r['modal_mass_kg']:.0f} | {r['measured'][0]:.1f} / {100 * r['measured'][1]:.1f} | "
+            f"{cells} |"
+        )
 
 
 def main() -> None:

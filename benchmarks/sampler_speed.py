@@ -43,7 +43,10 @@ def _problem():
     d2 = estimate_frf([hits[1]], force_window_s=0.2).select_peak(25)
     model = ClosedLoop(SDOF(), [PI()])
     like = FRFLikelihood(model, d2, require_stable=False)
-    blocks = {**thesis_priors("table_4_2", "structure").blocks, **thesis_priors("table_4_3", "occupant1", ["kp", "ti"]).blocks}
+    blocks = {
+        **thesis_priors("table_4_2", "structure").blocks,
+        **thesis_priors("table_4_3", "occupant1", ["kp", "ti"]).blocks,
+    }
     rmse = 1e-4
     prior = JointPrior(like.names, {**blocks, "sigma": InverseGamma(10.0, 9 * rmse)}, stability_model=model)
     return Target(prior, like)
@@ -73,7 +76,9 @@ def main() -> None:
     while True:
         e0 = target.n_evaluations
         t0 = time.perf_counter()
-        run = metropolis(target, pilot.samples[:N_CHAINS], 1, n_iterations=n_iter, burn_in=n_iter // 4, proposal_covariance=cov)
+        run = metropolis(
+            target, pilot.samples[:N_CHAINS], 1, n_iterations=n_iter, burn_in=n_iter // 4, proposal_covariance=cov
+        )
         t_ours = time.perf_counter() - t0
         evals_ours = target.n_evaluations - e0
         ess_ours = _min_ess(run.samples, names)
@@ -107,10 +112,14 @@ def main() -> None:
 
     print(f"machine: {platform.machine()}, python {platform.python_version()}, numpy {np.__version__}")
     print(f"TMCMC pilot (2000 particles, {len(pilot.betas) - 1} stages): {t_pilot:.2f} s")
-    print(f"hsiloop: {N_CHAINS} chains x {n_iter} iterations, min ESS {ess_ours:,.0f} in {t_ours:.2f} s; "
-          f"{evals_ours / t_ours:,.0f} likelihood evaluations/s")
-    print(f"one-draw RWM: {n_base} iterations, min ESS {ess_base:,.0f} in {t_base_run:.2f} s; "
-          f"{evals_base / t_base_run:,.0f} likelihood evaluations/s; time to ESS {TARGET_ESS:,}: {t_base:.1f} s")
+    print(
+        f"hsiloop: {N_CHAINS} chains x {n_iter} iterations, min ESS {ess_ours:,.0f} in {t_ours:.2f} s; "
+        f"{evals_ours / t_ours:,.0f} likelihood evaluations/s"
+    )
+    print(
+        f"one-draw RWM: {n_base} iterations, min ESS {ess_base:,.0f} in {t_base_run:.2f} s; "
+        f"{evals_base / t_base_run:,.0f} likelihood evaluations/s; time to ESS {TARGET_ESS:,}: {t_base:.1f} s"
+    )
     print(f"ratio (time to ESS {TARGET_ESS:,}): {t_base / t_ours:.0f}x (target: >= 50x)")
 
 

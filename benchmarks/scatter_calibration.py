@@ -31,8 +31,11 @@ def main() -> None:
     for reading in ("none", "gain"):
         start = time.perf_counter()
         coverage, parameters = scatter_replicates(args.replicates, between_hits=reading, gain_scatter=args.scatter)
-        print(f"| between_hits = {reading} | {coverage:.3f} | {', '.join(f'{p:.2f}' for p in parameters)} | "
-              f"{time.perf_counter() - start:.0f} |", flush=True)
+        print(
+            f"| between_hits = {reading} | {coverage:.3f} | {', '.join(f'{p:.2f}' for p in parameters)} | "
+            f"{time.perf_counter() - start:.0f} |",
+            flush=True,
+        )
 
 
 if __name__ == "__main__":

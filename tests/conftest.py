@@ -22,15 +22,23 @@ def random_structure(rng: np.random.Generator):
         return SDOF(m=m, c=2 * rng.uniform(0.001, 0.05) * wn * m, k=wn**2 * m)
     if kind == 1:
         return PolesZeros(
-            2, 1, omega1=rng.uniform(15, 25), omega2=rng.uniform(26, 40), zeta1=rng.uniform(0.001, 0.05),
-            zeta2=rng.uniform(0.001, 0.05), omega_z1=rng.uniform(20, 30), zeta_z1=rng.uniform(-0.01, 0.05),
+            2,
+            1,
+            omega1=rng.uniform(15, 25),
+            omega2=rng.uniform(26, 40),
+            zeta1=rng.uniform(0.001, 0.05),
+            zeta2=rng.uniform(0.001, 0.05),
+            omega_z1=rng.uniform(20, 30),
+            zeta_z1=rng.uniform(-0.01, 0.05),
             K=rng.uniform(1e-3, 1e-2),
         )
     n = int(rng.integers(2, 4))
     masses = rng.uniform(50, 500, n)
     springs = rng.uniform(1e4, 1e6, n)
     dampers = rng.uniform(10, 500, n)
-    return MDOF(*chain_matrices(masses, dampers, springs), input_dof=int(rng.integers(n)), output_dof=int(rng.integers(n)))
+    return MDOF(
+        *chain_matrices(masses, dampers, springs), input_dof=int(rng.integers(n)), output_dof=int(rng.integers(n))
+    )
 
 
 def chain_matrices(masses, dampers, springs):
@@ -65,7 +73,15 @@ def random_occupant(rng: np.random.Generator):
         return SDOFBody.from_modal(rng.uniform(40, 120), rng.uniform(3, 8), rng.uniform(0.1, 0.6))
     if kind == 5:
         return TwoDOFBody(
-            m1=rng.uniform(30, 70), c1=rng.uniform(500, 3000), k1=rng.uniform(5e4, 3e5),
-            m2=rng.uniform(5, 30), c2=rng.uniform(50, 1000), k2=rng.uniform(1e4, 1e5),
+            m1=rng.uniform(30, 70),
+            c1=rng.uniform(500, 3000),
+            k1=rng.uniform(5e4, 3e5),
+            m2=rng.uniform(5, 30),
+            c2=rng.uniform(50, 1000),
+            k2=rng.uniform(1e4, 1e5),
         )
-    return RationalOccupant(["b1", "b0"], [1.0, "a0"], values={"b1": rng.uniform(10, 80), "b0": rng.uniform(100, 900), "a0": rng.uniform(5, 20)})
+    return RationalOccupant(
+        ["b1", "b0"],
+        [1.0, "a0"],
+        values={"b1": rng.uniform(10, 80), "b0": rng.uniform(100, 900), "a0": rng.uniform(5, 20)},
+    )

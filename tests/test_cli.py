@@ -34,12 +34,14 @@ def test_demo_runs_both_example_studies(tmp_path, capsys):
 
 
 def test_bad_flag_exits_2_with_one_line():
-    proc = subprocess.run([sys.executable, "-m", "hsiloop.cli", "demo", "--bogus"], capture_output=True, text=True)
+    proc = subprocess.run(
+        [sys.executable, "-m", "hsiloop.cli", "demo", "--bogus"], check=False, capture_output=True, text=True
+    )
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and "--bogus" in lines[0] and "Traceback" not in proc.stderr
 
 
 def test_help_explains_the_demo():
-    proc = subprocess.run([sys.executable, "-m", "hsiloop.cli", "--help"], capture_output=True, text=True)
+    proc = subprocess.run([sys.executable, "-m", "hsiloop.cli", "--help"], check=False, capture_output=True, text=True)
     assert proc.returncode == 0 and "hsiloop demo" in proc.stdout

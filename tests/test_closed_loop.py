@@ -97,7 +97,13 @@ def test_batch_shapes_and_rows(rng):
     loop = ClosedLoop(SDOF(), [PI()])
     n = 1000
     theta = np.column_stack(
-        [rng.normal(350, 5, n), rng.normal(29, 2, n), rng.normal(383e3, 5e3, n), rng.normal(34, 2, n), rng.normal(0.036, 0.003, n)]
+        [
+            rng.normal(350, 5, n),
+            rng.normal(29, 2, n),
+            rng.normal(383e3, 5e3, n),
+            rng.normal(34, 2, n),
+            rng.normal(0.036, 0.003, n),
+        ]
     )
     omega = np.linspace(28, 38, 25)
     out = loop.frequency_response(omega, theta)
@@ -121,7 +127,16 @@ def test_exponential_window_shift_evaluates_at_complex_s():
 
 def test_parameter_names_and_units_compose():
     loop = ClosedLoop(SDOF(), {"P1": PI(), "P2": PID()})
-    assert loop.parameter_names == ("structure.m", "structure.c", "structure.k", "P1.kp", "P1.ti", "P2.kp", "P2.td", "P2.ti")
+    assert loop.parameter_names == (
+        "structure.m",
+        "structure.c",
+        "structure.k",
+        "P1.kp",
+        "P1.ti",
+        "P2.kp",
+        "P2.td",
+        "P2.ti",
+    )
     assert loop.units["structure.k"] == "N/m"
     assert loop.units["P1.kp"] == "kg"
     assert loop.units["P2.td"] == "s"

@@ -25,8 +25,14 @@ def _chain(n: int = 4):
     return m, c, k
 
 
-@pytest.mark.parametrize("occupants", [[PI(kp=33.7, ti=0.036)], [PID(kp=250.0, td=0.07, ti=0.02), SDOFBody(m=75.0, c=1800.0, k=7.1e4)],
-                                       [PD(kp=20.0, td=0.002), PI(kp=121.1, ti=1.23), PI(kp=129.8, ti=0.218)]])
+@pytest.mark.parametrize(
+    "occupants",
+    [
+        [PI(kp=33.7, ti=0.036)],
+        [PID(kp=250.0, td=0.07, ti=0.02), SDOFBody(m=75.0, c=1800.0, k=7.1e4)],
+        [PD(kp=20.0, td=0.002), PI(kp=121.1, ti=1.23), PI(kp=129.8, ti=0.218)],
+    ],
+)
 def test_colocated_occupants_on_one_mode_are_eq_2_8(occupants):
     """One mode, one point: the modal form is ClosedLoop's G / (1 + G sum H) to 1e-10."""
     floor = ModalStructure.from_sdof(m=350.8, c=28.9, k=383e3)
@@ -68,7 +74,9 @@ def test_bodies_at_distinct_points_against_the_assembled_dense_model(n_bodies):
     crowd = Crowd.at_points(floor, [(SDOFBody(m=b[0], c=b[1], k=b[2]), f"dof{d}") for d, b in zip(dofs, bodies)])
     big = _dense(m, c, k, dofs, bodies)
     s = 1j * np.linspace(10.0, 200.0, 120) + 0.3
-    dense = np.array([x**2 * np.linalg.solve(big[0] * x**2 + big[1] * x + big[2], np.eye(len(big[0]))[:, 1])[3] for x in s])
+    dense = np.array(
+        [x**2 * np.linalg.solve(big[0] * x**2 + big[1] * x + big[2], np.eye(len(big[0]))[:, 1])[3] for x in s]
+    )
     np.testing.assert_allclose(crowd.frf(s, "dof3", "dof1"), dense, rtol=1e-9)
 
 
@@ -142,8 +150,12 @@ def test_controllers_at_distinct_points_against_python_control_mimo_feedback(n_p
     points = {f"dof{i}": i for i in range(4)}
     floor = ModalStructure.from_mdof(m, c, k, points)
     where = [f"dof{d}" for d in rng.integers(0, 4, n_people)]
-    people = [PI(kp=rng.uniform(20, 130), ti=rng.uniform(0.05, 1.2)) if i % 2 else
-              SDOFBody(m=rng.uniform(50, 100), c=rng.uniform(500, 3000), k=rng.uniform(3e4, 1.5e5)) for i in range(n_people)]
+    people = [
+        PI(kp=rng.uniform(20, 130), ti=rng.uniform(0.05, 1.2))
+        if i % 2
+        else SDOFBody(m=rng.uniform(50, 100), c=rng.uniform(500, 3000), k=rng.uniform(3e4, 1.5e5))
+        for i in range(n_people)
+    ]
     crowd = Crowd.at_points(floor, list(zip(people, where)))
     # Modal state space, inputs [f_1 .. f_n, load], outputs [a_1 .. a_n, a_out]:
     # q'' = -w^2 q - 2 z w q' + Psi_in^T f;  a = Psi_out q''.
@@ -152,8 +164,12 @@ def test_controllers_at_distinct_points_against_python_control_mimo_feedback(n_p
     w, z = floor.omega_rad_s, floor.damping_ratio
     nm = w.size
     stiff = np.hstack([-np.diag(w**2), -np.diag(2 * z * w)])
-    structure = control.ss(np.vstack([np.hstack([np.zeros((nm, nm)), np.eye(nm)]), stiff]),
-                           np.vstack([np.zeros((nm, n_people + 1)), psi_in.T]), psi_out @ stiff, psi_out @ psi_in.T)
+    structure = control.ss(
+        np.vstack([np.hstack([np.zeros((nm, nm)), np.eye(nm)]), stiff]),
+        np.vstack([np.zeros((nm, n_people + 1)), psi_in.T]),
+        psi_out @ stiff,
+        psi_out @ psi_in.T,
+    )
     # The occupants block-diagonal (and a zero gain for the load), in negative feedback: f_j = -H_j a_j.
     blocks = []
     for p in people:
@@ -200,8 +216,13 @@ def test_crowds_drawn_from_a_population_give_bands_of_modes():
     from hsiloop.crowds import fit_population, predict_crowd
 
     rng = np.random.default_rng(5)
-    population = fit_population(PI(), _synthetic_people(rng, 10, np.array([np.log(80.0), np.log(0.3)]), np.array([0.3, 0.5])),
-                                rng=rng, n_iterations=1500, burn_in=500)
+    population = fit_population(
+        PI(),
+        _synthetic_people(rng, 10, np.array([np.log(80.0), np.log(0.3)]), np.array([0.3, 0.5])),
+        rng=rng,
+        n_iterations=1500,
+        burn_in=500,
+    )
     floor = ModalStructure.from_mdof(*_chain(), {f"dof{i}": i for i in range(4)})
     psi = floor.mass_normalised([f"dof{i % 4}" for i in range(40)])
     s = 1j * np.linspace(10, 150, 30)
@@ -260,9 +281,14 @@ def test_a_study_crowd_runs_from_the_command_line_checkpoints_and_resumes(tmp_pa
     assert reference.model == "PI"
 
 
-@pytest.mark.parametrize("who, message", [('model = "PJ"', "expected one of 'PI', 'PD'"),
-                                          ('population = ["PI", "PD"]', "three or more different candidates"),
-                                          ('reference = "istructe_passive"\nmodel = "PI"', "exactly one of")])
+@pytest.mark.parametrize(
+    "who, message",
+    [
+        ('model = "PJ"', "expected one of 'PI', 'PD'"),
+        ('population = ["PI", "PD"]', "three or more different candidates"),
+        ('reference = "istructe_passive"\nmodel = "PI"', "exactly one of"),
+    ],
+)
 def test_bad_crowd_sections_are_one_line(tmp_path, who, message):
     from hsiloop.study import load_study
 
@@ -291,7 +317,9 @@ def test_a_reference_crowd_needs_no_calibration(tmp_path):
     from .test_reliability import _study
 
     study = _study(tmp_path)
-    study.write_text(study.read_text() + CROWD_SECTION.format(n_draws=50, who='reference = "istructe_passive"\nmass_kg = 80.0'))
+    study.write_text(
+        study.read_text() + CROWD_SECTION.format(n_draws=50, who='reference = "istructe_passive"\nmass_kg = 80.0')
+    )
     prepared = prepare(load_study(study))
     assert stage_graph(prepared)["crowd"] == ()
     result = run_crowd(prepared, {}, seed=1)

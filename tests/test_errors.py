@@ -43,11 +43,17 @@ def test_bad_model_input(build, pattern):
 def test_bad_batches_name_the_composed_parameter_and_draw():
     loop = ClosedLoop(SDOF(), [PID()])
     theta = np.tile([350.0, 29.0, 383e3, 30.0, 0.01, 0.03], (5, 1))
-    with pytest.raises(HsiloopError, match=r"expected 6 parameter column\(s\) \(structure.m, .*occupant1.ti\), received an array of shape \(5, 5\)"):
+    with pytest.raises(
+        HsiloopError,
+        match=r"expected 6 parameter column\(s\) \(structure.m, .*occupant1.ti\), received an array of shape \(5, 5\)",
+    ):
         loop.frequency_response([30.0], theta[:, :5])
     bad = theta.copy()
     bad[3, 0] = -2.0
-    with pytest.raises(HsiloopError, match=r"ClosedLoop: parameter 'structure.m' \[kg\] must be a finite number > 0, received -2.0 \(draw 3\)"):
+    with pytest.raises(
+        HsiloopError,
+        match=r"ClosedLoop: parameter 'structure.m' \[kg\] must be a finite number > 0, received -2.0 \(draw 3\)",
+    ):
         loop.frequency_response([30.0], bad)
     bad = theta.copy()
     bad[1, 4] = np.nan

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 import scipy.stats as st
@@ -24,7 +26,9 @@ def correlated_gaussian_in_a_box(d, rng):
     mvn = st.multivariate_normal(np.zeros(d), cov)
     width = 5.0
     names = [f"x{i}" for i in range(d)]
-    target = Target(JointPrior(names, {n: Uniform(-width, width) for n in names}), lambda th: np.atleast_1d(mvn.logpdf(th)))
+    target = Target(
+        JointPrior(names, {n: Uniform(-width, width) for n in names}), lambda th: np.atleast_1d(mvn.logpdf(th))
+    )
     return target, rng.multivariate_normal(np.zeros(d), cov, 4000), -d * np.log(2 * width)
 
 
@@ -91,8 +95,11 @@ def half_space(d, rng):
     like_cov = np.diag(widths**2)
     mvn = st.multivariate_normal(np.zeros(d), like_cov)
     names = [f"t{i}" for i in range(d)]
-    prior = JointPrior(names, {nm: Normal(0.0, 1.0) for nm in names},
-                       constraints=[Constraint("t0 > 0", ("t0",), lambda p: p["t0"] > 0)])
+    prior = JointPrior(
+        names,
+        {nm: Normal(0.0, 1.0) for nm in names},
+        constraints=[Constraint("t0 > 0", ("t0",), lambda p: p["t0"] > 0)],
+    )
     full = st.multivariate_normal(np.zeros(d), np.eye(d) + like_cov).logpdf(np.zeros(d))
     post_cov = np.linalg.inv(np.eye(d) + np.linalg.inv(like_cov))
     draws = rng.multivariate_normal(np.zeros(d), post_cov, 8000)
@@ -138,16 +145,29 @@ def test_half_space_normalisation_options():
 # ----------------------------------------------------------------- the thesis' numbers
 TABLE_4_11 = {"1 (PID)": 8.68e-18, "2 (PI)": 1.39e-17, "3 (PD)": 3.76e-40, "4 (SDOF)": 4.54e-19, "5 (TDOF)": 6.74e-20}
 TABLE_4_12 = {
-    ("2 (PI)", "1 (PID)"): 0.94, ("2 (PI)", "4 (SDOF)"): 6.84, ("2 (PI)", "5 (TDOF)"): 10.68, ("2 (PI)", "3 (PD)"): 103.93,
-    ("1 (PID)", "4 (SDOF)"): 5.90, ("1 (PID)", "5 (TDOF)"): 9.716, ("1 (PID)", "3 (PD)"): 102.99,
-    ("4 (SDOF)", "5 (TDOF)"): 3.82, ("4 (SDOF)", "3 (PD)"): 97.09, ("5 (TDOF)", "3 (PD)"): 93.27,
+    ("2 (PI)", "1 (PID)"): 0.94,
+    ("2 (PI)", "4 (SDOF)"): 6.84,
+    ("2 (PI)", "5 (TDOF)"): 10.68,
+    ("2 (PI)", "3 (PD)"): 103.93,
+    ("1 (PID)", "4 (SDOF)"): 5.90,
+    ("1 (PID)", "5 (TDOF)"): 9.716,
+    ("1 (PID)", "3 (PD)"): 102.99,
+    ("4 (SDOF)", "5 (TDOF)"): 3.82,
+    ("4 (SDOF)", "3 (PD)"): 97.09,
+    ("5 (TDOF)", "3 (PD)"): 93.27,
 }
 # Table 4.13 in the words of Table 2.4 ("negligible" is the thesis' shorthand for the first class).
 TABLE_4_13 = {
-    ("2 (PI)", "1 (PID)"): "not worth more than a bare mention", ("2 (PI)", "4 (SDOF)"): "strong",
-    ("2 (PI)", "5 (TDOF)"): "very strong", ("2 (PI)", "3 (PD)"): "very strong", ("1 (PID)", "4 (SDOF)"): "positive",
-    ("1 (PID)", "5 (TDOF)"): "strong", ("1 (PID)", "3 (PD)"): "very strong", ("4 (SDOF)", "5 (TDOF)"): "positive",
-    ("4 (SDOF)", "3 (PD)"): "very strong", ("5 (TDOF)", "3 (PD)"): "very strong",
+    ("2 (PI)", "1 (PID)"): "not worth more than a bare mention",
+    ("2 (PI)", "4 (SDOF)"): "strong",
+    ("2 (PI)", "5 (TDOF)"): "very strong",
+    ("2 (PI)", "3 (PD)"): "very strong",
+    ("1 (PID)", "4 (SDOF)"): "positive",
+    ("1 (PID)", "5 (TDOF)"): "strong",
+    ("1 (PID)", "3 (PD)"): "very strong",
+    ("4 (SDOF)", "5 (TDOF)"): "positive",
+    ("4 (SDOF)", "3 (PD)"): "very strong",
+    ("5 (TDOF)", "3 (PD)"): "very strong",
 }
 
 
@@ -201,8 +221,13 @@ def test_dynesty_agrees_on_the_analytic_problems(problem):
     def transform(u):
         return np.concatenate([b.from_unit(u[None, [i]])[0] for i, b in enumerate(blocks)])
 
-    sampler = dynesty.NestedSampler(lambda th: float(target.log_likelihood(th[None, :])[0]), transform, 3,
-                                    nlive=500, rstate=np.random.default_rng(4))
+    sampler = dynesty.NestedSampler(
+        lambda th: float(target.log_likelihood(th[None, :])[0]),
+        transform,
+        3,
+        nlive=500,
+        rstate=np.random.default_rng(4),
+    )
     sampler.run_nested(dlogz=0.01, print_progress=False)
     result = sampler.results
     log_z, err = result.logz[-1], result.logzerr[-1]
@@ -221,7 +246,9 @@ def _selection(generating_occupant, seed):
 
     hits = simulate_hits(configuration_a(None), seed=seed)
     data = [estimate_frf([h], exponential_tau_s=1.0, force_window_s=0.2).select_peak(25) for h in hits]
-    structure = structure_prior_from(calibrate(ClosedLoop(SDOF()), thesis_priors("table_3_1", "structure"), *data, seed=seed))
+    structure = structure_prior_from(
+        calibrate(ClosedLoop(SDOF()), thesis_priors("table_3_1", "structure"), *data, seed=seed)
+    )
     hits = simulate_hits(configuration_a(generating_occupant), seed=seed + 1)
     data = [estimate_frf([h], force_window_s=0.2).select_peak(25) for h in hits]
     candidates = {
@@ -233,7 +260,9 @@ def _selection(generating_occupant, seed):
     log_z, failed = {}, []
     for name, (occupant, prior) in candidates.items():
         try:
-            result = calibrate(ClosedLoop(SDOF(), [occupant]), structure.merged(prior), *data, seed=seed + 2, label=name)
+            result = calibrate(
+                ClosedLoop(SDOF(), [occupant]), structure.merged(prior), *data, seed=seed + 2, label=name
+            )
         except HsiloopError as exc:  # a model that cannot follow the records is a failed fit, not a ranked one
             assert "preliminary fit on D1 failed" in str(exc)
             failed.append(name)
@@ -261,9 +290,12 @@ def test_model_selection_recovers_a_pi_occupant():
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="known defect (issue 10): with Table 4.2's independent structure prior and the "
-                   "between-hit gain model, PI and PID do not converge within 64,000 iterations (R-hat 1.24-1.26); "
-                   "from those samples 2 ln K moves by 4.20, not 2 ln 10 = 4.61")
+@pytest.mark.xfail(
+    strict=True,
+    reason="known defect (issue 10): with Table 4.2's independent structure prior and the "
+    "between-hit gain model, PI and PID do not converge within 64,000 iterations (R-hat 1.24-1.26); "
+    "from those samples 2 ln K moves by 4.20, not 2 ln 10 = 4.61",
+)
 def test_prior_width_sensitivity_matches_the_box_volume():
     """Under the thesis' normalisation a uniform box scaled by s changes log Z by -n ln s (posterior inside)."""
     from hsiloop import PI, PID, SDOF, ClosedLoop
@@ -276,8 +308,18 @@ def test_prior_width_sensitivity_matches_the_box_volume():
     data = [estimate_frf([h], force_window_s=0.2).select_peak(25) for h in hits]
     structure = thesis_priors("table_4_2", "structure")
     results = {
-        "PI": calibrate(ClosedLoop(SDOF(), [PI()]), structure.merged(thesis_priors("table_4_3", "occupant1", ["kp", "ti"])), *data, seed=4),
-        "PID": calibrate(ClosedLoop(SDOF(), [PID()]), structure.merged(thesis_priors("table_4_3", "occupant1", ["kp", "td", "ti"])), *data, seed=4),
+        "PI": calibrate(
+            ClosedLoop(SDOF(), [PI()]),
+            structure.merged(thesis_priors("table_4_3", "occupant1", ["kp", "ti"])),
+            *data,
+            seed=4,
+        ),
+        "PID": calibrate(
+            ClosedLoop(SDOF(), [PID()]),
+            structure.merged(thesis_priors("table_4_3", "occupant1", ["kp", "td", "ti"])),
+            *data,
+            seed=4,
+        ),
     }
     study = prior_sensitivity(results, seed=5, factors=(10.0,), normalisation="thesis")
     change = study[10.0]["change"]
@@ -306,8 +348,13 @@ def test_pd_stable_prior_mass_matches_its_closed_form():
     negative = width * u0 + a * np.log(m / u0) - b * (m - u0)
     exact = np.log((positive + negative) / (2 * width) ** 2)  # -19.187
     loop = ClosedLoop(SDOF(), [PD()])
-    blocks = {"structure.m": Normal(m, 1e-9 * m), "structure.c": Normal(c, 1e-9 * c), "structure.k": Normal(k, 1e-9 * k),
-              "occupant1.kp": Uniform(-width, width), "occupant1.td": Uniform(-width, width)}
+    blocks = {
+        "structure.m": Normal(m, 1e-9 * m),
+        "structure.c": Normal(c, 1e-9 * c),
+        "structure.k": Normal(k, 1e-9 * k),
+        "occupant1.kp": Uniform(-width, width),
+        "occupant1.td": Uniform(-width, width),
+    }
     prior = JointPrior(loop.parameter_names, blocks, stability_model=loop)
     estimate, error = prior.log_normaliser(np.random.default_rng(0))
     assert 0 < error < 0.05
@@ -325,7 +372,7 @@ def test_convergence_study_errors_shrink_with_evaluations_and_cover_the_truth():
     assert [e.details["neval"] for e in study] == [1000, 4000, 16000]
     # Monte Carlo: error ~ 1 / sqrt(evaluations); 4x the evaluations halves it (within the
     # error's own sampling noise over 10 iterations, about 25 %).
-    for before, after in zip(errors, errors[1:]):
+    for before, after in itertools.pairwise(errors):
         assert 0.3 < after / before < 0.8
     for e in study:
         assert abs(e.log_evidence - true) < 4 * e.error

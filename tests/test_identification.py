@@ -75,7 +75,9 @@ def test_the_window_correction_of_the_half_power_width():
 
 def test_poles_and_zeros_are_picked_one_to_one():
     recs = simulate_hits(configuration_b(), 7, 2)
-    modes = pick_modes([estimate_frf([r], exponential_tau_s=4.0) for r in recs], n_poles=2, n_zeros=1, band_rad_s=(18, 28))
+    modes = pick_modes(
+        [estimate_frf([r], exponential_tau_s=4.0) for r in recs], n_poles=2, n_zeros=1, band_rad_s=(18, 28)
+    )
     assert [m.kind for m in modes] == ["pole", "pole", "zero"]
     expected = [21.8, 24.7, 22.7]
     for m, e in zip(modes, expected):
@@ -94,11 +96,15 @@ def test_derived_priors_contain_the_true_structure_over_20_seeds(realism):
         recs = simulate_hits(configuration_a(None), 1000 + seed, hits, test=test)
         frfs = [estimate_frf([r], exponential_tau_s=1.0, force_window_s=0.2) for r in recs]
         for e in structure_priors(recs, frfs).entries:
-            worst[f"A.{e.parameter}"] = max(worst.get(f"A.{e.parameter}", 0), abs(_z(e, CONFIGURATION_A_STRUCTURE[e.parameter])))
+            worst[f"A.{e.parameter}"] = max(
+                worst.get(f"A.{e.parameter}", 0), abs(_z(e, CONFIGURATION_A_STRUCTURE[e.parameter]))
+            )
         recs = simulate_hits(configuration_b(), 2000 + seed, hits, test=test)
         frfs = [estimate_frf([r], exponential_tau_s=4.0, force_window_s=0.2) for r in recs]
         for e in structure_priors(recs, frfs, model="PolesZeros", band_rad_s=(18, 28)).entries:
-            worst[f"B.{e.parameter}"] = max(worst.get(f"B.{e.parameter}", 0), abs(_z(e, CONFIGURATION_B_STRUCTURE[e.parameter])))
+            worst[f"B.{e.parameter}"] = max(
+                worst.get(f"B.{e.parameter}", 0), abs(_z(e, CONFIGURATION_B_STRUCTURE[e.parameter]))
+            )
     assert set(worst) == {"A.m", "A.c", "A.k", *(f"B.{k}" for k in CONFIGURATION_B_STRUCTURE)}
     assert max(worst.values()) < 2.0, worst
 
@@ -170,7 +176,7 @@ def _study(tmp_path, priors='"from_records"', inventory=""):
 
 
 def test_a_study_prepares_with_priors_from_records_and_says_where_each_came_from(tmp_path):
-    inventory = '[structure.inventory]\nlumped_masses_kg = { blocks = 330.0 }\ndistributed_masses_kg = { truss = 89.0 }'
+    inventory = "[structure.inventory]\nlumped_masses_kg = { blocks = 330.0 }\ndistributed_masses_kg = { truss = 89.0 }"
     prepared = prepare(load_study(_study(tmp_path, inventory=inventory)))
     prior = prepared.structure_prior
     assert set(prior.blocks) == {"structure.m", "structure.c", "structure.k"}
@@ -190,30 +196,46 @@ def test_the_priors_command_writes_a_file_a_study_reads_back(tmp_path, capsys):
     assert main(["priors", str(study), "--out", str(out)]) == 2  # never replaced without --force
     assert "exists" in capsys.readouterr().err
     # The file, with one entry overridden inline, as a study's priors.
-    reread = _study(tmp_path, priors='{ file = "priors.toml", k = { distribution = "Uniform", lower = 3.0e5, upper = 5.0e5 } }')
+    reread = _study(
+        tmp_path, priors='{ file = "priors.toml", k = { distribution = "Uniform", lower = 3.0e5, upper = 5.0e5 } }'
+    )
     prepared = prepare(load_study(reread))
     assert prepared.structure_prior.blocks["structure.m"].mu == pytest.approx(data["structure"]["priors"]["m"]["mu"])
     assert type(prepared.structure_prior.blocks["structure.k"]).__name__ == "Uniform"
     assert prepared.structure_prior.sources["structure.m"] == data["structure"]["priors"]["m"]["source"]
 
 
-@pytest.mark.parametrize("structure, message", [
-    ('model = "SDOF"\npriors = { file = "missing.toml" }', "priors file .* not found"),
-    ('model = "SDOF"\npriors = "from_records"\n[structure.inventory]\nlumped_masses_kg = { blocks = -3.0 }',
-     r"structure\.inventory\.lumped_masses_kg\.blocks .*expected a number > 0"),
-    ('model = "PolesZeros"\npriors = "from_records"\n[structure.inventory]\nlumped_masses_kg = { blocks = 3.0 }',
-     "no mass parameter"),
-    ('model = "SDOF"\npriors = "table_3_1"\n[structure.inventory]\nlumped_masses_kg = { blocks = 3.0 }', "from_records"),
-])
+@pytest.mark.parametrize(
+    "structure, message",
+    [
+        ('model = "SDOF"\npriors = { file = "missing.toml" }', "priors file .* not found"),
+        (
+            'model = "SDOF"\npriors = "from_records"\n[structure.inventory]\nlumped_masses_kg = { blocks = -3.0 }',
+            r"structure\.inventory\.lumped_masses_kg\.blocks .*expected a number > 0",
+        ),
+        (
+            'model = "PolesZeros"\npriors = "from_records"\n[structure.inventory]\nlumped_masses_kg = { blocks = 3.0 }',
+            "no mass parameter",
+        ),
+        (
+            'model = "SDOF"\npriors = "table_3_1"\n[structure.inventory]\nlumped_masses_kg = { blocks = 3.0 }',
+            "from_records",
+        ),
+    ],
+)
 def test_bad_prior_sources_are_one_line_with_the_key(tmp_path, structure, message):
-    text = f'[study]\nname = "x"\nseed = 1\n[data]\nvirtual_lab = {{ configuration = "A", seed = 1 }}\n[structure]\n{structure}\n' \
-           '[models.PI]\noccupant = "PI"\ncondition = "occupied"\npriors = "table_4_3"\n'
+    text = (
+        f'[study]\nname = "x"\nseed = 1\n[data]\nvirtual_lab = {{ configuration = "A", seed = 1 }}\n[structure]\n{structure}\n'
+        '[models.PI]\noccupant = "PI"\ncondition = "occupied"\npriors = "table_4_3"\n'
+    )
     with pytest.raises(HsiloopError, match=message):
         parse_study(text, "s.toml", base=tmp_path)
 
 
 def test_an_occupant_cannot_take_priors_from_records():
-    text = '[study]\nname = "x"\nseed = 1\n[data]\nvirtual_lab = { configuration = "A", seed = 1 }\n[structure]\n' \
-           'model = "SDOF"\npriors = "table_3_1"\n[models.PI]\noccupant = "PI"\ncondition = "occupied"\npriors = "from_records"\n'
+    text = (
+        '[study]\nname = "x"\nseed = 1\n[data]\nvirtual_lab = { configuration = "A", seed = 1 }\n[structure]\n'
+        'model = "SDOF"\npriors = "table_3_1"\n[models.PI]\noccupant = "PI"\ncondition = "occupied"\npriors = "from_records"\n'
+    )
     with pytest.raises(HsiloopError, match="only the structure's priors"):
         parse_study(text, "s.toml")

@@ -46,7 +46,9 @@ class LinearGaussian:
         precision = np.linalg.inv(self.s0) + self.x.T @ self.x / noise**2
         self.cov = np.linalg.inv(precision)
         self.mean = self.cov @ (self.x.T @ self.y / noise**2)
-        self.log_z = st.multivariate_normal(self.x @ self.m0, self.x @ self.s0 @ self.x.T + noise**2 * np.eye(n)).logpdf(self.y)
+        self.log_z = st.multivariate_normal(
+            self.x @ self.m0, self.x @ self.s0 @ self.x.T + noise**2 * np.eye(n)
+        ).logpdf(self.y)
 
     def __call__(self, theta):
         r = self.y[None, :] - theta @ self.x.T
@@ -63,7 +65,9 @@ def test_tmcmc_matches_the_conjugate_posterior_and_evidence():
     # Monte Carlo error of a mean from N correlated draws: a few sd / sqrt(N_eff).
     se = np.sqrt(np.diag(problem.cov) / 1000)
     np.testing.assert_allclose(result.samples.mean(axis=0), problem.mean, atol=4 * se.max())
-    np.testing.assert_allclose(np.cov(result.samples, rowvar=False), problem.cov, rtol=0.15, atol=0.1 * np.abs(problem.cov).max())
+    np.testing.assert_allclose(
+        np.cov(result.samples, rowvar=False), problem.cov, rtol=0.15, atol=0.1 * np.abs(problem.cov).max()
+    )
     assert abs(result.log_evidence - problem.log_z) < 0.3
 
 
@@ -95,7 +99,7 @@ def test_samplers_are_reproducible_from_a_seed():
 
 def test_tmcmc_survives_log_likelihoods_far_below_exp_underflow():
     problem = LinearGaussian(np.random.default_rng(6))
-    shifted = lambda theta: problem(theta) - 5000.0  # noqa: E731  every L below exp(-745)
+    shifted = lambda theta: problem(theta) - 5000.0
     names = ["t0", "t1", "t2"]
     result = tmcmc(Target(JointPrior(names, {n: Normal(0.0, 2.0) for n in names}), shifted), 1, n_samples=3000)
     assert abs(result.log_evidence - (problem.log_z - 5000.0)) < 0.3
@@ -147,8 +151,12 @@ def test_joint_prior_derived_constraint_and_stability():
     loop = ClosedLoop(SDOF(), [PI()])
     names = (*loop.parameter_names, "sigma")
     blocks = {
-        "structure.m": Normal(350.9, 12.3), "structure.c": Normal(28.9, 4.9), "structure.k": Normal(383e3, 13e3),
-        "occupant1.kp": Uniform(-1e4, 1e4), "occupant1.ti": Uniform(-1e4, 1e4), "sigma": InverseGamma(10, 1e-3),
+        "structure.m": Normal(350.9, 12.3),
+        "structure.c": Normal(28.9, 4.9),
+        "structure.k": Normal(383e3, 13e3),
+        "occupant1.kp": Uniform(-1e4, 1e4),
+        "occupant1.ti": Uniform(-1e4, 1e4),
+        "sigma": InverseGamma(10, 1e-3),
     }
     prior = JointPrior(names, blocks, stability_model=loop)
     draws = prior.sample(np.random.default_rng(0), 5000)
@@ -167,10 +175,17 @@ def test_joint_prior_derived_constraint_and_stability():
 def test_derived_natural_frequency_prior():
     names = ("occupant1.m", "occupant1.k")
     gamma = Gamma(8.143, 1.429)
-    prior = JointPrior(names, {"occupant1.m": Normal(72, 1), "occupant1.k": Uniform(100, 1e5)},
-                       derived=[natural_frequency_prior("occupant1.k", "occupant1.m", gamma)])
+    prior = JointPrior(
+        names,
+        {"occupant1.m": Normal(72, 1), "occupant1.k": Uniform(100, 1e5)},
+        derived=[natural_frequency_prior("occupant1.k", "occupant1.m", gamma)],
+    )
     theta = np.array([[72.0, 2000.0]])
-    expected = Normal(72, 1).log_pdf(theta[:, :1]) + Uniform(100, 1e5).log_pdf(theta[:, 1:]) + gamma.log_pdf(np.sqrt([2000 / 72]))
+    expected = (
+        Normal(72, 1).log_pdf(theta[:, :1])
+        + Uniform(100, 1e5).log_pdf(theta[:, 1:])
+        + gamma.log_pdf(np.sqrt([2000 / 72]))
+    )
     assert prior.log_density(theta)[0] == pytest.approx(expected[0], rel=1e-12)
     draws = prior.sample(np.random.default_rng(0), 20_000)
     omega = np.sqrt(draws[:, 1] / draws[:, 0])
@@ -185,10 +200,18 @@ def test_derived_natural_frequency_prior():
 @pytest.mark.parametrize(
     "kwargs, message",
     [
-        (dict(blocks={"a": Normal(0, 1)}), r"no prior for parameter\(s\) b"),
-        (dict(blocks={"a": Normal(0, 1), "b": Normal(0, 1), "c": Normal(0, 1)}), "prior given for unknown parameter 'c'"),
-        (dict(blocks={"a": Normal(0, 1), "b": Normal(0, 1)}, derived=[natural_frequency_prior("k", "a", Gamma(2, 1))]),
-         r"uses unknown parameter\(s\) k"),
+        ({"blocks": {"a": Normal(0, 1)}}, r"no prior for parameter\(s\) b"),
+        (
+            {"blocks": {"a": Normal(0, 1), "b": Normal(0, 1), "c": Normal(0, 1)}},
+            "prior given for unknown parameter 'c'",
+        ),
+        (
+            {
+                "blocks": {"a": Normal(0, 1), "b": Normal(0, 1)},
+                "derived": [natural_frequency_prior("k", "a", Gamma(2, 1))],
+            },
+            r"uses unknown parameter\(s\) k",
+        ),
     ],
 )
 def test_bad_priors(kwargs, message):
@@ -198,7 +221,10 @@ def test_bad_priors(kwargs, message):
 
 def test_start_outside_the_support_or_unstable():
     loop = ClosedLoop(SDOF(), [PI()])
-    blocks = {**thesis_priors("table_4_2", "structure").blocks, **thesis_priors("table_4_3", "occupant1", ["kp", "ti"]).blocks}
+    blocks = {
+        **thesis_priors("table_4_2", "structure").blocks,
+        **thesis_priors("table_4_3", "occupant1", ["kp", "ti"]).blocks,
+    }
     prior = JointPrior(loop.parameter_names, blocks, stability_model=loop)
     with pytest.raises(HsiloopError, match=r"occupant1.kp = \[20000.0\] lies outside the support of Uniform"):
         prior.check_point(np.array([350, 29, 383e3, 2e4, 0.04]))
@@ -211,7 +237,7 @@ def test_posterior_to_prior_moment_matching(rng):
     blocks = posterior_to_prior(samples, ["a", "b"])
     assert blocks["a"].mu == pytest.approx(2.0, abs=0.02) and blocks["b"].sigma == pytest.approx(3.0, rel=0.03)
     joint = posterior_to_prior(samples, ["a", "b"], correlated=True)
-    (key, mvn), = joint.items()
+    ((key, mvn),) = joint.items()
     assert key == ("a", "b") and mvn.dim == 2
 
 
@@ -256,14 +282,16 @@ def test_likelihood_is_the_gaussian_density(empty_observations):
 def test_likelihood_never_raises_or_returns_nan_for_bad_draws(empty_observations):
     loop = ClosedLoop(SDOF(), [PI()])
     like = FRFLikelihood(loop, empty_observations[0])
-    theta = np.array([
-        [350.8, 28.9, 383e3, 33.7, 0.036, 1e-4],  # fine
-        [-1.0, 28.9, 383e3, 33.7, 0.036, 1e-4],  # negative mass
-        [350.8, 28.9, 383e3, 33.7, -0.036, 1e-4],  # unstable
-        [350.8, 28.9, 383e3, 33.7, 0.0, 1e-4],  # ti = 0
-        [350.8, 28.9, 383e3, 33.7, 0.036, -1.0],  # negative sigma
-        [np.nan, 28.9, 383e3, 33.7, 0.036, 1e-4],
-    ])
+    theta = np.array(
+        [
+            [350.8, 28.9, 383e3, 33.7, 0.036, 1e-4],  # fine
+            [-1.0, 28.9, 383e3, 33.7, 0.036, 1e-4],  # negative mass
+            [350.8, 28.9, 383e3, 33.7, -0.036, 1e-4],  # unstable
+            [350.8, 28.9, 383e3, 33.7, 0.0, 1e-4],  # ti = 0
+            [350.8, 28.9, 383e3, 33.7, 0.036, -1.0],  # negative sigma
+            [np.nan, 28.9, 383e3, 33.7, 0.036, 1e-4],
+        ]
+    )
     values = like(theta)
     assert np.isfinite(values[0]) and np.all(values[1:] == -np.inf)
     with pytest.raises(HsiloopError, match=r"expected 6 parameter column\(s\)"):

@@ -95,13 +95,18 @@ def test_table_1_1_modal_mass_from_the_mass_rows_and_the_mass_models_miss():
     assert plain.mass_rows["one mass"]["predicted"][0] == pytest.approx(7.7, abs=1e-6)
     screed = falati_slab("two screed layers")
     for row in ("one mass", "two masses"):
-        assert screed.mass_rows[row]["predicted"][0] == pytest.approx(FALATI_TABLE_1_1["two screed layers"][row][0], abs=0.05)
+        assert screed.mass_rows[row]["predicted"][0] == pytest.approx(
+            FALATI_TABLE_1_1["two screed layers"][row][0], abs=0.05
+        )
 
 
 def test_table_1_1_a_mass_cannot_give_the_occupied_damping_a_body_moves_it_the_right_way():
     rows = table_1_1_predictions()
-    assert [(r["slab"], r["row"]) for r in rows] == [("plain", "one person"), ("two screed layers", "one person"),
-                                                     ("two screed layers", "two persons")]
+    assert [(r["slab"], r["row"]) for r in rows] == [
+        ("plain", "one person"),
+        ("two screed layers", "one person"),
+        ("two screed layers", "two persons"),
+    ]
     for r in rows:
         f_meas, z_meas = r["measured"]
         empty_z = FALATI_TABLE_1_1[r["slab"]]["empty"][1]
@@ -155,8 +160,14 @@ def test_a_persons_measured_mass_sets_the_body_mass_prior():
     assert prior.blocks["P1.m"].mu == pytest.approx(67.0 / 3)
 
 
-@pytest.mark.parametrize("mass, message", [("-73.0", "expected a number > 0"), ("700.0", "a person's mass in kg"),
-                                           ("{ P9 = 70.0 }", r"people\.P1\.mass_kg\.P9.*no such condition")])
+@pytest.mark.parametrize(
+    "mass, message",
+    [
+        ("-73.0", "expected a number > 0"),
+        ("700.0", "a person's mass in kg"),
+        ("{ P9 = 70.0 }", r"people\.P1\.mass_kg\.P9.*no such condition"),
+    ],
+)
 def test_bad_people_entries_are_one_line_with_the_key(mass, message):
     with pytest.raises(HsiloopError, match=message):
         parse_study(STUDY.format(mass=mass, table="table_4_6"))

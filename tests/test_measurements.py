@@ -58,7 +58,7 @@ def test_h1_equals_scipy_csd_over_welch_with_a_rectangular_window(rng):
     hits = simulate_hits(configuration_a(), seed=5)
     frf = estimate_frf(hits)
     n = hits[0].n_samples
-    opts = dict(fs=hits[0].sampling_rate_hz, window="boxcar", nperseg=n, noverlap=0, detrend=False)
+    opts = {"fs": hits[0].sampling_rate_hz, "window": "boxcar", "nperseg": n, "noverlap": 0, "detrend": False}
     pxy = np.mean([scipy.signal.csd(h.force, h.response(0), **opts)[1] for h in hits], axis=0)
     pxx = np.mean([scipy.signal.welch(h.force, **opts)[1] for h in hits], axis=0)
     pyy = np.mean([scipy.signal.welch(h.response(0), **opts)[1] for h in hits], axis=0)
@@ -188,7 +188,10 @@ def test_record_bad_input():
     ok[10] = 1.0
     with pytest.raises(HsiloopError, match=r"record 'lab.csv': channel 'acc' must hold finite samples, received 1 NaN"):
         Record(ok, np.where(np.arange(100) == 5, np.nan, 0.0), 150.0, ("acc",), source="lab.csv")
-    with pytest.raises(HsiloopError, match=r"every channel must have as many samples as the force \(100\), received response channels of 99"):
+    with pytest.raises(
+        HsiloopError,
+        match=r"every channel must have as many samples as the force \(100\), received response channels of 99",
+    ):
         Record(ok, np.zeros(99), 150.0)
     with pytest.raises(HsiloopError, match="force channel is empty"):
         Record(np.zeros(100), np.zeros(100), 150.0)
@@ -209,7 +212,7 @@ def test_record_bad_input():
 
 
 def test_unstable_model_cannot_be_tested():
-    from hsiloop import PD, ClosedLoop, SDOF
+    from hsiloop import PD, SDOF, ClosedLoop
 
     unstable = ClosedLoop(SDOF(m=350.8, c=28.9, k=383e3), [PD(kp=100.0, td=1.0)])
     with pytest.raises(HsiloopError, match="not stable"):

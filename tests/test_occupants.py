@@ -42,9 +42,9 @@ def test_sdof_body_from_modal():
 @pytest.mark.parametrize(
     "values",
     [
-        dict(m1=74.4, c1=2850.0, k1=149.2e3, m2=7.3, c2=86.0, k2=15.4e3),  # Farah, Table 1.2
-        dict(m1=62.0, c1=1460.0, k1=62e3, m2=13.0, c2=930.0, k2=80e3),  # ISO 5982
-        dict(m1=41.3, c1=2670.0, k1=316.1e3, m2=28.4, c2=850.0, k2=39.8e3),  # Griffin
+        {"m1": 74.4, "c1": 2850.0, "k1": 149.2e3, "m2": 7.3, "c2": 86.0, "k2": 15.4e3},  # Farah, Table 1.2
+        {"m1": 62.0, "c1": 1460.0, "k1": 62e3, "m2": 13.0, "c2": 930.0, "k2": 80e3},  # ISO 5982
+        {"m1": 41.3, "c1": 2670.0, "k1": 316.1e3, "m2": 28.4, "c2": 850.0, "k2": 39.8e3},  # Griffin
     ],
 )
 def test_two_dof_body_matches_the_mck_form_of_eq_1_2(values):

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.optimize import linear_sum_assignment
 
-from hsiloop import SDOF, ClosedLoop, Mass, PI, PID, SDOFBody
+from hsiloop import PI, PID, SDOF, ClosedLoop, Mass, SDOFBody
 
 from .conftest import random_occupant, random_structure
 
@@ -70,7 +70,10 @@ def loop_poles_uncancelled(loop: ClosedLoop) -> np.ndarray:
 
 
 def test_cancelled_poles_are_python_control_poles_minus_the_common_origin_roots():
-    loop = ClosedLoop(SDOF(m=350.8, c=28.9, k=383e3), [PI(kp=33.7, ti=0.036), PID(kp=20, td=0.01, ti=0.4), SDOFBody.from_modal(72, 5, 0.4), Mass(m=10.0)])
+    loop = ClosedLoop(
+        SDOF(m=350.8, c=28.9, k=383e3),
+        [PI(kp=33.7, ti=0.036), PID(kp=20, td=0.01, ti=0.4), SDOFBody.from_modal(72, 5, 0.4), Mass(m=10.0)],
+    )
     ref = np.asarray(control.poles(_control_loop(loop)), dtype=complex)
     ours = loop.poles()
     n_common = ref.size - ours.size

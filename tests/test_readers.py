@@ -26,7 +26,9 @@ def test_lab_export_three_whitespace_columns_at_128_hz(tmp_path):
     horizontal = np.where(np.arange(n) >= 512, 0.01 * rng.normal(size=n), 0.0)
     path = tmp_path / "lab.txt"
     np.savetxt(path, np.column_stack([vertical, horizontal, force]), fmt="%.8e")
-    record = read_delimited(path, force_column=2, response_columns=[0, 1], response_names=["vertical", "horizontal"], sampling_rate_hz=128)
+    record = read_delimited(
+        path, force_column=2, response_columns=[0, 1], response_names=["vertical", "horizontal"], sampling_rate_hz=128
+    )
     assert record.sampling_rate_hz == 128.0 and record.n_samples == n
     np.testing.assert_allclose(record.force, force, rtol=1e-8)
     np.testing.assert_allclose(record.response("horizontal"), horizontal, rtol=1e-8, atol=1e-12)
@@ -35,7 +37,15 @@ def test_lab_export_three_whitespace_columns_at_128_hz(tmp_path):
 
 def test_csv_round_trip_with_a_time_column(tmp_path, hit):
     path = write_record_csv(hit, tmp_path / "hit.csv")
-    back = read_delimited(path, delimiter=",", skip_rows=1, time_column=0, force_column=1, response_columns=[2], response_names=["acceleration"])
+    back = read_delimited(
+        path,
+        delimiter=",",
+        skip_rows=1,
+        time_column=0,
+        force_column=1,
+        response_columns=[2],
+        response_names=["acceleration"],
+    )
     assert back.sampling_rate_hz == pytest.approx(150.0, rel=1e-9)
     np.testing.assert_allclose(back.force, hit.force, rtol=1e-9, atol=1e-9)
     np.testing.assert_allclose(back.responses, hit.responses, rtol=1e-9, atol=1e-12)
@@ -84,7 +94,12 @@ def _write_tdms(path, hit, increment=None, extra_length=0):
             [
                 GroupObject("Impact"),
                 ChannelObject("Impact", "Hammer", hit.force, properties={**props, "unit_string": "N"}),
-                ChannelObject("Impact", "Accel", np.r_[hit.response(0), np.zeros(extra_length)], properties={**props, "unit_string": "m/s^2"}),
+                ChannelObject(
+                    "Impact",
+                    "Accel",
+                    np.r_[hit.response(0), np.zeros(extra_length)],
+                    properties={**props, "unit_string": "m/s^2"},
+                ),
             ]
         )
 
@@ -132,7 +147,11 @@ def test_uff58_time_series_and_frf_round_trip(tmp_path, hit):
     frf = estimate_frf([hit], exponential_tau_s=3.0)
     frf_path = write_uff58_frf(frf, tmp_path / "frf.uff")
     dataset = pyuff.UFF(str(frf_path)).read_sets()
-    assert dataset["func_type"] == 4 and dataset["ordinate_spec_data_type"] == 12 and dataset["orddenom_spec_data_type"] == 13
+    assert (
+        dataset["func_type"] == 4
+        and dataset["ordinate_spec_data_type"] == 12
+        and dataset["orddenom_spec_data_type"] == 13
+    )
     assert "tau = 3 s" in dataset["id2"]
     np.testing.assert_allclose(dataset["x"], frf.frequency_hz, rtol=1e-9)
     np.testing.assert_allclose(dataset["data"], frf.h1, rtol=1e-10)

@@ -100,8 +100,11 @@ class _Leaf:
 
 
 def test_the_codec_round_trips_data_and_builds_only_registered_types():
-    value = {"a": (_Leaf("x", np.arange(6.0).reshape(2, 3), (True, None, float("nan"))), [1, 2.5, "s"]),
-             10.0: {"inf": float("-inf"), "mask": np.array([True, False])}, "n": np.int64(3)}
+    value = {
+        "a": (_Leaf("x", np.arange(6.0).reshape(2, 3), (True, None, float("nan"))), [1, 2.5, "s"]),
+        10.0: {"inf": float("-inf"), "mask": np.array([True, False])},
+        "n": np.int64(3),
+    }
     tree, arrays = encode(value)
     json.dumps(tree, allow_nan=False)  # pure JSON: no NaN literals, no code
     back = decode(tree, arrays, {"_Leaf": _Leaf})
@@ -184,7 +187,12 @@ def test_checkpoints_hold_no_pickle_and_files_follow_the_umask(tiny_run):
             assert "__tree__" in npz.files and all(npz[k].dtype != object for k in npz.files)
     mask = os.umask(0o022)
     os.umask(mask)
-    for path in (out / "summary.json", out / "report.html", out / CHECKPOINTS / "structure.npz", out / "tiny" / "posteriors" / "PI.nc"):
+    for path in (
+        out / "summary.json",
+        out / "report.html",
+        out / CHECKPOINTS / "structure.npz",
+        out / "tiny" / "posteriors" / "PI.nc",
+    ):
         assert path.stat().st_mode & 0o777 == 0o666 & ~mask
 
 
@@ -208,12 +216,15 @@ def test_a_link_inside_the_output_folder_is_refused_and_its_target_untouched(tin
     assert sorted(p.name for p in victim.iterdir()) == ["tiny"]
 
 
-@pytest.mark.parametrize("names, message", [
-    (("P I", "P_I"), "would share the file name 'P_I'"),
-    (("Müller", "Muller"), "would share the file name 'Muller'"),
-    (("structure", "PI"), "the reserved name 'structure'"),
-    (("pi", "PI"), "would share the file name"),  # case-insensitive file systems
-])
+@pytest.mark.parametrize(
+    "names, message",
+    [
+        (("P I", "P_I"), "would share the file name 'P_I'"),
+        (("Müller", "Muller"), "would share the file name 'Muller'"),
+        (("structure", "PI"), "the reserved name 'structure'"),
+        (("pi", "PI"), "would share the file name"),  # case-insensitive file systems
+    ],
+)
 def test_names_that_would_share_a_file_are_refused(names, message):
     models = "".join(f'[models."{n}"]\noccupant = "PI"\ncondition = "occupied"\npriors = "table_4_3"\n' for n in names)
     text = f'[study]\nname = "x"\nseed = 1\n[data]\n{LAB}\n[structure]\nmodel = "SDOF"\npriors = "table_3_1"\n{models}'
@@ -221,8 +232,19 @@ def test_names_that_would_share_a_file_are_refused(names, message):
         parse_study(text, "s.toml")
 
 
-@pytest.mark.parametrize("text, expected", [("..", "x"), ("../etc", "etc"), ("a/b", "a_b"), (".hidden", "hidden"),
-                                            ("NUL", "NUL_"), ("李", "u674e"), ("Müller", "Muller"), ("x" * 300, "x" * 80)])
+@pytest.mark.parametrize(
+    "text, expected",
+    [
+        ("..", "x"),
+        ("../etc", "etc"),
+        ("a/b", "a_b"),
+        (".hidden", "hidden"),
+        ("NUL", "NUL_"),
+        ("李", "u674e"),
+        ("Müller", "Muller"),
+        ("x" * 300, "x" * 80),
+    ],
+)
 def test_file_names_stay_inside_their_folder(text, expected):
     assert file_name(text) == expected
 
@@ -241,7 +263,9 @@ def test_stage_fingerprints_follow_what_each_stage_reads(tmp_path):
     # neval is read by the evidence only: the calibrations stay valid.
     assert all(base[s] == more[s] for s in ("structure", "model/PI", "model/PD"))
     assert all(base[s] != more[s] for s in ("evidence/PI", "evidence/PD"))
-    other = stage_fingerprints(prepare(load_study(_study(tmp_path, data=LAB.replace("seed = 2", "seed = 4"), name="c.toml"))))
+    other = stage_fingerprints(
+        prepare(load_study(_study(tmp_path, data=LAB.replace("seed = 2", "seed = 4"), name="c.toml")))
+    )
     assert all(base[s] != other[s] for s in base)  # other records: everything
 
 
@@ -288,18 +312,23 @@ def test_a_second_run_into_a_locked_folder_exits_2_naming_the_first(tiny_run, tm
     assert main(["run", str(study), "--out", str(out), "--quiet", "--workers", "1", "--resume"]) == 0
 
 
-BASE = ('[study]\nname = "x"\nseed = 1\n[data]\n' + LAB + '\n[structure]\nmodel = "SDOF"\npriors = "table_3_1"\n'
-        '[models.PI]\noccupant = "PI"\ncondition = "occupied"\npriors = "table_4_3"\n')
+BASE = (
+    '[study]\nname = "x"\nseed = 1\n[data]\n' + LAB + '\n[structure]\nmodel = "SDOF"\npriors = "table_3_1"\n'
+    '[models.PI]\noccupant = "PI"\ncondition = "occupied"\npriors = "table_4_3"\n'
+)
 
 
-@pytest.mark.parametrize("extra, message", [
-    ("[sampler]\nn_iterations = 200\nburn_in = 100\n", "leaves 100 draws per chain"),
-    ("[sampler]\nn_iterations = 2000\nburn_in = 1000\nthin = 900\n", "leaves 1 draws per chain"),
-    ("[sampler]\nn_chains = 100000000\n", "GiB of memory"),
-    ("[sampler]\nn_iterations = 100000000000\n", "likelihood evaluations per calibration"),
-    ("[evidence]\nneval = 1000000000000\n", "at most 10,000,000"),
-    ("[evidence]\ntmcmc_samples = 100000000\n", "at most 1,000,000"),
-])
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        ("[sampler]\nn_iterations = 200\nburn_in = 100\n", "leaves 100 draws per chain"),
+        ("[sampler]\nn_iterations = 2000\nburn_in = 1000\nthin = 900\n", "leaves 1 draws per chain"),
+        ("[sampler]\nn_chains = 100000000\n", "GiB of memory"),
+        ("[sampler]\nn_iterations = 100000000000\n", "likelihood evaluations per calibration"),
+        ("[evidence]\nneval = 1000000000000\n", "at most 10,000,000"),
+        ("[evidence]\ntmcmc_samples = 100000000\n", "at most 1,000,000"),
+    ],
+)
 def test_check_refuses_sampler_settings_run_could_not_finish(extra, message):
     with pytest.raises(HsiloopError, match=message):
         parse_study(BASE + extra, "s.toml")
@@ -311,7 +340,9 @@ def test_check_refuses_names_and_sizes_that_break_files_or_hang():
         parse_study(BASE.replace("[models.PI]", f'[models."{long}"]'), "s.toml")
     with pytest.raises(HsiloopError, match="n_poles .*at most 20 pairs"):
         parse_study(BASE.replace('model = "SDOF"', 'model = "PolesZeros"\nn_poles = 100000'), "s.toml")
-    lab = 'virtual_lab = { configuration = "A", seed = 1, occupant = { model = "SDOFBody", m = -1.0, c = 1.0, k = 1.0 } }'
+    lab = (
+        'virtual_lab = { configuration = "A", seed = 1, occupant = { model = "SDOFBody", m = -1.0, c = 1.0, k = 1.0 } }'
+    )
     with pytest.raises(HsiloopError, match=r"data\.virtual_lab\.occupant \(line 5\): SDOFBody: parameter 'm'"):
         parse_study(BASE.replace(LAB, lab), "s.toml")
     # A byte-order mark, as Windows editors write, is accepted.
@@ -336,8 +367,13 @@ def _records_study(tmp_path: Path, path: str, extra: str = "") -> Path:
     return study
 
 
-@pytest.mark.parametrize("extra, message", [(", skip_rows = \"one\"", "skip_rows .*expected an integer"),
-                                            (", delimiter = 5", "delimiter .*one to three characters")])
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        (', skip_rows = "one"', "skip_rows .*expected an integer"),
+        (", delimiter = 5", "delimiter .*one to three characters"),
+    ],
+)
 def test_wrong_typed_reader_options_are_refused(tmp_path, extra, message):
     (tmp_path / "r.csv").write_text("t,f,a\n0,0,0\n")
     with pytest.raises(HsiloopError, match=message):
@@ -389,8 +425,11 @@ def test_an_output_folder_that_cannot_be_written_is_one_line(tmp_path, capsys, s
 
 def test_a_name_with_mathtext_runs_and_is_drawn_as_written(tmp_path):
     study = _study(tmp_path)
-    study.write_text(study.read_text().replace("[models.PI]", '[models."PI $\\\\frac{1}{2}$"]').replace(
-        "[models.PD]\noccupant = \"PD\"\ncondition = \"occupied\"\npriors = \"table_4_3\"\n", ""))
+    study.write_text(
+        study.read_text()
+        .replace("[models.PI]", '[models."PI $\\\\frac{1}{2}$"]')
+        .replace('[models.PD]\noccupant = "PD"\ncondition = "occupied"\npriors = "table_4_3"\n', "")
+    )
     out = tmp_path / "out"
     assert main(["run", str(study), "--out", str(out), "--quiet", "--workers", "1"]) == 0
     summary = json.loads((out / "summary.json").read_text())
@@ -409,8 +448,14 @@ def test_a_file_size_limit_mid_run_is_one_line_and_leaves_no_partial_file(tmp_pa
     def limit():
         resource.setrlimit(resource.RLIMIT_FSIZE, (100_000, 100_000))
 
-    proc = subprocess.run([sys.executable, "-m", "hsiloop.cli", "run", str(study), "--out", str(out), "--quiet", "-j", "1"], check=False,
-                          capture_output=True, text=True, preexec_fn=limit, timeout=300)
+    proc = subprocess.run(
+        [sys.executable, "-m", "hsiloop.cli", "run", str(study), "--out", str(out), "--quiet", "-j", "1"],
+        check=False,
+        capture_output=True,
+        text=True,
+        preexec_fn=limit,
+        timeout=300,
+    )
     assert proc.returncode == 2, proc.stderr
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and "cannot write the results: File too large" in lines[0]
@@ -426,8 +471,11 @@ def test_a_record_shorter_than_one_period_of_its_band_is_refused(tmp_path):
     path = tmp_path / "r.csv"
     path.write_text("t,f,a\n" + "\n".join(f"{a},{b},{c}" for a, b, c in zip(t, force, response)) + "\n")
     study = _records_study(tmp_path, "r.csv")
-    text = study.read_text().replace('[structure]', '[frf]\npretrigger_s = 0.0\nselection = { method = "band", '
-                                                   'omega_min_rad_s = 3.0, omega_max_rad_s = 60.0 }\n[structure]')
+    text = study.read_text().replace(
+        "[structure]",
+        '[frf]\npretrigger_s = 0.0\nselection = { method = "band", '
+        "omega_min_rad_s = 3.0, omega_max_rad_s = 60.0 }\n[structure]",
+    )
     study.write_text(text)
     with pytest.raises(HsiloopError, match="shorter than one period of the lowest frequency"):
         prepare(load_study(study))

@@ -35,14 +35,20 @@ def test_reciprocal_coordinates_keep_the_distribution():
 
 def test_lost_chains_restart_from_good_ones():
     """Two narrow modes 40 nats apart, 10 rad apart: chains started in the poor one are moved halfway through burn-in."""
+
     def log_like(theta):
         x = theta[:, 0]
         return np.logaddexp(-0.5 * ((x - 5.0) / 0.1) ** 2, -0.5 * ((x + 5.0) / 0.1) ** 2 - 40.0)
 
     target = Target(JointPrior(["x"], {"x": Uniform(-20.0, 20.0)}), log_like)
     start = np.concatenate([np.full(12, 5.0), np.full(4, -5.0)])[:, None] + 1e-3 * np.arange(16)[:, None]
-    options = {"n_iterations": 2000, "burn_in": 1000, "differential_evolution": 0.0, "adapt": False,
-               "proposal_covariance": [[0.01]]}
+    options = {
+        "n_iterations": 2000,
+        "burn_in": 1000,
+        "differential_evolution": 0.0,
+        "adapt": False,
+        "proposal_covariance": [[0.01]],
+    }
     kept = metropolis(target, start, 2, **options)
     assert np.all(kept.samples[:, :, 0] > 0)  # every chain in the dominant mode
     stuck = metropolis(target, start, 2, reset_outliers=False, **options)
@@ -62,7 +68,9 @@ def test_unconverged_chains_are_extended_and_named_at_the_cap(caplog):
         capped = calibrate(ClosedLoop(SDOF()), prior, d1, d2, d3, seed=0, settings=short, label="empty slab")
     assert not capped.convergence.converged and capped.mcmc.n_iterations == 300
     assert any("empty slab: NOT CONVERGED after 300 iterations" in r.getMessage() for r in caplog.records)
-    longer = UpdateSettings(n_tmcmc=500, n_chains=8, n_iterations=300, burn_in=150, max_iterations=40_000, max_kept=1000)
+    longer = UpdateSettings(
+        n_tmcmc=500, n_chains=8, n_iterations=300, burn_in=150, max_iterations=40_000, max_kept=1000
+    )
     extended = calibrate(ClosedLoop(SDOF()), prior, d1, d2, d3, seed=0, settings=longer)
     assert extended.convergence.converged, extended.convergence.reasons
     assert 300 < extended.mcmc.n_iterations <= 40_000
@@ -72,18 +80,37 @@ def test_unconverged_chains_are_extended_and_named_at_the_cap(caplog):
 
 def test_a_model_that_cannot_fit_the_records_is_a_failed_calibration():
     """A PD controller on a PI person's records: its fit misses by several times the FRF, and says so."""
-    empty = calibrate(ClosedLoop(SDOF()), thesis_priors("table_3_1", "structure"), *_data(configuration_a(None), 0, 1.0),
-                      seed=0, settings=UpdateSettings(n_tmcmc=500, n_chains=8, n_iterations=2000, burn_in=1000))
+    empty = calibrate(
+        ClosedLoop(SDOF()),
+        thesis_priors("table_3_1", "structure"),
+        *_data(configuration_a(None), 0, 1.0),
+        seed=0,
+        settings=UpdateSettings(n_tmcmc=500, n_chains=8, n_iterations=2000, burn_in=1000),
+    )
     from hsiloop.inference import structure_prior_from
 
     occupied = _data(configuration_a(), 1, None)
     prior = structure_prior_from(empty).merged(thesis_priors("table_4_3", "occupant1", ["kp", "td"]))
-    with pytest.raises(HsiloopError, match=r"calibrate: PD: the preliminary fit on D1 failed: its RMS error is \d+ % of the "
-                                           r"measured FRF's"):
-        calibrate(ClosedLoop(SDOF(), [PD()]), prior, *occupied, seed=1, label="PD",
-                  settings=UpdateSettings(n_tmcmc=500, n_chains=8, n_iterations=2000, burn_in=1000))
+    with pytest.raises(
+        HsiloopError,
+        match=r"calibrate: PD: the preliminary fit on D1 failed: its RMS error is \d+ % of the "
+        r"measured FRF's",
+    ):
+        calibrate(
+            ClosedLoop(SDOF(), [PD()]),
+            prior,
+            *occupied,
+            seed=1,
+            label="PD",
+            settings=UpdateSettings(n_tmcmc=500, n_chains=8, n_iterations=2000, burn_in=1000),
+        )
     # The PI that made the records fits, in the prior's whitened coordinates, from the same structure posterior.
     prior_pi = structure_prior_from(empty).merged(thesis_priors("table_4_3", "occupant1", ["kp", "ti"]))
-    pi = calibrate(ClosedLoop(SDOF(), [PI()]), prior_pi, *occupied, seed=1,
-                   settings=UpdateSettings(n_tmcmc=500, n_chains=8, n_iterations=2000, burn_in=1000))
+    pi = calibrate(
+        ClosedLoop(SDOF(), [PI()]),
+        prior_pi,
+        *occupied,
+        seed=1,
+        settings=UpdateSettings(n_tmcmc=500, n_chains=8, n_iterations=2000, burn_in=1000),
+    )
     assert abs(pi.fit.theta[3] - 33.7) < 2.0 and abs(pi.fit.theta[4] - 0.036) < 0.002

@@ -26,22 +26,32 @@ def test_without_scatter_the_virtual_lab_is_unchanged():
     model = configuration_a(None)
     plain = simulate_hits(model, 3)
     zero = simulate_hits(model, 3, test=ImpactTest(gain_scatter=0.0, frequency_drift=0.0))
-    assert all(np.array_equal(a.responses, b.responses) and np.array_equal(a.force, b.force) for a, b in zip(plain, zero))
+    assert all(
+        np.array_equal(a.responses, b.responses) and np.array_equal(a.force, b.force) for a, b in zip(plain, zero)
+    )
 
 
 def test_gain_scatter_scales_each_hit_and_drift_moves_its_peak():
     model = configuration_b(["P1"])
-    hits = simulate_hits(model, 11, n_hits=40, test=ImpactTest(gain_scatter=0.08, response_noise=0.0, force_noise_n=0.0))
+    hits = simulate_hits(
+        model, 11, n_hits=40, test=ImpactTest(gain_scatter=0.08, response_noise=0.0, force_noise_n=0.0)
+    )
     gains = np.array([h.metadata["gain"] for h in hits])
     # 40 draws of Normal(1, 0.08): the sample sd within 25 % of 0.08 (chi distribution, 39 dof: sd/0.08 in ~[0.78, 1.22]).
     assert abs(np.mean(gains) - 1.0) < 3 * 0.08 / np.sqrt(40)
     assert 0.06 < np.std(gains, ddof=1) < 0.10
     base = simulate_hits(model, 11, n_hits=2, test=ImpactTest(response_noise=0.0, force_noise_n=0.0))
-    scaled = simulate_hits(model, 11, n_hits=2, test=ImpactTest(gain_scatter=0.08, response_noise=0.0, force_noise_n=0.0))
+    scaled = simulate_hits(
+        model, 11, n_hits=2, test=ImpactTest(gain_scatter=0.08, response_noise=0.0, force_noise_n=0.0)
+    )
     for b, s in zip(base, scaled):
         np.testing.assert_allclose(s.responses, s.metadata["gain"] * b.responses, rtol=1e-9, atol=1e-12)
-    drifted = simulate_hits(configuration_a(None), 2, n_hits=12,
-                            test=ImpactTest(frequency_drift=0.01, response_noise=0.0, force_noise_n=0.0))
+    drifted = simulate_hits(
+        configuration_a(None),
+        2,
+        n_hits=12,
+        test=ImpactTest(frequency_drift=0.01, response_noise=0.0, force_noise_n=0.0),
+    )
     peaks = []
     for h in drifted:
         frf = estimate_frf([h], exponential_tau_s=1.0)
@@ -63,9 +73,12 @@ def test_measured_like_records_are_cleaned_delayed_and_cut():
     # The delay is a phase lag omega * delay between the channels.
     clean = ImpactTest(response_noise=0.0, force_noise_n=0.0)
     plain = estimate_frf(simulate_hits(configuration_a(None), 4, n_hits=1, test=clean), exponential_tau_s=1.0)
-    lagged = estimate_frf(simulate_hits(configuration_a(None), 4, n_hits=1,
-                                        test=ImpactTest(response_noise=0.0, force_noise_n=0.0, delay_s=0.003)),
-                          exponential_tau_s=1.0)
+    lagged = estimate_frf(
+        simulate_hits(
+            configuration_a(None), 4, n_hits=1, test=ImpactTest(response_noise=0.0, force_noise_n=0.0, delay_s=0.003)
+        ),
+        exponential_tau_s=1.0,
+    )
     band = (plain.omega_rad_s > 20) & (plain.omega_rad_s < 50)
     phase = np.angle(lagged.h1[band] / plain.h1[band])
     np.testing.assert_allclose(phase, -plain.omega_rad_s[band] * 0.003, atol=0.01)
@@ -133,8 +146,16 @@ def test_scatter_likelihood_is_the_dense_gaussian_and_its_prior_integral(two_hit
     # The marginal over tau: 64 prior quantiles against adaptive quadrature of the prior integral.
     marginal = likelihood(theta[None])[0]
     peak = conditional[1]
-    value, _ = integrate.quad(lambda t: np.exp(likelihood.conditional(theta[None], np.array([t]))[0] - peak)
-                              * np.exp(PRIOR.log_pdf(np.array([t]))[0]), 0.0, 0.5, points=[0.01, 0.05, 0.1], limit=200)
+    value, _ = integrate.quad(
+        lambda t: (
+            np.exp(likelihood.conditional(theta[None], np.array([t]))[0] - peak)
+            * np.exp(PRIOR.log_pdf(np.array([t]))[0])
+        ),
+        0.0,
+        0.5,
+        points=[0.01, 0.05, 0.1],
+        limit=200,
+    )
     assert abs(marginal - (peak + np.log(value))) < 2e-3
 
 
@@ -157,8 +178,9 @@ DRIFT = TruncatedNormal(0.0, 0.005, 0.0, 0.05)
 @pytest.mark.parametrize("error", ["magnitude", "complex"])
 @pytest.mark.parametrize("correlated", [False, True])
 def test_gain_and_drift_likelihood_is_the_dense_gaussian(two_hits, error, correlated):
-    likelihood = FRFLikelihood(configuration_a(None), two_hits, error, correlated=correlated, gain_scatter=PRIOR,
-                               frequency_drift=DRIFT)
+    likelihood = FRFLikelihood(
+        configuration_a(None), two_hits, error, correlated=correlated, gain_scatter=PRIOR, frequency_drift=DRIFT
+    )
     assert likelihood.effects == ("gain_scatter", "frequency_drift")
     theta = np.array([350.8 * 1.01, 28.9, 383e3 * 1.01, 2e-4])
     scales = np.array([[0.05, 0.002], [0.0, 0.004], [0.05, 0.0]])
@@ -174,14 +196,17 @@ def test_gain_and_drift_likelihood_is_the_dense_gaussian(two_hits, error, correl
 
 
 def test_gain_and_drift_marginal_is_the_prior_integral(two_hits):
-    likelihood = FRFLikelihood(configuration_a(None), two_hits, correlated=False, gain_scatter=PRIOR, frequency_drift=DRIFT)
+    likelihood = FRFLikelihood(
+        configuration_a(None), two_hits, correlated=False, gain_scatter=PRIOR, frequency_drift=DRIFT
+    )
     theta = np.array([350.8 * 1.003, 28.9, 383e3 * 1.01, 3e-4])
     one = theta[None]
     peak = likelihood.conditional(one, np.array([[0.05, 0.003]]))[0]
 
     def density(k, t):
-        return (np.exp(likelihood.conditional(one, np.array([[t, k]]))[0] - peak)
-                * np.exp(PRIOR.log_pdf(np.array([t]))[0] + DRIFT.log_pdf(np.array([k]))[0]))
+        return np.exp(likelihood.conditional(one, np.array([[t, k]]))[0] - peak) * np.exp(
+            PRIOR.log_pdf(np.array([t]))[0] + DRIFT.log_pdf(np.array([k]))[0]
+        )
 
     value, _ = integrate.dblquad(density, 0.0, 0.5, 0.0, 0.05, epsabs=1e-10, epsrel=1e-6)
     # 256 scrambled Sobol points of the priors' quantile square against adaptive quadrature of the double integral.
@@ -190,8 +215,12 @@ def test_gain_and_drift_marginal_is_the_prior_integral(two_hits):
 
 def test_drift_draws_follow_a_drifting_structure(two_hits):
     """Hits that drift by 0.4 %: the drift scale's draws sit well away from zero, the gain alone cannot explain them."""
-    hits = simulate_hits(configuration_a(None), 12, n_hits=4,
-                         test=ImpactTest(frequency_drift=0.004, response_noise=0.0005, force_noise_n=0.1))
+    hits = simulate_hits(
+        configuration_a(None),
+        12,
+        n_hits=4,
+        test=ImpactTest(frequency_drift=0.004, response_noise=0.0005, force_noise_n=0.1),
+    )
     obs = [estimate_frf([h], exponential_tau_s=1.0, force_window_s=0.2).select_peak(12) for h in hits]
     both = FRFLikelihood(configuration_a(None), obs, correlated=False, gain_scatter=PRIOR, frequency_drift=DRIFT)
     gain = FRFLikelihood(configuration_a(None), obs, correlated=False, gain_scatter=PRIOR)
@@ -209,8 +238,15 @@ DECAY = TruncatedNormal(0.0, 0.05, 0.0, 0.5)
 
 @pytest.mark.parametrize("error", ["magnitude", "complex"])
 def test_gain_frequency_and_decay_drift_likelihood_is_the_dense_gaussian(two_hits, error):
-    likelihood = FRFLikelihood(configuration_a(None), two_hits, error, correlated=False, gain_scatter=PRIOR,
-                               frequency_drift=DRIFT, decay_drift=DECAY)
+    likelihood = FRFLikelihood(
+        configuration_a(None),
+        two_hits,
+        error,
+        correlated=False,
+        gain_scatter=PRIOR,
+        frequency_drift=DRIFT,
+        decay_drift=DECAY,
+    )
     assert likelihood.effects == ("gain_scatter", "frequency_drift", "decay_drift")
     theta = np.array([350.8 * 1.01, 28.9, 383e3 * 1.01, 2e-4])
     scales = np.array([[0.05, 0.002, 0.03], [0.0, 0.004, 0.0], [0.05, 0.0, 0.1]])
@@ -232,6 +268,8 @@ def test_the_peak_drift_doubt_separates_drifting_hits_from_noise():
         return peak_drift([estimate_frf([h], exponential_tau_s=1.0, force_window_s=0.2).select_peak(25) for h in hits])
 
     assert spread(ImpactTest()) < 0.3 * PEAK_DRIFT_LIMIT  # noise alone: ~0.005 per mille
-    assert spread(measured_like(frequency_drift=0.0, damping_drift=0.0)) < 0.3 * PEAK_DRIFT_LIMIT  # a gain moves no peak
+    assert (
+        spread(measured_like(frequency_drift=0.0, damping_drift=0.0)) < 0.3 * PEAK_DRIFT_LIMIT
+    )  # a gain moves no peak
     assert spread(measured_like()) > 2 * PEAK_DRIFT_LIMIT  # 0.2 % drift
     assert peak_drift([]) is None

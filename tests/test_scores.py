@@ -57,7 +57,9 @@ def test_heldout_score_of_one_draw_is_the_likelihood_and_with_scatter_the_dense_
     assert score.elpd == pytest.approx(plain(theta[None, :])[0], rel=1e-10)
     assert score.joint == pytest.approx(score.elpd, rel=1e-10)
     # With the gain: the hit's density is N(model, sigma^2 I + tau^2 c c^T) (c = |H|), an independent dense check.
-    scattered = FRFLikelihood(configuration_a(None), hits[2:], correlated=False, gain_scatter=TruncatedNormal(0, 0.1, 0, 0.5))
+    scattered = FRFLikelihood(
+        configuration_a(None), hits[2:], correlated=False, gain_scatter=TruncatedNormal(0, 0.1, 0, 0.5)
+    )
     tau = 0.07
     score = heldout_score(scattered, one, hit_scales=np.full(10, tau))
     predicted = scattered.predict(theta[None, :-1])[0]
@@ -74,8 +76,11 @@ def test_a_wrong_model_with_a_wide_band_covers_well_but_scores_clearly_worse(hit
     right = truth * (1.0 + 0.002 * rng.standard_normal((4000, truth.size)))
     wrong = right.copy()
     wrong[:, 2] *= 1.01  # the stiffness 1 % off: the peak 0.5 % (about its half-power width) too high ...
-    wrong[:, 3] *= 5.0   # ... hidden by a noise estimate five times too large, as a bad fit's sigma grows
-    cover = {name: posterior_predictive(likelihood, draws, rng).coverage for name, draws in (("right", right), ("wrong", wrong))}
+    wrong[:, 3] *= 5.0  # ... hidden by a noise estimate five times too large, as a bad fit's sigma grows
+    cover = {
+        name: posterior_predictive(likelihood, draws, rng).coverage
+        for name, draws in (("right", right), ("wrong", wrong))
+    }
     assert cover["wrong"] >= 0.95 and cover["wrong"] >= cover["right"] - 0.02  # coverage cannot tell them apart ...
     good, bad = heldout_score(likelihood, right), heldout_score(likelihood, wrong)
     diff, se = score_difference(good, bad)
@@ -108,7 +113,9 @@ def test_ranking_matches_arviz_compare():
 
 
 def test_bad_input_is_refused(hits):
-    likelihood = FRFLikelihood(configuration_a(None), hits[2:], correlated=False, gain_scatter=TruncatedNormal(0, 0.1, 0, 0.5))
+    likelihood = FRFLikelihood(
+        configuration_a(None), hits[2:], correlated=False, gain_scatter=TruncatedNormal(0, 0.1, 0, 0.5)
+    )
     theta = np.repeat(_truth(likelihood)[None, :], 20, axis=0)
     with pytest.raises(HsiloopError, match="needs hit_scales"):
         heldout_score(likelihood, theta)

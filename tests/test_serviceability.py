@@ -8,11 +8,61 @@ import pytest
 from hsiloop.errors import HsiloopError
 from hsiloop.serviceability import apply_weighting, mtvv, rms, running_rms, vdv, weighting_response
 
-THIRD_OCTAVES = np.array([0.5, 0.63, 0.8, 1.0, 1.25, 1.6, 2.0, 2.5, 3.15, 4.0, 5.0, 6.3, 8.0, 10.0, 12.5, 16.0, 20.0, 25.0,
-                          31.5, 40.0, 50.0, 63.0, 80.0])
+THIRD_OCTAVES = np.array(
+    [
+        0.5,
+        0.63,
+        0.8,
+        1.0,
+        1.25,
+        1.6,
+        2.0,
+        2.5,
+        3.15,
+        4.0,
+        5.0,
+        6.3,
+        8.0,
+        10.0,
+        12.5,
+        16.0,
+        20.0,
+        25.0,
+        31.5,
+        40.0,
+        50.0,
+        63.0,
+        80.0,
+    ]
+)
 #: ISO 2631-1:1997 Table 3, Wk (factors x 1000 / 1000), at the one-third-octave centres above.
-WK_TABLE = np.array([0.418, 0.459, 0.477, 0.482, 0.484, 0.494, 0.531, 0.631, 0.804, 0.967, 1.039, 1.054, 1.036, 0.988,
-                     0.902, 0.768, 0.636, 0.513, 0.405, 0.314, 0.246, 0.186, 0.132])
+WK_TABLE = np.array(
+    [
+        0.418,
+        0.459,
+        0.477,
+        0.482,
+        0.484,
+        0.494,
+        0.531,
+        0.631,
+        0.804,
+        0.967,
+        1.039,
+        1.054,
+        1.036,
+        0.988,
+        0.902,
+        0.768,
+        0.636,
+        0.513,
+        0.405,
+        0.314,
+        0.246,
+        0.186,
+        0.132,
+    ]
+)
 #: ISO 2631-1:1997 Table 3, Wd, at 0.5, 1, 2, 4, 8, 16 and 31.5 Hz.
 WD_POINTS = {0.5: 0.853, 1.0: 1.011, 2.0: 0.890, 4.0: 0.512, 8.0: 0.253, 16.0: 0.125, 31.5: 0.0631}
 
@@ -47,7 +97,7 @@ def test_weighting_a_time_history_scales_a_sinusoid_by_the_response():
     t = np.arange(int(rate * 20)) / rate
     a = np.sin(2 * np.pi * 6.3 * t)
     weighted = apply_weighting("Wk", a, rate)
-    steady = weighted[int(5 * rate): int(15 * rate)]  # away from the ends' transients
+    steady = weighted[int(5 * rate) : int(15 * rate)]  # away from the ends' transients
     assert rms(steady, rate) * np.sqrt(2) == pytest.approx(abs(weighting_response("Wk", 6.3)), rel=0.01)
 
 
@@ -75,7 +125,9 @@ def test_the_periodic_response_matches_a_time_domain_simulation():
     n = round(rate * period)
     t = np.arange(n) / rate
     pace = 1.8
-    force = 280.0 * (0.4 * np.sin(2 * np.pi * pace * t) + 0.1 * np.sin(4 * np.pi * pace * t) + 0.06 * np.sin(6 * np.pi * pace * t))
+    force = 280.0 * (
+        0.4 * np.sin(2 * np.pi * pace * t) + 0.1 * np.sin(4 * np.pi * pace * t) + 0.06 * np.sin(6 * np.pi * pace * t)
+    )
     steady = periodic_acceleration(loop.evaluate, force, rate)
     num, den = loop.rational().full_numerator()[0], loop.rational().full_denominator()[0]
     repeats = 40

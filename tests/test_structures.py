@@ -51,7 +51,9 @@ def test_mdof_matches_direct_solve_and_freqs(rng, n_dof):
             _, via_freqs = scipy.signal.freqs(num, den, worN=OMEGA)
             # Coefficients from an exact polynomial interpolation: rounding
             # error ~1e-16 relative, amplified by 1/damping near resonance.
-            np.testing.assert_allclose(g.frequency_response(OMEGA), direct, rtol=1e-9, atol=1e-12 * np.abs(direct).max())
+            np.testing.assert_allclose(
+                g.frequency_response(OMEGA), direct, rtol=1e-9, atol=1e-12 * np.abs(direct).max()
+            )
             np.testing.assert_allclose(via_freqs, direct, rtol=1e-9, atol=1e-12 * np.abs(direct).max())
 
 
@@ -68,7 +70,15 @@ def test_mdof_denominator_is_det_m_times_state_characteristic_polynomial(rng):
 
 
 def test_poles_zeros_matches_eq_2_3_with_eq_2_4_poles():
-    values = dict(omega1=21.8, omega2=24.7, zeta1=0.008, zeta2=0.003, omega_z1=22.7, zeta_z1=0.005, K=1 / 600)
+    values = {
+        "omega1": 21.8,
+        "omega2": 24.7,
+        "zeta1": 0.008,
+        "zeta2": 0.003,
+        "omega_z1": 22.7,
+        "zeta_z1": 0.005,
+        "K": 1 / 600,
+    }
     g = PolesZeros(2, 1, **values)
     assert g.parameter_names == ("omega1", "omega2", "zeta1", "zeta2", "omega_z1", "zeta_z1", "K")
 

@@ -37,7 +37,8 @@ tmcmc_samples = 500
 prior_sensitivity = [10.0]
 """
 
-STUDY_A = """
+STUDY_A = (
+    """
 [study]
 name = "small A"
 seed = 11
@@ -65,9 +66,12 @@ priors = "table_4_3"
 occupant = "SDOFBody"
 condition = "occupied"
 priors = "table_4_6"
-""" + FAST
+"""
+    + FAST
+)
 
-STUDY_B = """
+STUDY_B = (
+    """
 [study]
 name = "small B"
 seed = 12
@@ -99,7 +103,9 @@ priors = "table_4_3"
 [groups."P1+P2"]
 condition = "P1+P2"
 members = ["P1", "P2"]
-""" + FAST
+"""
+    + FAST
+)
 
 
 def _write(folder: Path, name: str, text: str) -> Path:
@@ -151,7 +157,9 @@ def test_summary_has_the_documented_shape(small_run):
     validate_summary(b)
     broken = json.loads(json.dumps(a))
     broken["studies"]["small A"]["models"]["PI"]["ppc_coverage"] = 1.5
-    with pytest.raises(HsiloopError, match=r"studies/small A/models/PI/ppc_coverage: 1.5 is greater than the maximum of 1"):
+    with pytest.raises(
+        HsiloopError, match=r"studies/small A/models/PI/ppc_coverage: 1.5 is greater than the maximum of 1"
+    ):
         validate_summary(broken)
     study = a["studies"]["small A"]
     for name, p in study["structure"]["parameters"].items():
@@ -247,19 +255,41 @@ def test_report_renders_in_headless_chromium_with_every_figure(small_run, tmp_pa
     folder, a, b = small_run
     for out, summary in ((folder / "out-a", a), (folder / "out-b", b)):
         html = (out / "report.html").read_text()
-        assert "src=\"data:image/png;base64," in html and "http" not in html.split("<body>")[1].split("</body>")[0].replace(
-            "http-equiv", "")
+        assert 'src="data:image/png;base64,' in html and "http" not in html.split("<body>")[1].split("</body>")[
+            0
+        ].replace("http-equiv", "")
         n_figures = sum(len(s["files"]["figures"]) for s in summary["studies"].values())
         # Ask the browser itself: after loading, write how many images decoded to the title.
         probe = tmp_path / f"{out.name}.html"
-        probe.write_text(html.replace("</body>", "<script>window.addEventListener('load',()=>{const i=[...document.images];"
-                                      "document.title='loaded '+i.filter(x=>x.complete&&x.naturalWidth>0).length+' of '+i.length;"
-                                      "});</script></body>"))
+        probe.write_text(
+            html.replace(
+                "</body>",
+                "<script>window.addEventListener('load',()=>{const i=[...document.images];"
+                "document.title='loaded '+i.filter(x=>x.complete&&x.naturalWidth>0).length+' of '+i.length;"
+                "});</script></body>",
+            )
+        )
         proc = subprocess.run(
-            [browser, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-             "--disable-background-networking", "--disable-component-update", "--disable-sync",
-             f"--user-data-dir={tmp_path / ('profile-' + out.name)}", "--virtual-time-budget=10000", "--dump-dom",
-             probe.as_uri()], capture_output=True, text=True, timeout=120)
+            [
+                browser,
+                "--headless",
+                "--no-sandbox",
+                "--disable-gpu",
+                "--disable-quic",
+                "--no-first-run",
+                "--disable-background-networking",
+                "--disable-component-update",
+                "--disable-sync",
+                f"--user-data-dir={tmp_path / ('profile-' + out.name)}",
+                "--virtual-time-budget=10000",
+                "--dump-dom",
+                probe.as_uri(),
+            ],
+            check=False,
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
         title = re.search(r"<title>(.*?)</title>", proc.stdout)
         assert title is not None, proc.stderr[-500:]
         assert title.group(1) == f"loaded {n_figures} of {n_figures}"
@@ -292,7 +322,13 @@ def test_resume_after_an_interruption_gives_the_same_summary(small_run, tmp_path
     assert not (out / "summary.json").exists()
     done = sorted(p.name for p in (out / ".hsiloop" / "checkpoints" / "small_A").iterdir())
     # Calibrations first, then the sensitivity, then the evidences (longest stages first).
-    assert done == ["evidence_PI.npz", "model_PI.npz", "model_SDOF_body.npz", "sensitivity_occupied.npz", "structure.npz"]
+    assert done == [
+        "evidence_PI.npz",
+        "model_PI.npz",
+        "model_SDOF_body.npz",
+        "sensitivity_occupied.npz",
+        "structure.npz",
+    ]
     monkeypatch.setattr(pipeline_module, "_evidence", original)
     calls = []
     monkeypatch.setattr(pipeline_module, "_calibrate_structure", lambda p: calls.append(p) or pytest.fail("re-ran"))
@@ -320,7 +356,8 @@ def test_simulate_then_run_from_files_reads_the_same_records(small_run, tmp_path
     records = tmp_path / "records"
     assert main(["simulate", str(folder / "a.toml"), "--out", str(records)]) == 0
     assert sorted(p.name for p in records.glob("*.csv")) == sorted(
-        f"{c}_{r}.csv" for c in ("empty", "occupied") for r in ("D1", "D2", "D3"))
+        f"{c}_{r}.csv" for c in ("empty", "occupied") for r in ("D1", "D2", "D3")
+    )
     from_files = prepare(load_study(records / "study.toml"))
     simulated = prepare(load_study(folder / "a.toml"))
     for c in ("empty", "occupied"):
@@ -334,6 +371,7 @@ def test_simulate_then_run_from_files_reads_the_same_records(small_run, tmp_path
 
 # ---- bad input: exit 2, one line naming the problem, nothing written ------------------------------
 
+
 def _bad_cases(tmp: Path) -> list[tuple[list[str], str]]:
     good = textwrap.dedent(STUDY_A)
     cases: list[tuple[str, str]] = [
@@ -344,31 +382,73 @@ def _bad_cases(tmp: Path) -> list[tuple[list[str], str]]:
         (good.replace('[models.PI]\noccupant = "PI"', '[models.PI]\noccupant = "PIX"'), "did you mean 'PI'"),
         (good.replace('priors = "table_4_3"', 'priors = "table_9_9"'), "table_9_9"),
         (good.replace('model = "SDOF"', 'model = "Beam"'), "structure.model"),
-        (good.replace('virtual_lab = { configuration = "A", seed = 3 }', 'virtual_lab = { configuration = "C", seed = 3 }'),
-         "configuration"),
-        (good.replace('n_points = 25', 'n_points = 0'), "n_points"),
-        (good.replace('selection = { method = "peak", n_points = 25 }',
-                      'selection = { method = "band", omega_min_rad_s = 100.0, omega_max_rad_s = 100.2 }'), "band"),
-        (good.replace('selection = { method = "peak", n_points = 25 }',
-                      'selection = { method = "band", omega_min_rad_s = 38.0, omega_max_rad_s = 28.0 }'), "omega_min_rad_s"),
-        (good.replace('priors = "table_4_3"', 'priors = { table = "table_4_3", kp = { distribution = "Uniform", lower = 5.0, upper = 1.0 } }'),
-         "lower must be < upper"),
-        (good.replace('priors = "table_4_3"', 'priors = { table = "table_4_3", kp = { distribution = "Normal", mu = 1.0 } }'),
-         "Normal needs sigma"),
-        (good.replace('priors = "table_4_3"', 'priors = { table = "table_4_3", xx = { distribution = "Normal", mu = 1.0, sigma = 1.0 } }'),
-         "not a parameter"),
+        (
+            good.replace(
+                'virtual_lab = { configuration = "A", seed = 3 }', 'virtual_lab = { configuration = "C", seed = 3 }'
+            ),
+            "configuration",
+        ),
+        (good.replace("n_points = 25", "n_points = 0"), "n_points"),
+        (
+            good.replace(
+                'selection = { method = "peak", n_points = 25 }',
+                'selection = { method = "band", omega_min_rad_s = 100.0, omega_max_rad_s = 100.2 }',
+            ),
+            "band",
+        ),
+        (
+            good.replace(
+                'selection = { method = "peak", n_points = 25 }',
+                'selection = { method = "band", omega_min_rad_s = 38.0, omega_max_rad_s = 28.0 }',
+            ),
+            "omega_min_rad_s",
+        ),
+        (
+            good.replace(
+                'priors = "table_4_3"',
+                'priors = { table = "table_4_3", kp = { distribution = "Uniform", lower = 5.0, upper = 1.0 } }',
+            ),
+            "lower must be < upper",
+        ),
+        (
+            good.replace(
+                'priors = "table_4_3"', 'priors = { table = "table_4_3", kp = { distribution = "Normal", mu = 1.0 } }'
+            ),
+            "Normal needs sigma",
+        ),
+        (
+            good.replace(
+                'priors = "table_4_3"',
+                'priors = { table = "table_4_3", xx = { distribution = "Normal", mu = 1.0, sigma = 1.0 } }',
+            ),
+            "not a parameter",
+        ),
         (good.replace('priors = "table_4_3"', 'priors = "table_4_3"\nstart = { kp = -1000.0, ti = 0.01 }'), "unstable"),
-        (good.replace('priors = "table_4_6"', 'priors = "table_4_8"').replace('occupant = "SDOFBody"', 'occupant = "TwoDOFBody"')
-         .replace('priors = "table_4_8"', 'priors = { table = "table_4_8", c1 = { distribution = "Uniform", lower = 1.0e5, upper = 1.1e5 } }'),
-         "contradict each other"),
+        (
+            good.replace('priors = "table_4_6"', 'priors = "table_4_8"')
+            .replace('occupant = "SDOFBody"', 'occupant = "TwoDOFBody"')
+            .replace(
+                'priors = "table_4_8"',
+                'priors = { table = "table_4_8", c1 = { distribution = "Uniform", lower = 1.0e5, upper = 1.1e5 } }',
+            ),
+            "contradict each other",
+        ),
         (good.replace("burn_in = 750", "burn_in = 1500"), "burn_in"),
         (good.replace("n_chains = 16", "n_chains = 1"), "n_chains"),
         (good.replace("[evidence]", '[evidence]\nmethods = ["nested"]'), "evidence.methods"),
-        (good.replace('condition = "occupied"\npriors = "table_4_3"', 'condition = "seated"\npriors = "table_4_3"'), "seated"),
-        (good.replace('[frf.overrides.empty]', '[frf.overrides.emtpy]'), "emtpy"),
-        (good.replace('virtual_lab = { configuration = "A", seed = 3 }',
-                      '[[data.records]]\ncondition = "empty"\nrole = "D1"\npath = "missing.csv"\nforce_column = 1\n'
-                      'response_columns = [2]\ntime_column = 0'), "no records for condition"),
+        (
+            good.replace('condition = "occupied"\npriors = "table_4_3"', 'condition = "seated"\npriors = "table_4_3"'),
+            "seated",
+        ),
+        (good.replace("[frf.overrides.empty]", "[frf.overrides.emtpy]"), "emtpy"),
+        (
+            good.replace(
+                'virtual_lab = { configuration = "A", seed = 3 }',
+                '[[data.records]]\ncondition = "empty"\nrole = "D1"\npath = "missing.csv"\nforce_column = 1\n'
+                "response_columns = [2]\ntime_column = 0",
+            ),
+            "no records for condition",
+        ),
     ]
     # Record files: missing, wrong columns, NaN samples.
     header = "time_s,force_N,acceleration_m/s^2\n"
@@ -377,15 +457,23 @@ def _bad_cases(tmp: Path) -> list[tuple[list[str], str]]:
     (tmp / "ok.csv").write_text(header + "\n".join(f"{x},0.0,0.0" for x in t))
 
     def records(path: str, columns: str = "force_column = 1\nresponse_columns = [2]\ntime_column = 0") -> str:
-        entries = "".join(f'[[data.records]]\ncondition = "{c}"\nrole = "{r}"\npath = "{path}"\n{columns}\n\n'
-                          for c in ("empty", "occupied") for r in ("D1", "D2", "D3"))
-        return good.replace('[data]\nvirtual_lab = { configuration = "A", seed = 3 }', "[data]\n" + entries.replace("[data]\n", ""))
+        entries = "".join(
+            f'[[data.records]]\ncondition = "{c}"\nrole = "{r}"\npath = "{path}"\n{columns}\n\n'
+            for c in ("empty", "occupied")
+            for r in ("D1", "D2", "D3")
+        )
+        return good.replace(
+            '[data]\nvirtual_lab = { configuration = "A", seed = 3 }', "[data]\n" + entries.replace("[data]\n", "")
+        )
 
     cases += [
         (records("missing.csv"), "file not found"),
         (records("ok.csv", "force_column = 1\nresponse_columns = [7]\ntime_column = 0"), "column"),
         (records("nan.csv"), "must hold finite samples"),
-        (records("ok.csv", "force_column = 1\nresponse_columns = [2]"), "exactly one of 'time_column' and 'sampling_rate_hz'"),
+        (
+            records("ok.csv", "force_column = 1\nresponse_columns = [2]"),
+            "exactly one of 'time_column' and 'sampling_rate_hz'",
+        ),
     ]
     out = []
     for i, (text, expect) in enumerate(cases):
@@ -437,8 +525,18 @@ def test_a_run_killed_by_sigterm_resumes_to_the_same_summary(small_run, tmp_path
 
     folder, a, _ = small_run
     out = tmp_path / "killed"
-    command = [sys.executable, "-m", "hsiloop.cli", "run", str(folder / "a.toml"), "--out", str(out), "--quiet",
-               "--workers", "2"]
+    command = [
+        sys.executable,
+        "-m",
+        "hsiloop.cli",
+        "run",
+        str(folder / "a.toml"),
+        "--out",
+        str(out),
+        "--quiet",
+        "--workers",
+        "2",
+    ]
     proc = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     checkpoints = out / ".hsiloop" / "checkpoints" / "small_A"
     deadline = time.monotonic() + 300
@@ -458,7 +556,7 @@ def test_a_run_killed_by_sigterm_resumes_to_the_same_summary(small_run, tmp_path
     assert not (out / "summary.json").exists()
     time.sleep(1.5)  # the workers watch their parent every 0.5 s
     assert [w for w in workers if "spawn_main" in _command_line(w)] == []
-    assert subprocess.run([*command, "--resume"], capture_output=True, text=True).returncode == 0
+    assert subprocess.run([*command, "--resume"], check=False, capture_output=True, text=True).returncode == 0
     resumed = json.loads((out / "summary.json").read_text())
     x, y = _strip_times(resumed)["studies"]["small A"], _strip_times(a)["studies"]["small A"]
     x.pop("source"), y.pop("source")
@@ -480,7 +578,7 @@ def _children_of(pid: int) -> set[int]:
             text = status.read_text()
         except OSError:
             continue
-        ppid = re.search(r"^PPid:\s+(\d+)", text, re.M)
+        ppid = re.search(r"^PPid:\s+(\d+)", text, re.MULTILINE)
         if ppid and int(ppid.group(1)) == pid:
             out.add(int(status.parent.name))
     return out

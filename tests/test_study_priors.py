@@ -52,8 +52,13 @@ def test_the_thesis_gamma_prior_is_flagged_and_the_literature_set_is_not():
     k = (2 * np.pi * 5.3) ** 2 * m
     value = keys["natural_frequency_hz"].function({"occupant1.k": np.array([k]), "occupant1.m": np.array([m])})
     assert value[0] == pytest.approx(5.3)
-    zeta = keys["damping_ratio"].function({"occupant1.c": np.array([2 * 0.4 * np.sqrt(k * m)]), "occupant1.k": np.array([k]),
-                                           "occupant1.m": np.array([m])})
+    zeta = keys["damping_ratio"].function(
+        {
+            "occupant1.c": np.array([2 * 0.4 * np.sqrt(k * m)]),
+            "occupant1.k": np.array([k]),
+            "occupant1.m": np.array([m]),
+        }
+    )
     assert zeta[0] == pytest.approx(0.4)
 
 
@@ -61,21 +66,38 @@ def test_derived_priors_and_constraints_can_be_removed_or_replaced():
     removed = prepare(_study(priors='{ table = "table_4_6", derived = { natural_frequency = "none" } }'))
     assert removed.models["body"].occupant_prior.derived == []
     assert not any("Gamma(8.143" in w for w in removed.warnings)
-    replaced = prepare(_study(priors='{ table = "table_4_6", derived = { natural_frequency = { quantity = "sqrt(k / m) / (2 pi)", '
-                                     'distribution = "LogNormal", mu = 1.6, sigma = 0.3 } } }'))
+    replaced = prepare(
+        _study(
+            priors='{ table = "table_4_6", derived = { natural_frequency = { quantity = "sqrt(k / m) / (2 pi)", '
+            'distribution = "LogNormal", mu = 1.6, sigma = 0.3 } } }'
+        )
+    )
     (d,) = replaced.models["body"].occupant_prior.derived
     assert d.key == "natural_frequency" and "(2 pi)" in d.label
-    two = prepare(_study(occupant="TwoDOFBody", priors='{ table = "table_4_8", constraints = { damping_ratios = "none" }, '
-                                                       'derived = { total_mass = "none" } }'))
+    two = prepare(
+        _study(
+            occupant="TwoDOFBody",
+            priors='{ table = "table_4_8", constraints = { damping_ratios = "none" }, '
+            'derived = { total_mass = "none" } }',
+        )
+    )
     spec = two.models["body"].occupant_prior
     assert spec.constraints == [] and [x.key for x in spec.derived] == ["natural_frequency"]
-    with pytest.raises(HsiloopError, match=r"models.body.priors.derived.omega \(line \d+\): no such derived prior to remove"):
+    with pytest.raises(
+        HsiloopError, match=r"models.body.priors.derived.omega \(line \d+\): no such derived prior to remove"
+    ):
         prepare(_study(priors='{ table = "table_4_6", derived = { omega = "none" } }'))
     with pytest.raises(HsiloopError, match=r"derived.f \(line \d+\): cannot read the quantity 'k \* m'"):
-        _study(priors='{ table = "table_4_6", derived = { f = { quantity = "k * m", distribution = "Normal", mu = 1, sigma = 1 } } }')
+        _study(
+            priors='{ table = "table_4_6", derived = { f = { quantity = "k * m", distribution = "Normal", mu = 1, sigma = 1 } } }'
+        )
     with pytest.raises(HsiloopError, match=r"derived.f \(line \d+\): x is not a parameter of this model"):
-        prepare(_study(priors='{ table = "table_4_6", derived = { f = { quantity = "sqrt(x / m)", distribution = "Normal", '
-                              'mu = 1, sigma = 1 } } }'))
+        prepare(
+            _study(
+                priors='{ table = "table_4_6", derived = { f = { quantity = "sqrt(x / m)", distribution = "Normal", '
+                "mu = 1, sigma = 1 } } }"
+            )
+        )
 
 
 def test_a_measured_mass_sets_the_body_mass_prior():
@@ -110,7 +132,7 @@ def test_virtual_lab_realism_and_several_hits_per_role():
 def test_several_records_per_role_from_files(tmp_path):
     from hsiloop.cli import main
 
-    text = BASE.format(occupant="SDOFBody", priors='"table_4_6"', extra="", lab=', hits = { D2 = 2 }')
+    text = BASE.format(occupant="SDOFBody", priors='"table_4_6"', extra="", lab=", hits = { D2 = 2 }")
     study = tmp_path / "s.toml"
     study.write_text(text)
     assert main(["simulate", str(study), "--out", str(tmp_path / "files")]) == 0

@@ -44,7 +44,9 @@ def test_pairs_and_three_people_agree_with_the_sorted_poles_over_draws(persons, 
     pairs = np.isfinite(poles.natural_frequency_hz).sum(axis=1)
     two = pairs == 2  # the PI controllers add only real poles: the two pairs are the structure's
     assert two.mean() > 0.9
-    np.testing.assert_allclose(tracked.occupied.natural_frequency_hz[two], poles.natural_frequency_hz[two, :2], rtol=1e-8)
+    np.testing.assert_allclose(
+        tracked.occupied.natural_frequency_hz[two], poles.natural_frequency_hz[two, :2], rtol=1e-8
+    )
     np.testing.assert_allclose(tracked.occupied.damping_ratio[two], poles.damping_ratio[two, :2], rtol=1e-6, atol=1e-10)
     # Every draw reports each mode once.
     assert np.all(tracked.occupied.natural_frequency_hz[:, 0] < tracked.occupied.natural_frequency_hz[:, 1])

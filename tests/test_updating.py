@@ -74,15 +74,24 @@ def test_interval_coverage_over_replicate_datasets(between_hits):
     inside = []
     for replicate in range(50):
         d1, d2, d3 = _datasets(model, 5000 + replicate, TAU_EMPTY_S)
-        result = calibrate(ClosedLoop(SDOF()), thesis_priors("table_3_1", "structure"), d1, d2, d3, seed=replicate, settings=settings)
+        result = calibrate(
+            ClosedLoop(SDOF()), thesis_priors("table_3_1", "structure"), d1, d2, d3, seed=replicate, settings=settings
+        )
         inside.append([s.hdi_95[0] <= v <= s.hdi_95[1] for s, v in zip(result.summaries[:3], truth)])
     fraction = np.mean(inside, axis=0)
     print(f"coverage of the 95 % HPD intervals (m, c, k), between_hits={between_hits}:", fraction)
     assert np.all(fraction >= 0.88), fraction
 
 
-def scatter_replicates(n_replicates: int, *, between_hits: str, gain_scatter: float = 0.08, n_d2: int = 3, n_d3: int = 3,
-                       first_seed: int = 0):
+def scatter_replicates(
+    n_replicates: int,
+    *,
+    between_hits: str,
+    gain_scatter: float = 0.08,
+    n_d2: int = 3,
+    n_d3: int = 3,
+    first_seed: int = 0,
+):
     """Held-out coverage and parameter coverage over replicate datasets whose hits scatter in gain.
 
     Each replicate's structure is drawn from Table 3.1's prior (m ~ N(377, 16) kg, c ~ N(31, 3.1) N s/m,
@@ -97,11 +106,19 @@ def scatter_replicates(n_replicates: int, *, between_hits: str, gain_scatter: fl
     for replicate in range(first_seed, first_seed + n_replicates):
         rng = np.random.default_rng(900 + replicate)
         truth = np.array([rng.normal(377.0, 16.0), rng.normal(31.0, 3.1), rng.uniform(300e3, 500e3)])
-        hits = simulate_hits(ClosedLoop(SDOF(*truth)), seed=7000 + replicate, n_hits=1 + n_d2 + n_d3,
-                             test=ImpactTest(gain_scatter=gain_scatter))
-        obs = [estimate_frf([h], exponential_tau_s=TAU_EMPTY_S, force_window_s=FORCE_WINDOW_S).select_peak(25) for h in hits]
-        result = calibrate(ClosedLoop(SDOF()), prior, obs[0], obs[1 : 1 + n_d2], obs[1 + n_d2 :], seed=replicate,
-                           settings=settings)
+        hits = simulate_hits(
+            ClosedLoop(SDOF(*truth)),
+            seed=7000 + replicate,
+            n_hits=1 + n_d2 + n_d3,
+            test=ImpactTest(gain_scatter=gain_scatter),
+        )
+        obs = [
+            estimate_frf([h], exponential_tau_s=TAU_EMPTY_S, force_window_s=FORCE_WINDOW_S).select_peak(25)
+            for h in hits
+        ]
+        result = calibrate(
+            ClosedLoop(SDOF()), prior, obs[0], obs[1 : 1 + n_d2], obs[1 + n_d2 :], seed=replicate, settings=settings
+        )
         held_out.append(result.predictive.coverage)
         inside.append([s.hdi_95[0] <= v <= s.hdi_95[1] for s, v in zip(result.summaries[:3], truth)])
     return float(np.mean(held_out)), np.mean(inside, axis=0)

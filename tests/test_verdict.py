@@ -9,39 +9,79 @@ import pytest
 from hsiloop.study.verdict import condition_verdict
 
 
-def _summary(*, two_ln_k: float = 8.0, converged: bool = True, other_best: str = "PI", heldout_gap: float = 5.0,
-             heldout_se: float = 1.0, sensitivity_change: float = 1.0, agree: bool = True,
-             normalisation: str = "renormalised") -> dict:
-    models = {m: {"status": "ok", "diagnostics": {"converged": True}, "evidence_methods_agree": True} for m in ("PI", "PID", "PD")}
+def _summary(
+    *,
+    two_ln_k: float = 8.0,
+    converged: bool = True,
+    other_best: str = "PI",
+    heldout_gap: float = 5.0,
+    heldout_se: float = 1.0,
+    sensitivity_change: float = 1.0,
+    agree: bool = True,
+    normalisation: str = "renormalised",
+) -> dict:
+    models = {
+        m: {"status": "ok", "diagnostics": {"converged": True}, "evidence_methods_agree": True}
+        for m in ("PI", "PID", "PD")
+    }
     models["PI"]["diagnostics"]["converged"] = converged
     models["PI"]["evidence_methods_agree"] = agree
     other_order = ["PI", "PID", "PD"] if other_best == "PI" else [other_best, "PI", "PD"]
-    matrix = {"PI": {"PI": 0.0, "PID": two_ln_k, "PD": 40.0}, "PID": {"PI": -two_ln_k, "PID": 0.0, "PD": 32.0},
-              "PD": {"PI": -40.0, "PID": -32.0, "PD": 0.0}}
+    matrix = {
+        "PI": {"PI": 0.0, "PID": two_ln_k, "PD": 40.0},
+        "PID": {"PI": -two_ln_k, "PID": 0.0, "PD": 32.0},
+        "PD": {"PI": -40.0, "PID": -32.0, "PD": 0.0},
+    }
     selection = {
-        "order": ["PI", "PID", "PD"], "best": "PI", "method": "vegas",
+        "order": ["PI", "PID", "PD"],
+        "best": "PI",
+        "method": "vegas",
         "best_over_next": {"two_ln_k": two_ln_k, "label": "strong"},
         "posterior_probability": {"PI": 0.98, "PID": 0.02, "PD": 0.0},
-        "other_normalisation": {"normalisation": "renormalised" if normalisation == "thesis" else "thesis",
-                                "order": other_order, "best_over_next": {"two_ln_k": 12.0, "label": "very strong"}},
+        "other_normalisation": {
+            "normalisation": "renormalised" if normalisation == "thesis" else "thesis",
+            "order": other_order,
+            "best_over_next": {"two_ln_k": 12.0, "label": "very strong"},
+        },
         "prediction": {
-            "heldout_d3": {"order": ["PI", "PID", "PD"], "models": {
-                "PI": {"elpd": 100.0, "se": 3.0, "difference_from_best": 0.0, "difference_se": 0.0},
-                "PID": {"elpd": 100.0 - heldout_gap, "se": 3.0, "difference_from_best": heldout_gap, "difference_se": heldout_se},
-                "PD": {"elpd": 50.0, "se": 3.0, "difference_from_best": 50.0, "difference_se": 4.0}}},
-            "loo": {"order": ["PI", "PID", "PD"], "models": {}}},
-        "prior_sensitivity": {"0.1": {"change_2lnK": {"PI": {"PI": 0.0, "PID": sensitivity_change, "PD": 0.5}}},
-                              "10": {"change_2lnK": {"PI": {"PI": 0.0, "PID": -sensitivity_change, "PD": None}}}},
+            "heldout_d3": {
+                "order": ["PI", "PID", "PD"],
+                "models": {
+                    "PI": {"elpd": 100.0, "se": 3.0, "difference_from_best": 0.0, "difference_se": 0.0},
+                    "PID": {
+                        "elpd": 100.0 - heldout_gap,
+                        "se": 3.0,
+                        "difference_from_best": heldout_gap,
+                        "difference_se": heldout_se,
+                    },
+                    "PD": {"elpd": 50.0, "se": 3.0, "difference_from_best": 50.0, "difference_se": 4.0},
+                },
+            },
+            "loo": {"order": ["PI", "PID", "PD"], "models": {}},
+        },
+        "prior_sensitivity": {
+            "0.1": {"change_2lnK": {"PI": {"PI": 0.0, "PID": sensitivity_change, "PD": 0.5}}},
+            "10": {"change_2lnK": {"PI": {"PI": 0.0, "PID": -sensitivity_change, "PD": None}}},
+        },
     }
-    return {"model_selection": {"A": selection}, "models": models, "bayes_factors_2lnK": matrix,
-            "evidence_normalisation": normalisation}
+    return {
+        "model_selection": {"A": selection},
+        "models": models,
+        "bayes_factors_2lnK": matrix,
+        "evidence_normalisation": normalisation,
+    }
 
 
 def test_a_clear_verdict_names_both_criteria_and_is_not_provisional():
     v = condition_verdict(_summary(), "A")
     text = v.text()
-    assert "By evidence (prior renormalised over the stable region) the best model is PI: 2 ln K = 8.0 over PID (strong)." in text
-    assert "By prediction (log score of the held-out hits D3) the best model is PI, 5.0 ± 1.0 nats ahead of PID." in text
+    assert (
+        "By evidence (prior renormalised over the stable region) the best model is PI: 2 ln K = 8.0 over PID (strong)."
+        in text
+    )
+    assert (
+        "By prediction (log score of the held-out hits D3) the best model is PI, 5.0 ± 1.0 nats ahead of PID." in text
+    )
     assert "The data tell the leaders apart." in text
     assert not v.provisional and "Provisional" not in text
 
@@ -62,7 +102,9 @@ def test_normalisations_that_disagree_make_it_provisional():
 def test_a_prior_width_that_changes_the_winner_makes_it_provisional():
     text = condition_verdict(_summary(sensitivity_change=9.0), "A").text()
     assert "scaling the controllers' prior widths by 10 makes PID beat PI" in text and "(strong, provisional)" in text
-    assert "Provisional" not in condition_verdict(_summary(sensitivity_change=7.0), "A").text()  # 8 - 7 > 0: same winner
+    assert (
+        "Provisional" not in condition_verdict(_summary(sensitivity_change=7.0), "A").text()
+    )  # 8 - 7 > 0: same winner
 
 
 def test_evidence_methods_that_disagree_make_it_provisional():
@@ -89,7 +131,9 @@ def test_evidence_and_prediction_that_pick_different_models_are_both_named():
     heldout["order"] = ["PID", "PI", "PD"]
     heldout["models"]["PI"] = {"elpd": 95.0, "se": 3.0, "difference_from_best": 5.0, "difference_se": 1.0}
     text = condition_verdict(s, "A").text()
-    assert "By prediction (log score of the held-out hits D3) the best model is PID, 5.0 ± 1.0 nats ahead of PI." in text
+    assert (
+        "By prediction (log score of the held-out hits D3) the best model is PID, 5.0 ± 1.0 nats ahead of PI." in text
+    )
     assert "Evidence and prediction disagree" in text
 
 

@@ -18,7 +18,9 @@ from .errors import HsiloopError
 
 __all__ = ["cli", "main"]
 
-_OUT_HELP = "Output folder: new, empty, or holding an earlier hsiloop run (which is replaced, or continued with --resume)."
+_OUT_HELP = (
+    "Output folder: new, empty, or holding an earlier hsiloop run (which is replaced, or continued with --resume)."
+)
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100})
@@ -34,7 +36,9 @@ def cli(verbose: bool) -> None:
     A study file (TOML) describes the records, the models, their priors and the
     settings; examples/configuration_a.toml documents every key.
     """
-    logging.basicConfig(level=logging.INFO if verbose else logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    logging.basicConfig(
+        level=logging.INFO if verbose else logging.WARNING, format="%(levelname)s %(name)s: %(message)s"
+    )
     # Warnings are in the report; keep the progress bar clean unless asked (set both ways: main() may run twice).
     logging.getLogger("hsiloop").setLevel(logging.INFO if verbose else logging.ERROR)
 
@@ -48,11 +52,18 @@ def _finish(summary: dict, out: str) -> None:
 
 
 @cli.command(short_help="The thesis end to end on simulated records: configurations A and B.")
-@click.option("--out", "out_dir", default="hsiloop-demo", show_default=True, type=click.Path(file_okay=False), help=_OUT_HELP)
+@click.option(
+    "--out", "out_dir", default="hsiloop-demo", show_default=True, type=click.Path(file_okay=False), help=_OUT_HELP
+)
 @click.option("--resume", is_flag=True, help="Continue an interrupted demo from its last completed stage.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
-@click.option("-j", "--workers", type=click.IntRange(min=1), default=None,
-              help="Stages run at a time, each in its own process.  [default: the number of cores, at most 4]")
+@click.option(
+    "-j",
+    "--workers",
+    type=click.IntRange(min=1),
+    default=None,
+    help="Stages run at a time, each in its own process.  [default: the number of cores, at most 4]",
+)
 def demo(out_dir: str, resume: bool, quiet: bool, workers: int | None) -> None:
     """Run the thesis end to end on the virtual laboratory: configurations A and B.
 
@@ -72,18 +83,33 @@ def demo(out_dir: str, resume: bool, quiet: bool, workers: int | None) -> None:
 
 @cli.command(short_help="Run study files: calibration, evidence, groups, report.")
 @click.argument("studies", nargs=-1, required=True, type=click.Path(dir_okay=False), metavar="STUDY...")
-@click.option("--out", "out_dir", default=None, type=click.Path(file_okay=False),
-              help=_OUT_HELP + "  [default: results-<study file name>, or results for several]")
+@click.option(
+    "--out",
+    "out_dir",
+    default=None,
+    type=click.Path(file_okay=False),
+    help=_OUT_HELP + "  [default: results-<study file name>, or results for several]",
+)
 @click.option("--resume", is_flag=True, help="Continue an interrupted run from its last completed stage.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
-@click.option("-j", "--workers", type=click.IntRange(min=1), default=None,
-              help="Stages run at a time, each in its own process; the numbers do not depend on it.  "
-                   "[default: the number of cores, at most 4; with --scheduler, the cluster's threads]")
-@click.option("--scheduler", default=None, metavar="ADDRESS",
-              help="Run the stages on a Dask distributed cluster (tcp://host:8786); needs hsiloop[dask]. "
-                   "Checkpoints and outputs are written here; the numbers are the same.")
-def run(studies: tuple[str, ...], out_dir: str | None, resume: bool, quiet: bool, workers: int | None,
-        scheduler: str | None) -> None:
+@click.option(
+    "-j",
+    "--workers",
+    type=click.IntRange(min=1),
+    default=None,
+    help="Stages run at a time, each in its own process; the numbers do not depend on it.  "
+    "[default: the number of cores, at most 4; with --scheduler, the cluster's threads]",
+)
+@click.option(
+    "--scheduler",
+    default=None,
+    metavar="ADDRESS",
+    help="Run the stages on a Dask distributed cluster (tcp://host:8786); needs hsiloop[dask]. "
+    "Checkpoints and outputs are written here; the numbers are the same.",
+)
+def run(
+    studies: tuple[str, ...], out_dir: str | None, resume: bool, quiet: bool, workers: int | None, scheduler: str | None
+) -> None:
     """Run the studies described by the files STUDY... (TOML), as one graph of stages.
 
     Stages: empty structure (fit on D1, calibration on D2, check on D3); each
@@ -99,12 +125,22 @@ def run(studies: tuple[str, ...], out_dir: str | None, resume: bool, quiet: bool
 
 @cli.command(short_help="Predict a study's [crowd]: its people on a modal structure, by crowd size.")
 @click.argument("study", type=click.Path(dir_okay=False))
-@click.option("--out", "out_dir", default=None, type=click.Path(file_okay=False),
-              help=_OUT_HELP + "  [default: crowd-<study file name>]")
+@click.option(
+    "--out",
+    "out_dir",
+    default=None,
+    type=click.Path(file_okay=False),
+    help=_OUT_HELP + "  [default: crowd-<study file name>]",
+)
 @click.option("--resume", is_flag=True, help="Continue an interrupted run from its last completed stage.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
-@click.option("-j", "--workers", type=click.IntRange(min=1), default=None,
-              help="Stages run at a time, each in its own process.  [default: the number of cores, at most 4]")
+@click.option(
+    "-j",
+    "--workers",
+    type=click.IntRange(min=1),
+    default=None,
+    help="Stages run at a time, each in its own process.  [default: the number of cores, at most 4]",
+)
 def crowd(study: str, out_dir: str | None, resume: bool, quiet: bool, workers: int | None) -> None:
     """Run STUDY with its [crowd] section: the calibrations the crowd needs, then the crowd's occupied modes and
     FRF over draws, for each crowd size; the same checks, checkpoints and outputs as `run`.
@@ -121,8 +157,9 @@ def crowd(study: str, out_dir: str | None, resume: bool, quiet: bool, workers: i
     if c is not None:
         click.echo(f"\nCrowd: {c['who']}")
         for s in c["sizes"]:
-            modes = "; ".join(f"{m['frequency_hz']['median']:.3f} Hz / {100 * m['damping_ratio']['median']:.2f} %"
-                              for m in s["modes"])
+            modes = "; ".join(
+                f"{m['frequency_hz']['median']:.3f} Hz / {100 * m['damping_ratio']['median']:.2f} %" for m in s["modes"]
+            )
             click.echo(f"  {s['n_people']} people: {modes}")
 
 
@@ -137,16 +174,23 @@ def check(study: str) -> None:
     click.echo(f"{study}: study '{s.name}' is valid")
     for name, cond in prepared.conditions.items():
         click.echo(f"  condition {name}: {len(cond.records)} records, {cond.observations[0].values.size} points each")
-    click.echo(f"  structure: {s.structure.kind}; candidates: {', '.join(m.name for m in s.models)}"
-               + (f"; groups: {', '.join(g.name for g in s.groups)}" if s.groups else ""))
+    click.echo(
+        f"  structure: {s.structure.kind}; candidates: {', '.join(m.name for m in s.models)}"
+        + (f"; groups: {', '.join(g.name for g in s.groups)}" if s.groups else "")
+    )
     for warning in prepared.warnings:
         click.echo(f"  warning: {warning}")
 
 
 @cli.command(short_help="Derive the structure's priors from its records; write them as an editable file.")
 @click.argument("study", type=click.Path(dir_okay=False))
-@click.option("--out", "out_file", required=True, type=click.Path(dir_okay=False),
-              help="The priors file to write (TOML); an existing file is not replaced without --force.")
+@click.option(
+    "--out",
+    "out_file",
+    required=True,
+    type=click.Path(dir_okay=False),
+    help="The priors file to write (TOML); an existing file is not replaced without --force.",
+)
 @click.option("--force", is_flag=True, help="Replace an existing file.")
 def priors(study: str, out_file: str, force: bool) -> None:
     """Derive the priors of STUDY's structure from its empty condition's D1 hits (thesis chapter 3.3).
@@ -168,11 +212,16 @@ def priors(study: str, out_file: str, force: bool) -> None:
         raise HsiloopError(f"--out: the folder {str(target.parent)!r} does not exist")
     derived = record_priors(load_study(study))
     atomic_write_text(target, derived.to_toml())
-    click.echo(f"Wrote the priors of the {derived.model} structure to {target} (from {len(derived.hits)} hit(s) of "
-               f"condition '{derived.condition}')")
+    click.echo(
+        f"Wrote the priors of the {derived.model} structure to {target} (from {len(derived.hits)} hit(s) of "
+        f"condition '{derived.condition}')"
+    )
     for entry in derived.entries:
-        click.echo(f"  {entry.parameter}: {entry.spec['distribution']} "
-                   + ", ".join(f"{k}={v:.4g}" for k, v in entry.spec.items() if k != "distribution") + f"  [{entry.source}]")
+        click.echo(
+            f"  {entry.parameter}: {entry.spec['distribution']} "
+            + ", ".join(f"{k}={v:.4g}" for k, v in entry.spec.items() if k != "distribution")
+            + f"  [{entry.source}]"
+        )
     for note in derived.notes:
         click.echo(f"  note: {note}")
 
@@ -180,8 +229,14 @@ def priors(study: str, out_file: str, force: bool) -> None:
 @cli.command(short_help="Write a virtual-lab study's records as files, with a study that reads them.")
 @click.argument("study", type=click.Path(dir_okay=False))
 @click.option("--out", "out_dir", required=True, type=click.Path(file_okay=False), help="A new or empty folder.")
-@click.option("--format", "fmt", type=click.Choice(["csv", "uff58"]), default="csv", show_default=True,
-              help="File format of the records.")
+@click.option(
+    "--format",
+    "fmt",
+    type=click.Choice(["csv", "uff58"]),
+    default="csv",
+    show_default=True,
+    help="File format of the records.",
+)
 def simulate(study: str, out_dir: str, fmt: str) -> None:
     """Write the virtual-lab records of STUDY as files, with a study file that reads them.
 
@@ -198,8 +253,14 @@ def simulate(study: str, out_dir: str, fmt: str) -> None:
 @cli.command(short_help="Write the windowed FRF of every record of a study.")
 @click.argument("study", type=click.Path(dir_okay=False))
 @click.option("--out", "out_dir", required=True, type=click.Path(file_okay=False), help="A new or empty folder.")
-@click.option("--format", "fmt", type=click.Choice(["csv", "uff58"]), default="csv", show_default=True,
-              help="File format of the FRFs.")
+@click.option(
+    "--format",
+    "fmt",
+    type=click.Choice(["csv", "uff58"]),
+    default="csv",
+    show_default=True,
+    help="File format of the FRFs.",
+)
 def frf(study: str, out_dir: str, fmt: str) -> None:
     """Write the FRF (H1, H2, coherence) of every record of STUDY, windowed as the study says."""
     from .study import load_study, prepare

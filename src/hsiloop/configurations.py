@@ -64,7 +64,9 @@ def configuration_a(occupant: Occupant | None | str = "default") -> ClosedLoop:
         return ClosedLoop(structure)
     if isinstance(occupant, str):
         if occupant != "default":
-            raise HsiloopError(f"configuration_a: occupant must be an Occupant, None or 'default', received {occupant!r}")
+            raise HsiloopError(
+                f"configuration_a: occupant must be an Occupant, None or 'default', received {occupant!r}"
+            )
         occupant = PI(**CONFIGURATION_A_PI)
     return ClosedLoop(structure, [occupant])
 

@@ -24,7 +24,9 @@ def example_study(name: str) -> Study:
     return parse_study(text, f"examples/{name}")
 
 
-def run_demo(out_dir: str | os.PathLike, *, resume: bool = False, progress: bool = True, workers: int | None = None) -> dict:
+def run_demo(
+    out_dir: str | os.PathLike, *, resume: bool = False, progress: bool = True, workers: int | None = None
+) -> dict:
     """Run both example studies into ``out_dir``; returns the summary (as in ``summary.json``)."""
     return run_studies([example_study(n) for n in EXAMPLES], out_dir, resume=resume, progress=progress, workers=workers)
 
@@ -35,27 +37,37 @@ def demo_text(summary: dict) -> str:
     for name, s in summary["studies"].items():
         lines.append(f"{name}:")
         empty = s["structure"]["modes"]
-        lines.append("  empty structure: " + ", ".join(
-            f"{m['frequency_hz']['mean']:.3f} Hz / {100 * m['damping_ratio']['mean']:.2f} %" for m in empty))
+        lines.append(
+            "  empty structure: "
+            + ", ".join(f"{m['frequency_hz']['mean']:.3f} Hz / {100 * m['damping_ratio']['mean']:.2f} %" for m in empty)
+        )
         for condition in s["model_selection"]:
             verdict = condition_verdict(s, condition)
             if verdict is not None:
                 lines.append("  " + textwrap.fill(verdict.text(), width=110, subsequent_indent="    "))
-                lines.append(f"    order by evidence {' > '.join(verdict.evidence_order)}"
-                             + (f"; by prediction {' > '.join(verdict.prediction_order)}" if verdict.prediction_order else ""))
+                lines.append(
+                    f"    order by evidence {' > '.join(verdict.evidence_order)}"
+                    + (f"; by prediction {' > '.join(verdict.prediction_order)}" if verdict.prediction_order else "")
+                )
         for model, m in s["models"].items():
             if m["status"] != "ok":
                 lines.append(f"  {model}: failed ({m['reason']})")
                 continue
-            modes = ", ".join(f"{x['frequency_hz']['mean']:.3f} Hz / {100 * x['damping_ratio']['mean']:.2f} %"
-                              for x in m["occupied_modes"])
+            modes = ", ".join(
+                f"{x['frequency_hz']['mean']:.3f} Hz / {100 * x['damping_ratio']['mean']:.2f} %"
+                for x in m["occupied_modes"]
+            )
             note = "" if m["diagnostics"]["converged"] else "  [NOT CONVERGED]"
             score = m["predictive_scores"]["heldout_d3"]
             scored = f"; D3 log score {score['elpd']:.1f} ± {score['se']:.1f}" if score else ""
-            lines.append(f"  {model:<10} occupied: {modes}; {100 * m['ppc_coverage']:.0f} % of D3 inside the 95 % band"
-                         f"{scored}{note}")
+            lines.append(
+                f"  {model:<10} occupied: {modes}; {100 * m['ppc_coverage']:.0f} % of D3 inside the 95 % band"
+                f"{scored}{note}"
+            )
         for group, g in s["groups"].items():
-            lines.append(f"  group {group}: {100 * g['ppc_coverage']:.0f} % of its records inside the predicted 95 % band")
+            lines.append(
+                f"  group {group}: {100 * g['ppc_coverage']:.0f} % of its records inside the predicted 95 % band"
+            )
         for warning in s.get("warnings", []):
             lines.append(f"  warning: {warning}")
     lines.append(f"total {summary['total_run_time_s']:.0f} s")

@@ -71,7 +71,9 @@ class LiteratureBody:
     def parameters(self, *, person_mass_kg: float = 75.0) -> dict[str, float]:
         """The body's parameters for a person of ``person_mass_kg`` (used only where the mass is a share of it)."""
         if not (np.isfinite(person_mass_kg) and 10 <= person_mass_kg <= 300):
-            raise HsiloopError(f"{self.name}: person_mass_kg must be a person's mass in kg (10-300), received {person_mass_kg!r}")
+            raise HsiloopError(
+                f"{self.name}: person_mass_kg must be a person's mass in kg (10-300), received {person_mass_kg!r}"
+            )
         out = dict(self.values)
         if self.mass_fraction is not None:
             out["m"] = self.mass_fraction * person_mass_kg
@@ -85,20 +87,53 @@ class LiteratureBody:
 
 _K, _C = 1e3, 1e3  # kN/m and kN s/m in SI
 #: Table 1.2's bodies, by name.
-LITERATURE_BODIES: dict[str, LiteratureBody] = {b.name: b for b in (
-    LiteratureBody("griffin_sdof", "SDOFBody", {"m": 74.2, "k": 96.5 * _K, "c": 3.71 * _C}, None,
-                   "Griffin et al., thesis ref. [22], Table 1.2"),
-    LiteratureBody("brownjohn_sdof", "SDOFBody", {"k": 82.0 * _K, "c": 1.946 * _C}, 1.0,
-                   "Brownjohn, thesis ref. [19], Table 1.2 (m_h = m_t)"),
-    LiteratureBody("falati_sdof", "SDOFBody", {"k": 107.0 * _K, "c": 1.636 * _C}, 1.0 / 3.0,
-                   "Falati, thesis ref. [8] (c_h from [27]), Table 1.2 (m_h = m_t / 3)"),
-    LiteratureBody("farah_2dof", "TwoDOFBody", {"m1": 74.4, "m2": 7.3, "k1": 149.2 * _K, "k2": 15.4 * _K, "c1": 2.85 * _C,
-                                               "c2": 0.086 * _C}, None, "Farah, thesis Table 1.2"),
-    LiteratureBody("iso5982_2dof", "TwoDOFBody", {"m1": 62.0, "m2": 13.0, "k1": 62.0 * _K, "k2": 80.0 * _K, "c1": 1.46 * _C,
-                                                 "c2": 0.93 * _C}, None, "ISO 5982, thesis ref. [20], Table 1.2"),
-    LiteratureBody("griffin_2dof", "TwoDOFBody", {"m1": 41.3, "m2": 28.4, "k1": 316.1 * _K, "k2": 39.8 * _K, "c1": 2.67 * _C,
-                                                 "c2": 0.85 * _C}, None, "Griffin, thesis ref. [20], Table 1.2"),
-)}
+LITERATURE_BODIES: dict[str, LiteratureBody] = {
+    b.name: b
+    for b in (
+        LiteratureBody(
+            "griffin_sdof",
+            "SDOFBody",
+            {"m": 74.2, "k": 96.5 * _K, "c": 3.71 * _C},
+            None,
+            "Griffin et al., thesis ref. [22], Table 1.2",
+        ),
+        LiteratureBody(
+            "brownjohn_sdof",
+            "SDOFBody",
+            {"k": 82.0 * _K, "c": 1.946 * _C},
+            1.0,
+            "Brownjohn, thesis ref. [19], Table 1.2 (m_h = m_t)",
+        ),
+        LiteratureBody(
+            "falati_sdof",
+            "SDOFBody",
+            {"k": 107.0 * _K, "c": 1.636 * _C},
+            1.0 / 3.0,
+            "Falati, thesis ref. [8] (c_h from [27]), Table 1.2 (m_h = m_t / 3)",
+        ),
+        LiteratureBody(
+            "farah_2dof",
+            "TwoDOFBody",
+            {"m1": 74.4, "m2": 7.3, "k1": 149.2 * _K, "k2": 15.4 * _K, "c1": 2.85 * _C, "c2": 0.086 * _C},
+            None,
+            "Farah, thesis Table 1.2",
+        ),
+        LiteratureBody(
+            "iso5982_2dof",
+            "TwoDOFBody",
+            {"m1": 62.0, "m2": 13.0, "k1": 62.0 * _K, "k2": 80.0 * _K, "c1": 1.46 * _C, "c2": 0.93 * _C},
+            None,
+            "ISO 5982, thesis ref. [20], Table 1.2",
+        ),
+        LiteratureBody(
+            "griffin_2dof",
+            "TwoDOFBody",
+            {"m1": 41.3, "m2": 28.4, "k1": 316.1 * _K, "k2": 39.8 * _K, "c1": 2.67 * _C, "c2": 0.85 * _C},
+            None,
+            "Griffin, thesis ref. [20], Table 1.2",
+        ),
+    )
+}
 
 
 def literature_body(name: str, *, person_mass_kg: float = 75.0) -> Occupant:
@@ -120,18 +155,29 @@ def literature_table(*, person_mass_kg: float = 75.0) -> list[dict]:
     for body in LITERATURE_BODIES.values():
         occupant = body.occupant(person_mass_kg=person_mass_kg)
         modes = occupant.modes()
-        rows.append({"name": body.name, "kind": body.kind, "source": body.source,
-                     "parameters": dict(zip(occupant.parameter_names, occupant.values.tolist())),
-                     "natural_frequency_hz": [float(f) for f in np.atleast_1d(modes.natural_frequency_hz)],
-                     "damping_ratio": [float(z) for z in np.atleast_1d(modes.damping_ratio)]})
+        rows.append(
+            {
+                "name": body.name,
+                "kind": body.kind,
+                "source": body.source,
+                "parameters": dict(zip(occupant.parameter_names, occupant.values.tolist())),
+                "natural_frequency_hz": [float(f) for f in np.atleast_1d(modes.natural_frequency_hz)],
+                "damping_ratio": [float(z) for z in np.atleast_1d(modes.damping_ratio)],
+            }
+        )
     return rows
 
 
 #: Thesis Table 1.1 (from Falati [8]): natural frequency [Hz] and damping ratio of the slab's first mode.
 FALATI_TABLE_1_1 = {
     "plain": {"empty": (8.0, 0.011), "one person": (7.9, 0.038), "one mass": (7.7, 0.014)},
-    "two screed layers": {"empty": (10.1, 0.012), "one person": (10.0, 0.031), "two persons": (10.0, 0.035),
-                          "one mass": (9.9, 0.013), "two masses": (9.8, 0.013)},
+    "two screed layers": {
+        "empty": (10.1, 0.012),
+        "one person": (10.0, 0.031),
+        "two persons": (10.0, 0.035),
+        "one mass": (9.9, 0.013),
+        "two masses": (9.8, 0.013),
+    },
 }
 #: The persons and the equivalent masses of Table 1.1 [kg].
 FALATI_PERSON_KG = 75.0
@@ -176,7 +222,10 @@ def falati_slab(name: str = "plain") -> SlabCase:
     for row, n in ((r, counts[r]) for r in rows if r in counts):
         loop = ClosedLoop(structure, {f"mass{i + 1}": Mass(FALATI_PERSON_KG) for i in range(n)})
         modes = loop.modes()
-        predicted[row] = {"measured": rows[row], "predicted": (float(modes.natural_frequency_hz[0]), float(modes.damping_ratio[0]))}
+        predicted[row] = {
+            "measured": rows[row],
+            "predicted": (float(modes.natural_frequency_hz[0]), float(modes.damping_ratio[0])),
+        }
     return SlabCase(name, modal_mass, structure, predicted)
 
 
@@ -204,7 +253,13 @@ def table_1_1_predictions() -> list[dict]:
         for row, n in (("one person", 1), ("two persons", 2)):
             if row not in rows:
                 continue
-            entry = {"slab": name, "row": row, "modal_mass_kg": case.modal_mass_kg, "measured": rows[row], "predicted": {}}
+            entry = {
+                "slab": name,
+                "row": row,
+                "modal_mass_kg": case.modal_mass_kg,
+                "measured": rows[row],
+                "predicted": {},
+            }
             occupants = {"mass": lambda: Mass(FALATI_PERSON_KG)}
             for body in LITERATURE_BODIES.values():
                 occupants[body.name] = lambda body=body: body.occupant(person_mass_kg=FALATI_PERSON_KG)

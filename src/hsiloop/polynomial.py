@@ -13,12 +13,12 @@ from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
     "as_batch",
-    "poly_mul",
     "poly_add",
-    "poly_scale",
     "poly_eval",
-    "poly_roots",
     "poly_from_quadratics",
+    "poly_mul",
+    "poly_roots",
+    "poly_scale",
     "vandermonde",
 ]
 
@@ -112,9 +112,7 @@ def poly_from_quadratics(omega: NDArray, zeta: NDArray) -> NDArray:
     n = omega.shape[0]
     out = np.ones((n, 1))
     for i in range(omega.shape[1]):
-        quad = np.stack(
-            [np.ones(n), 2.0 * zeta[:, i] * omega[:, i], omega[:, i] ** 2], axis=1
-        )
+        quad = np.stack([np.ones(n), 2.0 * zeta[:, i] * omega[:, i], omega[:, i] ** 2], axis=1)
         out = poly_mul(out, quad)
     return out
 

@@ -18,6 +18,7 @@ Two paths give the same answer:
 from __future__ import annotations
 
 import enum
+import itertools
 import logging
 from dataclasses import dataclass
 from fractions import Fraction
@@ -28,8 +29,8 @@ from numpy.typing import ArrayLike, NDArray
 from .errors import HsiloopError
 
 __all__ = [
-    "Stability",
     "RouthResult",
+    "Stability",
     "routh_hurwitz",
     "routh_hurwitz_batch",
     "stability_from_roots",
@@ -79,13 +80,10 @@ def _validated(coefficients: ArrayLike) -> NDArray[np.float64]:
     c = np.asarray(coefficients, dtype=float)
     if c.ndim != 1 or c.size == 0:
         raise HsiloopError(
-            f"routh_hurwitz: expected a 1-D array of polynomial coefficients, "
-            f"received an array of shape {c.shape}"
+            f"routh_hurwitz: expected a 1-D array of polynomial coefficients, received an array of shape {c.shape}"
         )
     if not np.all(np.isfinite(c)):
-        raise HsiloopError(
-            f"routh_hurwitz: expected finite coefficients, received {c.tolist()}"
-        )
+        raise HsiloopError(f"routh_hurwitz: expected finite coefficients, received {c.tolist()}")
     if not np.any(c != 0):
         raise HsiloopError("routh_hurwitz: the zero polynomial has no roots to classify")
     return c
@@ -93,7 +91,7 @@ def _validated(coefficients: ArrayLike) -> NDArray[np.float64]:
 
 def _sign_changes(column: list[Fraction]) -> int:
     signs = [x > 0 for x in column]
-    return sum(a != b for a, b in zip(signs, signs[1:]))
+    return sum(a != b for a, b in itertools.pairwise(signs))
 
 
 def _routh_table_exact(c: list[Fraction]) -> tuple[list[Fraction], int] | None:
@@ -103,8 +101,7 @@ def _routh_table_exact(c: list[Fraction]) -> tuple[list[Fraction], int] | None:
     """
     degree = len(c) - 1
     width = degree // 2 + 1
-    rows = [c[0::2] + [Fraction(0)] * (width - len(c[0::2])),
-            c[1::2] + [Fraction(0)] * (width - len(c[1::2]))]
+    rows = [c[0::2] + [Fraction(0)] * (width - len(c[0::2])), c[1::2] + [Fraction(0)] * (width - len(c[1::2]))]
     column = [rows[0][0]]
     # Once a row of zeros appears, the rest of the table is the Routh table of
     # the auxiliary polynomial A(s); later rows of zeros are nested inside A,
@@ -241,8 +238,7 @@ def routh_hurwitz_batch(coefficients: ArrayLike) -> NDArray[np.int8]:
     c = np.asarray(coefficients, dtype=float)
     if c.ndim != 2:
         raise HsiloopError(
-            f"routh_hurwitz_batch: expected a 2-D array (n_polynomials, degree + 1), "
-            f"received shape {c.shape}"
+            f"routh_hurwitz_batch: expected a 2-D array (n_polynomials, degree + 1), received shape {c.shape}"
         )
     n, width = c.shape
     out = np.full(n, Stability.UNSTABLE, dtype=np.int8)
@@ -277,9 +273,7 @@ def routh_hurwitz_batch(coefficients: ArrayLike) -> NDArray[np.int8]:
             if half > 1:
                 new[:, :-1] = (pivot[:, None] * upper[:, 1:] - upper[:, :1] * lower[:, 1:]) / pivot[:, None]
                 # Severe cancellation in the next pivot: its sign is rounding.
-                doubtful |= (np.abs(new[:, 0]) <= _CANCELLATION_TOL * products[:, 0] / np.abs(pivot)) & (
-                    new[:, 0] != 0
-                )
+                doubtful |= (np.abs(new[:, 0]) <= _CANCELLATION_TOL * products[:, 0] / np.abs(pivot)) & (new[:, 0] != 0)
             upper, lower = lower, new
     decided = regular & ~doubtful
     out[decided] = np.where(changes[decided] > 0, Stability.UNSTABLE, Stability.STABLE)

@@ -6,5 +6,14 @@ from .modal import ModalStructure
 from .population import Population, fit_population
 from .predict import CrowdPrediction, predict_crowd
 
-__all__ = ["Crowd", "CrowdPrediction", "ModalStructure", "OccupantGroup", "Population", "fit_population", "istructe_active",
-           "istructe_passive", "predict_crowd"]
+__all__ = [
+    "Crowd",
+    "CrowdPrediction",
+    "ModalStructure",
+    "OccupantGroup",
+    "Population",
+    "fit_population",
+    "istructe_active",
+    "istructe_passive",
+    "predict_crowd",
+]

@@ -83,10 +83,14 @@ class OccupantGroup:
         theta = np.atleast_2d(np.asarray(self.theta, dtype=float))
         shapes = np.atleast_2d(np.asarray(self.shapes, dtype=float))
         if theta.shape[0] != shapes.shape[0] or theta.shape[1] != self.model.n_params:
-            raise HsiloopError(f"OccupantGroup: theta must be (n, {self.model.n_params}) and shapes (n, n_modes) for the same "
-                               f"n occupants, received {theta.shape} and {shapes.shape}")
+            raise HsiloopError(
+                f"OccupantGroup: theta must be (n, {self.model.n_params}) and shapes (n, n_modes) for the same "
+                f"n occupants, received {theta.shape} and {shapes.shape}"
+            )
         if not (np.all(np.isfinite(shapes)) and np.all(self.model.in_domain(theta))):
-            raise HsiloopError(f"OccupantGroup: every {self.model.kind} occupant needs valid parameters and finite shapes")
+            raise HsiloopError(
+                f"OccupantGroup: every {self.model.kind} occupant needs valid parameters and finite shapes"
+            )
         object.__setattr__(self, "theta", theta)
         object.__setattr__(self, "shapes", shapes)
 
@@ -135,8 +139,12 @@ class Crowd:
             if occupant.values is None:
                 raise HsiloopError(f"Crowd.at_points: the {occupant.kind} occupant at {point!r} needs parameter values")
             by_kind.setdefault(type(occupant), []).append((occupant, point))
-        groups = [OccupantGroup(items[0][0], np.array([o.values for o, _ in items]),
-                                structure.mass_normalised([p for _, p in items])) for items in by_kind.values()]
+        groups = [
+            OccupantGroup(
+                items[0][0], np.array([o.values for o, _ in items]), structure.mass_normalised([p for _, p in items])
+            )
+            for items in by_kind.values()
+        ]
         return cls(structure, groups)
 
     @property
@@ -204,15 +212,20 @@ class Crowd:
                 return s, False
             # Aberth's correction: the other modes' roots are roots of the same determinant; deflating them keeps
             # the convergence quadratic when modes are close.
-            others = np.where(np.eye(s.size, dtype=bool), 0.0, 1.0 / np.where(np.eye(s.size, dtype=bool), 1.0,
-                                                                              s[:, None] - s[None, :])).sum(axis=1)
+            others = np.where(
+                np.eye(s.size, dtype=bool),
+                0.0,
+                1.0 / np.where(np.eye(s.size, dtype=bool), 1.0, s[:, None] - s[None, :]),
+            ).sum(axis=1)
             step = -newton / (1.0 - newton * others)
             s = s + step
             if np.all(np.abs(step) <= tolerance * np.abs(s)):
                 return s, True
         return s, False
 
-    def modes(self, *, tolerance: float = 1e-11, max_iterations: int = 40, initial_step: float = 0.25) -> ModalProperties:
+    def modes(
+        self, *, tolerance: float = 1e-11, max_iterations: int = 40, initial_step: float = 0.25
+    ) -> ModalProperties:
         """The occupied structural modes, one per empty mode, by continuation from the empty poles.
 
         Returns
@@ -247,8 +260,10 @@ class Crowd:
             else:
                 step /= 2
                 if step < 1e-6:
-                    raise HsiloopError(f"Crowd.modes: the continuation could not follow the modes past {100 * scale:.4g} % "
-                                       "of the crowd")
+                    raise HsiloopError(
+                        f"Crowd.modes: the continuation could not follow the modes past {100 * scale:.4g} % "
+                        "of the crowd"
+                    )
         gaps = np.where(np.eye(s.size, dtype=bool), np.inf, np.abs(s[:, None] - s[None, :]))
         if np.any(gaps < 1e-6 * np.abs(s)[:, None]):
             raise HsiloopError("Crowd.modes: two modes ended on one root; the modes are too close for the continuation")

@@ -57,20 +57,30 @@ class ModalStructure:
         z = np.atleast_1d(np.asarray(self.damping_ratio, dtype=float))
         m = np.atleast_1d(np.asarray(self.modal_mass_kg, dtype=float))
         if f.ndim != 1 or f.size == 0 or z.shape != f.shape or m.shape != f.shape:
-            raise HsiloopError(f"ModalStructure: natural_frequency_hz, damping_ratio and modal_mass_kg must be 1-D of one "
-                               f"length, received shapes {f.shape}, {z.shape}, {m.shape}")
-        for label, a, ok in (("natural_frequency_hz", f, f > 0), ("damping_ratio", z, z >= 0), ("modal_mass_kg", m, m > 0)):
+            raise HsiloopError(
+                f"ModalStructure: natural_frequency_hz, damping_ratio and modal_mass_kg must be 1-D of one "
+                f"length, received shapes {f.shape}, {z.shape}, {m.shape}"
+            )
+        for label, a, ok in (
+            ("natural_frequency_hz", f, f > 0),
+            ("damping_ratio", z, z >= 0),
+            ("modal_mass_kg", m, m > 0),
+        ):
             if not (np.all(np.isfinite(a)) and np.all(ok)):
-                raise HsiloopError(f"ModalStructure: {label} must be finite and {'>= 0' if label == 'damping_ratio' else '> 0'}, "
-                                   f"received {a.tolist()}")
+                raise HsiloopError(
+                    f"ModalStructure: {label} must be finite and {'>= 0' if label == 'damping_ratio' else '> 0'}, "
+                    f"received {a.tolist()}"
+                )
         if not self.shapes:
             raise HsiloopError("ModalStructure: expected the mode shapes at one point at least, received none")
         shapes = {}
         for name, values in self.shapes.items():
             v = np.asarray(values, dtype=float).reshape(-1)
             if v.shape != f.shape or not np.all(np.isfinite(v)):
-                raise HsiloopError(f"ModalStructure: the shape at point {name!r} must hold {f.size} finite values, one per "
-                                   f"mode, received {np.asarray(values).tolist()}")
+                raise HsiloopError(
+                    f"ModalStructure: the shape at point {name!r} must hold {f.size} finite values, one per "
+                    f"mode, received {np.asarray(values).tolist()}"
+                )
             shapes[str(name)] = v
         object.__setattr__(self, "natural_frequency_hz", f)
         object.__setattr__(self, "damping_ratio", z)
@@ -113,11 +123,21 @@ class ModalStructure:
     def from_sdof(cls, m: float, c: float, k: float, *, point: str = "point") -> ModalStructure:
         """The SDOF structure of eq. 2.2 as a one-mode model with a unit shape at ``point``."""
         omega = np.sqrt(k / m)
-        return cls(np.array([omega / (2 * np.pi)]), np.array([c / (2 * np.sqrt(k * m))]), np.array([m]), {point: np.ones(1)})
+        return cls(
+            np.array([omega / (2 * np.pi)]), np.array([c / (2 * np.sqrt(k * m))]), np.array([m]), {point: np.ones(1)}
+        )
 
     @classmethod
-    def from_mdof(cls, mass: ArrayLike, damping: ArrayLike, stiffness: ArrayLike, points: Mapping[str, int], *,
-                  n_modes: int | None = None, tolerance: float = 1e-8) -> ModalStructure:
+    def from_mdof(
+        cls,
+        mass: ArrayLike,
+        damping: ArrayLike,
+        stiffness: ArrayLike,
+        points: Mapping[str, int],
+        *,
+        n_modes: int | None = None,
+        tolerance: float = 1e-8,
+    ) -> ModalStructure:
         """The modes of M, C, K (classical damping), mass-normalised, with their shapes at named degrees of freedom.
 
         Parameters
@@ -146,18 +166,27 @@ class ModalStructure:
         except np.linalg.LinAlgError:
             raise HsiloopError("ModalStructure.from_mdof: M must be positive definite") from None
         if np.any(lam <= 0):
-            raise HsiloopError("ModalStructure.from_mdof: K must be positive definite (the structure must be supported)")
+            raise HsiloopError(
+                "ModalStructure.from_mdof: K must be positive definite (the structure must be supported)"
+            )
         modal_c = phi.T @ c @ phi
         diag = np.diag(modal_c)
         off = modal_c - np.diag(diag)
         if np.max(np.abs(off)) > tolerance * max(np.max(np.abs(diag)), 1e-300):
-            raise HsiloopError("ModalStructure.from_mdof: the damping is not classical (Phi^T C Phi is not diagonal); "
-                               "use Rayleigh damping C = a M + b K or modal damping ratios")
+            raise HsiloopError(
+                "ModalStructure.from_mdof: the damping is not classical (Phi^T C Phi is not diagonal); "
+                "use Rayleigh damping C = a M + b K or modal damping ratios"
+            )
         keep = slice(None, n_modes)
         omega = np.sqrt(lam)[keep]
         for name, dof in points.items():
             if not (isinstance(dof, (int, np.integer)) and 0 <= dof < n):
-                raise HsiloopError(f"ModalStructure.from_mdof: point {name!r} must be a degree of freedom 0..{n - 1}, "
-                                   f"received {dof!r}")
-        return cls(omega / (2 * np.pi), (diag[keep] / (2 * omega)), np.ones(omega.size),
-                   {name: phi[dof, keep] for name, dof in points.items()})
+                raise HsiloopError(
+                    f"ModalStructure.from_mdof: point {name!r} must be a degree of freedom 0..{n - 1}, received {dof!r}"
+                )
+        return cls(
+            omega / (2 * np.pi),
+            (diag[keep] / (2 * omega)),
+            np.ones(omega.size),
+            {name: phi[dof, keep] for name, dof in points.items()},
+        )

@@ -88,13 +88,22 @@ class Population:
         lo, hi = 50 * (1 - probability), 50 * (1 + probability)
         out = {}
         for j, name in enumerate(self.names):
-            out[name] = {"mean": tuple(np.percentile(self.mean_draws[:, j], [lo, hi]).tolist()),
-                         "sd": tuple(np.percentile(self.sd_draws[:, j], [lo, hi]).tolist())}
+            out[name] = {
+                "mean": tuple(np.percentile(self.mean_draws[:, j], [lo, hi]).tolist()),
+                "sd": tuple(np.percentile(self.sd_draws[:, j], [lo, hi]).tolist()),
+            }
         return out
 
 
-def fit_population(model: Occupant, person_draws: Sequence[NDArray], *, rng: np.random.Generator, n_chains: int = 8,
-                   n_iterations: int = 3000, burn_in: int = 1000) -> Population:
+def fit_population(
+    model: Occupant,
+    person_draws: Sequence[NDArray],
+    *,
+    rng: np.random.Generator,
+    n_chains: int = 8,
+    n_iterations: int = 3000,
+    burn_in: int = 1000,
+) -> Population:
     """Infer a population from several people's posterior draws of one occupant model's parameters.
 
     Parameters
@@ -118,8 +127,10 @@ def fit_population(model: Occupant, person_draws: Sequence[NDArray], *, rng: np.
         raise HsiloopError(f"fit_population: a population needs at least three people, received {len(draws)}")
     for i, d in enumerate(draws):
         if d.ndim != 2 or d.shape[1] != len(names) or d.shape[0] < 50 or not np.all(np.isfinite(d)):
-            raise HsiloopError(f"fit_population: person {i}'s draws must be (n >= 50, {len(names)}) finite values of "
-                               f"{', '.join(names)}, received shape {d.shape}")
+            raise HsiloopError(
+                f"fit_population: person {i}'s draws must be (n >= 50, {len(names)}) finite values of "
+                f"{', '.join(names)}, received shape {d.shape}"
+            )
     if not (burn_in >= 0 and n_iterations > burn_in and n_chains >= 1):
         raise HsiloopError("fit_population: need n_iterations > burn_in >= 0 and n_chains >= 1")
     log_scale = tuple(bool(all(np.all(d[:, j] > 0) for d in draws)) for j in range(len(names)))

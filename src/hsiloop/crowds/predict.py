@@ -40,9 +40,17 @@ class CrowdPrediction:
         return q[0], q[1], q[2]
 
 
-def predict_crowd(structure: ModalStructure, population: Population, shapes: ArrayLike, *, n_draws: int,
-                  rng: np.random.Generator, s: ArrayLike | None = None, output: str | None = None,
-                  input: str | None = None) -> CrowdPrediction:
+def predict_crowd(
+    structure: ModalStructure,
+    population: Population,
+    shapes: ArrayLike,
+    *,
+    n_draws: int,
+    rng: np.random.Generator,
+    s: ArrayLike | None = None,
+    output: str | None = None,
+    input: str | None = None,
+) -> CrowdPrediction:
     """Draw ``n_draws`` crowds of people from ``population`` at positions ``shapes`` and predict each.
 
     Parameters
@@ -73,4 +81,6 @@ def predict_crowd(structure: ModalStructure, population: Population, shapes: Arr
         damping.append(modes.damping_ratio)
         if want_frf:
             frfs.append(crowd.frf(points, output, input))
-    return CrowdPrediction(np.array(freqs), np.array(damping), np.array(frfs) if want_frf else None, points, psi.shape[0])
+    return CrowdPrediction(
+        np.array(freqs), np.array(damping), np.array(frfs) if want_frf else None, points, psi.shape[0]
+    )

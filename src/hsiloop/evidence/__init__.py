@@ -8,10 +8,10 @@ from .vegas_integration import GaussianMap, convergence_study, vegas_evidence
 
 __all__ = [
     "CONTROLLER_PARAMETERS",
+    "KASS_RAFTERY",
     "BayesFactorTable",
     "EvidenceEstimate",
     "GaussianMap",
-    "KASS_RAFTERY",
     "agreement",
     "bayes_factor_table",
     "convergence_study",

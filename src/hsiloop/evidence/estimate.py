@@ -8,7 +8,7 @@ import numpy as np
 
 from ..errors import HsiloopError
 
-__all__ = ["EvidenceEstimate", "agreement", "normalised_estimate", "NORMALISATIONS"]
+__all__ = ["NORMALISATIONS", "EvidenceEstimate", "agreement", "normalised_estimate"]
 
 #: "renormalised": the prior divided by its mass in the stable / constrained region;
 #: "thesis": density zero there, not renormalised.
@@ -85,8 +85,15 @@ def check_normalisation(normalisation: str) -> None:
 
 
 def normalised_estimate(
-    method: str, log_z_raw: float, error: float, prior, normalisation: str, rng: np.random.Generator,
-    n_prior_mass: int, n_evaluations: int, details: dict,
+    method: str,
+    log_z_raw: float,
+    error: float,
+    prior,
+    normalisation: str,
+    rng: np.random.Generator,
+    n_prior_mass: int,
+    n_evaluations: int,
+    details: dict,
 ) -> EvidenceEstimate:
     """An estimate of ∫ L * (unnormalised prior), turned into the chosen normalisation.
 
@@ -104,5 +111,13 @@ def normalised_estimate(
         log_mass, log_mass_error = float("nan"), float("nan")  # the other reading is then not available
     log_z = log_z_raw - log_mass if normalisation == "renormalised" else log_z_raw
     total_error = float(np.hypot(error, log_mass_error)) if normalisation == "renormalised" else float(error)
-    return EvidenceEstimate(method, float(log_z), total_error, normalisation, float(log_mass), float(log_mass_error),
-                            int(n_evaluations), details)
+    return EvidenceEstimate(
+        method,
+        float(log_z),
+        total_error,
+        normalisation,
+        float(log_mass),
+        float(log_mass_error),
+        int(n_evaluations),
+        details,
+    )

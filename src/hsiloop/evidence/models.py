@@ -17,7 +17,7 @@ from .selection import bayes_factor_table
 from .tmcmc_evidence import tmcmc_evidence
 from .vegas_integration import vegas_evidence
 
-__all__ = ["model_evidence", "prior_sensitivity", "CONTROLLER_PARAMETERS"]
+__all__ = ["CONTROLLER_PARAMETERS", "model_evidence", "prior_sensitivity"]
 
 logger = logging.getLogger(__name__)
 
@@ -36,16 +36,23 @@ def _samples(result: UpdateResult, rng: np.random.Generator, n: int = 4000) -> n
     return flat[rng.choice(flat.shape[0], min(n, flat.shape[0]), replace=False)]
 
 
-def _vegas(target: Target, samples: np.ndarray, seed: int, *, neval: int, normalisation: str, label: str,
-           n_repeats: int = 20) -> EvidenceEstimate:
+def _vegas(
+    target: Target, samples: np.ndarray, seed: int, *, neval: int, normalisation: str, label: str, n_repeats: int = 20
+) -> EvidenceEstimate:
     """Vegas, retried with twice the evaluations (and new random numbers) when its chi-square test fails.
 
     Q < 0.05 also happens to 5 % of sound runs; three failures in a row are an error.
     """
     for attempt in range(2):
         try:
-            return vegas_evidence(target, samples, seed + attempt, neval=neval * 2**attempt, n_repeats=n_repeats,
-                                  normalisation=normalisation)
+            return vegas_evidence(
+                target,
+                samples,
+                seed + attempt,
+                neval=neval * 2**attempt,
+                n_repeats=n_repeats,
+                normalisation=normalisation,
+            )
         except HsiloopError as exc:
             if "chi-square" not in str(exc):
                 raise
@@ -79,11 +86,19 @@ def model_evidence(
     vegas_seed, tmcmc_seed = (int(x) for x in rng.integers(2**31, size=2))
     out = {}
     if "vegas" in methods:
-        out["vegas"] = _vegas(target, samples, vegas_seed, neval=neval, n_repeats=n_repeats, normalisation=normalisation,
-                              label=result.model.kind)
+        out["vegas"] = _vegas(
+            target,
+            samples,
+            vegas_seed,
+            neval=neval,
+            n_repeats=n_repeats,
+            normalisation=normalisation,
+            label=result.model.kind,
+        )
     if "tmcmc" in methods:
-        out["tmcmc"] = tmcmc_evidence(target, samples, tmcmc_seed, n_runs=tmcmc_runs, n_samples=tmcmc_samples,
-                                      normalisation=normalisation)
+        out["tmcmc"] = tmcmc_evidence(
+            target, samples, tmcmc_seed, n_runs=tmcmc_runs, n_samples=tmcmc_samples, normalisation=normalisation
+        )
     # Where each model's prior mass comes from (stability, derived priors, constraints), once per model.
     parts = result.prior.log_normaliser_parts(np.random.default_rng(int(rng.integers(2**31))))
     for estimate in out.values():
@@ -93,8 +108,13 @@ def model_evidence(
     vegas, tm = out["vegas"], out["tmcmc"]
     ok, z = agreement(vegas, tm)
     if not ok:
-        logger.warning("%s: Vegas and TMCMC log Z disagree by %.1f combined errors (%.3f vs %.3f)",
-                       result.model.kind, z, vegas.log_evidence, tm.log_evidence)
+        logger.warning(
+            "%s: Vegas and TMCMC log Z disagree by %.1f combined errors (%.3f vs %.3f)",
+            result.model.kind,
+            z,
+            vegas.log_evidence,
+            tm.log_evidence,
+        )
     for estimate in (vegas, tm):
         estimate.details.update({"agree": ok, "disagreement_in_errors": z})
     return {"vegas": vegas, "tmcmc": tm}
@@ -132,8 +152,12 @@ def prior_sensitivity(
     None (the same samples cannot tell) and the others go on.
     """
     rng = np.random.default_rng(seed)
-    base = {name: _vegas(_target(r), _samples(r, rng), int(rng.integers(2**31)), neval=neval, normalisation=normalisation,
-                         label=name).log_evidence for name, r in results.items()}
+    base = {
+        name: _vegas(
+            _target(r), _samples(r, rng), int(rng.integers(2**31)), neval=neval, normalisation=normalisation, label=name
+        ).log_evidence
+        for name, r in results.items()
+    }
     base_table = bayes_factor_table(base)
     out: dict = {"base": base_table}
     for factor in factors:
@@ -149,10 +173,21 @@ def prior_sensitivity(
                 logger.info("prior_sensitivity: scaling by %g cuts into the posterior of %s", factor, name)
                 cut.append(name)
                 continue
-            values[name] = _vegas(_target(r, prior), samples, int(rng.integers(2**31)), neval=neval,
-                                  normalisation=normalisation, label=name).log_evidence
+            values[name] = _vegas(
+                _target(r, prior),
+                samples,
+                int(rng.integers(2**31)),
+                neval=neval,
+                normalisation=normalisation,
+                label=name,
+            ).log_evidence
         table = bayes_factor_table(values) if len(values) >= 2 else None
-        change = {a: {b: (table.two_ln_k[a][b] - base_table.two_ln_k[a][b]) if a in values and b in values else None
-                      for b in base_table.models} for a in base_table.models}
+        change = {
+            a: {
+                b: (table.two_ln_k[a][b] - base_table.two_ln_k[a][b]) if a in values and b in values else None
+                for b in base_table.models
+            }
+            for a in base_table.models
+        }
         out[factor] = {"table": table, "change": change, "scaled": scaled, "cut": cut}
     return out

@@ -10,10 +10,15 @@ from scipy.special import logsumexp
 
 from ..errors import HsiloopError
 
-__all__ = ["KASS_RAFTERY", "kass_raftery", "BayesFactorTable", "bayes_factor_table"]
+__all__ = ["KASS_RAFTERY", "BayesFactorTable", "bayes_factor_table", "kass_raftery"]
 
 #: Table 2.4: upper bounds of 2 ln K and the strength of evidence.
-KASS_RAFTERY = ((2.0, "not worth more than a bare mention"), (6.0, "positive"), (10.0, "strong"), (np.inf, "very strong"))
+KASS_RAFTERY = (
+    (2.0, "not worth more than a bare mention"),
+    (6.0, "positive"),
+    (10.0, "strong"),
+    (np.inf, "very strong"),
+)
 
 
 def kass_raftery(two_ln_k: float) -> str:
@@ -87,4 +92,6 @@ def bayes_factor_table(log_evidence: Mapping[str, float]) -> BayesFactorTable:
     table = {r: {c: float(2.0 * (log_evidence[r] - log_evidence[c])) for c in order} for r in order}
     values = np.array([log_evidence[m] for m in order])
     probs = np.exp(values - logsumexp(values))
-    return BayesFactorTable(order, {k: float(v) for k, v in log_evidence.items()}, table, dict(zip(order, probs.tolist())))
+    return BayesFactorTable(
+        order, {k: float(v) for k, v in log_evidence.items()}, table, dict(zip(order, probs.tolist()))
+    )

@@ -45,8 +45,19 @@ def tmcmc_evidence(
     formula = float(np.mean([r.log_evidence_error for r in runs]))
     spread = float(values.std(ddof=1))
     return normalised_estimate(
-        "tmcmc", float(values.mean()), spread / np.sqrt(n_runs), target.prior, normalisation, rng, n_prior_mass,
+        "tmcmc",
+        float(values.mean()),
+        spread / np.sqrt(n_runs),
+        target.prior,
+        normalisation,
+        rng,
+        n_prior_mass,
         target.n_evaluations - evaluations0,
-        {"n_runs": int(n_runs), "run_sd": spread, "per_run_formula_error": formula,
-         "runs": values.tolist(), "n_stages_mean": float(np.mean([len(r.betas) - 1 for r in runs]))},
+        {
+            "n_runs": int(n_runs),
+            "run_sd": spread,
+            "per_run_formula_error": formula,
+            "runs": values.tolist(),
+            "n_stages_mean": float(np.mean([len(r.betas) - 1 for r in runs])),
+        },
     )

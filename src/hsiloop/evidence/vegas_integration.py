@@ -29,7 +29,7 @@ from ..errors import HsiloopError
 from ..inference.target import Target
 from .estimate import EvidenceEstimate, check_normalisation, normalised_estimate
 
-__all__ = ["GaussianMap", "vegas_evidence", "convergence_study"]
+__all__ = ["GaussianMap", "convergence_study", "vegas_evidence"]
 
 logger = logging.getLogger(__name__)
 
@@ -58,8 +58,12 @@ class GaussianMap:
 
     def _log_density_whitened(self, z: NDArray) -> NDArray:
         nu = self.dof
-        log_t = (special.gammaln((nu + 1) / 2) - special.gammaln(nu / 2) - 0.5 * np.log(nu * np.pi)
-                 - (nu + 1) / 2 * np.log1p(z * z / nu))
+        log_t = (
+            special.gammaln((nu + 1) / 2)
+            - special.gammaln(nu / 2)
+            - 0.5 * np.log(nu * np.pi)
+            - (nu + 1) / 2 * np.log1p(z * z / nu)
+        )
         return np.sum(log_t, axis=1) - self._log_det
 
     def log_density(self, theta: NDArray) -> NDArray:
@@ -74,10 +78,12 @@ class GaussianMap:
         return self(rng.uniform(size=(n, self.dim)))[0]
 
     @classmethod
-    def from_samples(cls, samples: NDArray, **kwargs) -> "GaussianMap":
+    def from_samples(cls, samples: NDArray, **kwargs) -> GaussianMap:
         """Fitted to posterior samples (their mean and covariance)."""
         samples = np.atleast_2d(samples)
-        return cls(samples.mean(axis=0), np.cov(samples, rowvar=False).reshape(samples.shape[1], samples.shape[1]), **kwargs)
+        return cls(
+            samples.mean(axis=0), np.cov(samples, rowvar=False).reshape(samples.shape[1], samples.shape[1]), **kwargs
+        )
 
 
 def _integrand(target: Target, mapping: GaussianMap, shift: list[float]):
@@ -138,11 +144,17 @@ def vegas_evidence(
     import vegas
 
     check_normalisation(normalisation)
-    if not (isinstance(neval, (int, np.integer)) and neval > 0) or not (isinstance(n_repeats, (int, np.integer)) and n_repeats >= 2):
-        raise HsiloopError(f"vegas_evidence: neval must be > 0 and n_repeats >= 2, received neval={neval!r}, n_repeats={n_repeats!r}")
+    if not (isinstance(neval, (int, np.integer)) and neval > 0) or not (
+        isinstance(n_repeats, (int, np.integer)) and n_repeats >= 2
+    ):
+        raise HsiloopError(
+            f"vegas_evidence: neval must be > 0 and n_repeats >= 2, received neval={neval!r}, n_repeats={n_repeats!r}"
+        )
     for cols, dist in target.prior.column_blocks:
         if not np.all(np.isfinite(dist.log_pdf(dist.mean[None, :]))):
-            raise HsiloopError(f"vegas_evidence: the prior {dist!r} of {[target.names[c] for c in cols]} is improper or degenerate")
+            raise HsiloopError(
+                f"vegas_evidence: the prior {dist!r} of {[target.names[c] for c in cols]} is improper or degenerate"
+            )
     rng = np.random.default_rng(seed)
     mapping = GaussianMap.from_samples(posterior_samples, inflate=inflate, dof=dof)
     log_prior, log_like = target.evaluate(mapping.mean[None, :])
@@ -173,10 +185,22 @@ def vegas_evidence(
         )
     n_evaluations = target.n_evaluations - evaluations0
     return normalised_estimate(
-        "vegas", shift[0] + float(np.log(mean)), cv / np.sqrt(n_repeats), target.prior, normalisation, rng, n_prior_mass,
+        "vegas",
+        shift[0] + float(np.log(mean)),
+        cv / np.sqrt(n_repeats),
+        target.prior,
+        normalisation,
+        rng,
+        n_prior_mass,
         n_evaluations,
-        {"q": q, "coefficient_of_variation": cv, "neval": int(neval), "n_repeats": int(n_repeats),
-         "n_adapt": int(n_adapt), "log_scale": shift[0]},
+        {
+            "q": q,
+            "coefficient_of_variation": cv,
+            "neval": int(neval),
+            "n_repeats": int(n_repeats),
+            "n_adapt": int(n_adapt),
+            "log_scale": shift[0],
+        },
     )
 
 

@@ -65,8 +65,15 @@ class DecayEstimate:
     source: str
 
 
-def free_decay(record: Record, omega_rad_s: float, *, channel: int | str = 0, half_bandwidth_rad_s: float | None = None,
-               noise_factor: float = 10.0, min_cycles: int = 4) -> DecayEstimate:
+def free_decay(
+    record: Record,
+    omega_rad_s: float,
+    *,
+    channel: int | str = 0,
+    half_bandwidth_rad_s: float | None = None,
+    noise_factor: float = 10.0,
+    min_cycles: int = 4,
+) -> DecayEstimate:
     """Estimate a mode's damping ratio from the free decay after the impact.
 
     Parameters
@@ -99,7 +106,9 @@ def free_decay(record: Record, omega_rad_s: float, *, channel: int | str = 0, ha
     half = 0.15 * omega_rad_s if half_bandwidth_rad_s is None else float(half_bandwidth_rad_s)
     lo, hi = (omega_rad_s - half) / (2 * np.pi), (omega_rad_s + half) / (2 * np.pi)
     if not (0 < lo < hi < 0.45 * rate):
-        raise HsiloopError(f"{where}: the band {lo:.4g}-{hi:.4g} Hz around the mode must lie within (0, {0.45 * rate:.4g}) Hz")
+        raise HsiloopError(
+            f"{where}: the band {lo:.4g}-{hi:.4g} Hz around the mode must lie within (0, {0.45 * rate:.4g}) Hz"
+        )
     report = inspect_hit(record)
     if report.trigger_index is None:
         raise HsiloopError(f"{where}: no impact found to start the free decay at")
@@ -126,9 +135,11 @@ def free_decay(record: Record, omega_rad_s: float, *, channel: int | str = 0, ha
         below = np.flatnonzero(~keep)
         cycles = peaks[: below[0]] if below.size else peaks
     if len(cycles) < min_cycles:
-        raise HsiloopError(f"{where}: the free decay holds {len(cycles)} cycle(s) of the {omega_rad_s / (2 * np.pi):.4g} Hz "
-                           f"mode clear of the impact, the record's end and the noise, fewer than the {min_cycles} needed; "
-                           f"use a longer record or the half-power estimate")
+        raise HsiloopError(
+            f"{where}: the free decay holds {len(cycles)} cycle(s) of the {omega_rad_s / (2 * np.pi):.4g} Hz "
+            f"mode clear of the impact, the record's end and the noise, fewer than the {min_cycles} needed; "
+            f"use a longer record or the half-power estimate"
+        )
     t = np.asarray(cycles) / rate
     log_peak = np.log(y[cycles])
     design = np.column_stack([np.ones_like(t), t - t.mean()])
@@ -142,5 +153,13 @@ def free_decay(record: Record, omega_rad_s: float, *, channel: int | str = 0, ha
     zeta = sigma / modulus
     zeta_se = slope_se * omega_d**2 / modulus**3  # d zeta / d sigma
     trigger_s = report.trigger_time_s
-    return DecayEstimate(float(zeta), float(zeta_se), sigma, float(omega_d), int(t.size), float(t[0] - trigger_s),
-                         float(t[-1] - trigger_s), record.source)
+    return DecayEstimate(
+        float(zeta),
+        float(zeta_se),
+        sigma,
+        float(omega_d),
+        int(t.size),
+        float(t[0] - trigger_s),
+        float(t[-1] - trigger_s),
+        record.source,
+    )

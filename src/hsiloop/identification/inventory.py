@@ -49,21 +49,32 @@ class Inventory:
     relative_sd: float = 0.10
 
     def __post_init__(self) -> None:
-        for label, masses in (("lumped_masses_kg", self.lumped_masses_kg), ("distributed_masses_kg", self.distributed_masses_kg)):
+        for label, masses in (
+            ("lumped_masses_kg", self.lumped_masses_kg),
+            ("distributed_masses_kg", self.distributed_masses_kg),
+        ):
             for name, value in masses.items():
-                if isinstance(value, bool) or not isinstance(value, (int, float)) or not (np.isfinite(value) and value > 0):
+                if (
+                    isinstance(value, bool)
+                    or not isinstance(value, (int, float))
+                    or not (np.isfinite(value) and value > 0)
+                ):
                     raise HsiloopError(f"Inventory: {label}.{name} must be a mass in kg > 0, received {value!r}")
         if not self.lumped_masses_kg and not self.distributed_masses_kg:
             raise HsiloopError("Inventory: expected at least one lumped or distributed mass, received none")
         if not (np.isfinite(self.effective_mass_factor) and 0 < self.effective_mass_factor <= 1):
-            raise HsiloopError(f"Inventory: effective_mass_factor must be in (0, 1], received {self.effective_mass_factor!r}")
+            raise HsiloopError(
+                f"Inventory: effective_mass_factor must be in (0, 1], received {self.effective_mass_factor!r}"
+            )
         if not (np.isfinite(self.relative_sd) and 0 < self.relative_sd <= 1):
             raise HsiloopError(f"Inventory: relative_sd must be in (0, 1], received {self.relative_sd!r}")
 
     @property
     def mass_kg(self) -> float:
         """The modal mass of eq. 3.2 [kg]."""
-        return float(sum(self.lumped_masses_kg.values()) + self.effective_mass_factor * sum(self.distributed_masses_kg.values()))
+        return float(
+            sum(self.lumped_masses_kg.values()) + self.effective_mass_factor * sum(self.distributed_masses_kg.values())
+        )
 
     @property
     def mass_sd_kg(self) -> float:

@@ -114,7 +114,9 @@ def _crossing(mag: NDArray[np.float64], k: int, level: float, step: int, above: 
     return None
 
 
-def _pick_one(frf: FRF, band: NDArray[np.intp], n_poles: int, n_zeros: int) -> list[tuple[str, float, float | None, float]]:
+def _pick_one(
+    frf: FRF, band: NDArray[np.intp], n_poles: int, n_zeros: int
+) -> list[tuple[str, float, float | None, float]]:
     """(kind, omega, apparent damping ratio or None, line spacing) of each mode picked on one FRF."""
     omega = frf.omega_rad_s[band]
     mag = np.abs(frf.h1[band])
@@ -134,9 +136,11 @@ def _pick_one(frf: FRF, band: NDArray[np.intp], n_poles: int, n_zeros: int) -> l
                 found, props = found[inside], {key: v[inside] for key, v in props.items()}
         if found.size < count:
             lo, hi = omega[0], omega[-1]
-            raise HsiloopError(f"pick_modes: the FRF of '{frf.hits[0].source}' has {found.size} "
-                               f"{'peak' if kind == 'pole' else 'dip'}(s) between {lo:.4g} and {hi:.4g} rad/s, "
-                               f"fewer than the {count} {kind} pair(s) of the model")
+            raise HsiloopError(
+                f"pick_modes: the FRF of '{frf.hits[0].source}' has {found.size} "
+                f"{'peak' if kind == 'pole' else 'dip'}(s) between {lo:.4g} and {hi:.4g} rad/s, "
+                f"fewer than the {count} {kind} pair(s) of the model"
+            )
         chosen = np.sort(found[np.argsort(props["prominences"])[::-1][:count]])
         for k in chosen:
             delta, value = _refine(sign * log_mag, int(k))
@@ -151,8 +155,9 @@ def _pick_one(frf: FRF, band: NDArray[np.intp], n_poles: int, n_zeros: int) -> l
     return out
 
 
-def pick_modes(frfs: Sequence[FRF], *, n_poles: int, n_zeros: int = 0,
-               band_rad_s: tuple[float, float] | None = None) -> list[PickedMode]:
+def pick_modes(
+    frfs: Sequence[FRF], *, n_poles: int, n_zeros: int = 0, band_rad_s: tuple[float, float] | None = None
+) -> list[PickedMode]:
     """Pick ``n_poles`` pole pairs and ``n_zeros`` zero pairs on each hit's FRF.
 
     Parameters
@@ -181,7 +186,9 @@ def pick_modes(frfs: Sequence[FRF], *, n_poles: int, n_zeros: int = 0,
     if not frfs:
         raise HsiloopError("pick_modes: expected at least one FRF, received none")
     if not (isinstance(n_poles, int) and n_poles >= 1 and isinstance(n_zeros, int) and n_zeros >= 0):
-        raise HsiloopError(f"pick_modes: n_poles must be an integer >= 1 and n_zeros >= 0, received {n_poles!r}, {n_zeros!r}")
+        raise HsiloopError(
+            f"pick_modes: n_poles must be an integer >= 1 and n_zeros >= 0, received {n_poles!r}, {n_zeros!r}"
+        )
     picks = []
     for frf in frfs:
         if band_rad_s is None:
@@ -197,7 +204,16 @@ def pick_modes(frfs: Sequence[FRF], *, n_poles: int, n_zeros: int = 0,
         apparent = np.array([p[j][2] for p in picks if p[j][2] is not None])
         added = 0.0 if tau is None else 1.0 / (tau * float(np.mean(omegas)))
         corrected = apparent - added
-        modes.append(PickedMode(kind, float(np.mean(omegas)), tuple(omegas.tolist()), picks[0][j][3],
-                                float(np.mean(corrected)) if corrected.size else None, tuple(corrected.tolist()),
-                                float(np.mean(apparent)) if apparent.size else None, added))
+        modes.append(
+            PickedMode(
+                kind,
+                float(np.mean(omegas)),
+                tuple(omegas.tolist()),
+                picks[0][j][3],
+                float(np.mean(corrected)) if corrected.size else None,
+                tuple(corrected.tolist()),
+                float(np.mean(apparent)) if apparent.size else None,
+                added,
+            )
+        )
     return modes

@@ -99,14 +99,23 @@ class RecordPriors:
 
     def to_toml(self) -> str:
         """The priors as an editable TOML file (``[structure.priors]``, each entry with its source)."""
-        lines = [f"# Priors of the {self.model} structure derived from the records of condition '{self.condition}'",
-                 f"# by hsiloop (thesis chapter 3.3): {len(self.hits)} hit(s): {', '.join(self.hits)}.",
-                 "# Edit freely; a study uses this file with  [structure] priors = { file = \"<this file>\" }.",
-                 *(f"# Note: {n}" for n in self.notes), "", "[structure]", f'model = "{self.model}"',
-                 *(f"{k} = {v}" for k, v in self.options.items()), f'condition = "{_escape(self.condition)}"', "",
-                 "[structure.priors]"]
+        lines = [
+            f"# Priors of the {self.model} structure derived from the records of condition '{self.condition}'",
+            f"# by hsiloop (thesis chapter 3.3): {len(self.hits)} hit(s): {', '.join(self.hits)}.",
+            '# Edit freely; a study uses this file with  [structure] priors = { file = "<this file>" }.',
+            *(f"# Note: {n}" for n in self.notes),
+            "",
+            "[structure]",
+            f'model = "{self.model}"',
+            *(f"{k} = {v}" for k, v in self.options.items()),
+            f'condition = "{_escape(self.condition)}"',
+            "",
+            "[structure.priors]",
+        ]
         for e in self.entries:
-            values = ", ".join(f"{k} = {_number(v)}" if k != "distribution" else f'{k} = "{v}"' for k, v in e.spec.items())
+            values = ", ".join(
+                f"{k} = {_number(v)}" if k != "distribution" else f'{k} = "{v}"' for k, v in e.spec.items()
+            )
             lines.append(f'{e.parameter} = {{ {values}, source = "{_escape(e.source)}" }}')
         return "\n".join(lines) + "\n"
 
@@ -135,7 +144,9 @@ def _omega_sd(mode: PickedMode) -> float:
     return math.sqrt((FREQUENCY_FLOOR * mode.omega_rad_s) ** 2 + mode.omega_spread_rad_s**2 + line**2)
 
 
-def _decays(records: Sequence[Record], omega: float, half_bandwidth: float, channel) -> tuple[tuple[DecayEstimate, ...], str]:
+def _decays(
+    records: Sequence[Record], omega: float, half_bandwidth: float, channel
+) -> tuple[tuple[DecayEstimate, ...], str]:
     out, failures = [], []
     for r in records:
         try:
@@ -148,8 +159,9 @@ def _decays(records: Sequence[Record], omega: float, half_bandwidth: float, chan
     return tuple(out), summary
 
 
-def _damping(mode: PickedMode, decays: tuple[DecayEstimate, ...], failures: str, label: str,
-             notes: list[str]) -> tuple[float, float, str]:
+def _damping(
+    mode: PickedMode, decays: tuple[DecayEstimate, ...], failures: str, label: str, notes: list[str]
+) -> tuple[float, float, str]:
     """(zeta, its sd, source) of a pole: free decay if any hit had one, else the half-power width."""
     hp = mode.damping_ratio
     hp_sd = None
@@ -161,25 +173,39 @@ def _damping(mode: PickedMode, decays: tuple[DecayEstimate, ...], failures: str,
         spread = float(np.std(z, ddof=1)) if z.size > 1 else 0.0
         zeta = float(np.mean(z))
         sd = math.sqrt(spread**2 + se**2 + (DAMPING_FLOOR * zeta) ** 2)
-        source = (f"free decay (log decrement of the band-passed response, {decays[0].n_cycles} cycles, "
-                  f"{len(decays)} hit(s)): {100 * zeta:.3g} %")
+        source = (
+            f"free decay (log decrement of the band-passed response, {decays[0].n_cycles} cycles, "
+            f"{len(decays)} hit(s)): {100 * zeta:.3g} %"
+        )
         if hp is not None:
-            source += f"; half-power {100 * hp:.3g} % after removing the window's {100 * mode.window_damping_ratio:.3g} %"
+            source += (
+                f"; half-power {100 * hp:.3g} % after removing the window's {100 * mode.window_damping_ratio:.3g} %"
+            )
             gap = abs(hp - zeta)
             if gap > 2.0 * math.hypot(sd, hp_sd):
-                why = (f"the exponential window adds {100 * mode.window_damping_ratio:.3g} % of the "
-                       f"{100 * (mode.apparent_damping_ratio or 0):.3g} % the FRF shows, so the half-power estimate is the "
-                       "small difference of two close numbers" if mode.window_damping_ratio > 0.5 * (mode.apparent_damping_ratio or 0)
-                       else "a close mode widens or narrows the half-power band, or the record's resolution is too coarse")
-                notes.append(f"{label}: the half-power damping ({100 * hp:.3g} %) and the free decay's ({100 * zeta:.3g} %) "
-                             f"disagree; {why}. The free decay is used.")
+                why = (
+                    f"the exponential window adds {100 * mode.window_damping_ratio:.3g} % of the "
+                    f"{100 * (mode.apparent_damping_ratio or 0):.3g} % the FRF shows, so the half-power estimate is the "
+                    "small difference of two close numbers"
+                    if mode.window_damping_ratio > 0.5 * (mode.apparent_damping_ratio or 0)
+                    else "a close mode widens or narrows the half-power band, or the record's resolution is too coarse"
+                )
+                notes.append(
+                    f"{label}: the half-power damping ({100 * hp:.3g} %) and the free decay's ({100 * zeta:.3g} %) "
+                    f"disagree; {why}. The free decay is used."
+                )
         return zeta, sd, source
     if hp is None or hp <= 0:
-        raise HsiloopError(f"{label}: neither the free decay ({failures}) nor the half-power width gives a damping ratio; "
-                           f"give the damping's prior in the study file")
+        raise HsiloopError(
+            f"{label}: neither the free decay ({failures}) nor the half-power width gives a damping ratio; "
+            f"give the damping's prior in the study file"
+        )
     notes.append(f"{label}: no free decay could be used ({failures}); the half-power width is used.")
-    return hp, math.hypot(hp_sd, DAMPING_FLOOR * hp), (f"half-power width, window's {100 * mode.window_damping_ratio:.3g} % "
-                                                      f"removed: {100 * hp:.3g} %")
+    return (
+        hp,
+        math.hypot(hp_sd, DAMPING_FLOOR * hp),
+        (f"half-power width, window's {100 * mode.window_damping_ratio:.3g} % removed: {100 * hp:.3g} %"),
+    )
 
 
 def _gains(frfs: Sequence[FRF], band: tuple[float, float], model, theta: np.ndarray) -> np.ndarray:
@@ -200,9 +226,18 @@ def _band(modes: Sequence[PickedMode], band_rad_s: tuple[float, float] | None) -
     return 0.8 * lo, 1.2 * hi
 
 
-def structure_priors(records: Sequence[Record], frfs: Sequence[FRF], *, model: str = "SDOF", n_poles: int = 2,
-                     n_zeros: int = 1, band_rad_s: tuple[float, float] | None = None, inventory: Inventory | None = None,
-                     channel: int | str = 0, condition: str = "empty") -> RecordPriors:
+def structure_priors(
+    records: Sequence[Record],
+    frfs: Sequence[FRF],
+    *,
+    model: str = "SDOF",
+    n_poles: int = 2,
+    n_zeros: int = 1,
+    band_rad_s: tuple[float, float] | None = None,
+    inventory: Inventory | None = None,
+    channel: int | str = 0,
+    condition: str = "empty",
+) -> RecordPriors:
     """Derive the priors of a structure model from the empty structure's hits.
 
     Parameters
@@ -232,8 +267,10 @@ def structure_priors(records: Sequence[Record], frfs: Sequence[FRF], *, model: s
         raise HsiloopError(f"structure_priors: model must be 'SDOF' or 'PolesZeros', received {model!r}")
     records, frfs = list(records), list(frfs)
     if not frfs or len(records) != len(frfs):
-        raise HsiloopError(f"structure_priors: expected one FRF per record and at least one, received {len(records)} "
-                           f"record(s) and {len(frfs)} FRF(s)")
+        raise HsiloopError(
+            f"structure_priors: expected one FRF per record and at least one, received {len(records)} "
+            f"record(s) and {len(frfs)} FRF(s)"
+        )
     poles, zeros = (1, 0) if model == "SDOF" else (n_poles, n_zeros)
     modes = pick_modes(frfs, n_poles=poles, n_zeros=zeros, band_rad_s=band_rad_s)
     n_hits = len(frfs)
@@ -261,8 +298,10 @@ def structure_priors(records: Sequence[Record], frfs: Sequence[FRF], *, model: s
         if inventory is not None:
             m, m_sd, m_source = inventory.mass_kg, inventory.mass_sd_kg, inventory.describe()
             if abs(m - frf_mass) > 2.0 * math.hypot(m_sd, frf_mass_sd):
-                notes.append(f"the inventory's mass ({m:.4g} kg) and the FRF's ({frf_mass:.4g} kg) disagree by more than two "
-                             "standard deviations; is the inventory complete, and the effective-mass factor right for this mode?")
+                notes.append(
+                    f"the inventory's mass ({m:.4g} kg) and the FRF's ({frf_mass:.4g} kg) disagree by more than two "
+                    "standard deviations; is the inventory complete, and the effective-mass factor right for this mode?"
+                )
         else:
             m, m_sd, m_source = frf_mass, frf_mass_sd, frf_source
         k = w**2 * m
@@ -270,20 +309,32 @@ def structure_priors(records: Sequence[Record], frfs: Sequence[FRF], *, model: s
         c = 2 * zeta * w * m
         c_sd = c * math.sqrt((zeta_sd / zeta) ** 2 + (w_sd / w) ** 2 + (m_sd / m) ** 2)
         w_text = f"omega_n = {w:.5g} rad/s ({picked}, sd {w_sd:.3g})"
-        entries = [PriorEntry("m", _normal(m, m_sd), m_source),
-                   PriorEntry("c", {"distribution": "TruncatedNormal", "mu": c, "sigma": c_sd, "lower": 0.0},
-                              f"2 zeta omega_n m: zeta by {zeta_source}; {w_text}"),
-                   PriorEntry("k", _normal(k, k_sd), f"omega_n^2 m: {w_text}")]
+        entries = [
+            PriorEntry("m", _normal(m, m_sd), m_source),
+            PriorEntry(
+                "c",
+                {"distribution": "TruncatedNormal", "mu": c, "sigma": c_sd, "lower": 0.0},
+                f"2 zeta omega_n m: zeta by {zeta_source}; {w_text}",
+            ),
+            PriorEntry("k", _normal(k, k_sd), f"omega_n^2 m: {w_text}"),
+        ]
         options: dict = {}
     else:
         zero_modes = [m for m in modes if m.kind == "zero"]
         for i, (m, w) in enumerate(zip(pole_modes, omegas)):
             entries.append(PriorEntry(f"omega{i + 1}", _normal(w, _omega_sd(m)), f"{picked}: peak {i + 1}"))
         for i, (zeta, _, source) in enumerate(zetas):
-            entries.append(PriorEntry(f"zeta{i + 1}", _range(zeta), f"{source}, range x/{DAMPING_RANGE_FACTOR:g} to "
-                                                                    f"x{DAMPING_RANGE_FACTOR:g}"))
+            entries.append(
+                PriorEntry(
+                    f"zeta{i + 1}",
+                    _range(zeta),
+                    f"{source}, range x/{DAMPING_RANGE_FACTOR:g} to x{DAMPING_RANGE_FACTOR:g}",
+                )
+            )
         for j, m in enumerate(zero_modes):
-            entries.append(PriorEntry(f"omega_z{j + 1}", _normal(m.omega_rad_s, _omega_sd(m)), f"{picked}: dip {j + 1}"))
+            entries.append(
+                PriorEntry(f"omega_z{j + 1}", _normal(m.omega_rad_s, _omega_sd(m)), f"{picked}: dip {j + 1}")
+            )
         zero_zetas = []
         for j, m in enumerate(zero_modes):
             z, apparent, window = m.damping_ratio, m.apparent_damping_ratio, m.window_damping_ratio
@@ -293,25 +344,41 @@ def structure_priors(records: Sequence[Record], frfs: Sequence[FRF], *, model: s
                 # also moves with its neighbours: only the apparent width bounds the zero's damping.
                 upper = max(apparent or 0.05, 4 * (z or 0), 2e-4)
                 spec = {"distribution": "Uniform", "lower": 1e-4, "upper": upper}
-                source += (f", of which the window adds {100 * window:.3g} %: the range spans 0.01 % up to "
-                           f"{100 * upper:.3g} %")
+                source += (
+                    f", of which the window adds {100 * window:.3g} %: the range spans 0.01 % up to {100 * upper:.3g} %"
+                )
                 z = 0.25 * upper
             else:
                 spec = _range(z)
-                source += (f", {100 * z:.3g} % after the window's {100 * window:.3g} %, range x/{DAMPING_RANGE_FACTOR:g} "
-                           f"to x{DAMPING_RANGE_FACTOR:g}")
+                source += (
+                    f", {100 * z:.3g} % after the window's {100 * window:.3g} %, range x/{DAMPING_RANGE_FACTOR:g} "
+                    f"to x{DAMPING_RANGE_FACTOR:g}"
+                )
             zero_zetas.append(z)
             entries.append(PriorEntry(f"zeta_z{j + 1}", spec, source))
         shape = PolesZeros(n_poles, n_zeros)
         theta = np.array([*omegas, *(z for z, _, _ in zetas), *(m.omega_rad_s for m in zero_modes), *zero_zetas, 1.0])
         gains = _gains(frfs, band, shape, theta)
         gain = float(np.mean(gains))
-        entries.append(PriorEntry("K", _normal(gain, math.hypot(_spread(gains), MASS_FLOOR * abs(gain))),
-                                  f"least-squares gain over {band[0]:.4g}-{band[1]:.4g} rad/s with the picked poles and zeros, "
-                                  f"{n_hits} hit(s) (1/K = {1 / gain:.4g} kg)"))
+        entries.append(
+            PriorEntry(
+                "K",
+                _normal(gain, math.hypot(_spread(gains), MASS_FLOOR * abs(gain))),
+                f"least-squares gain over {band[0]:.4g}-{band[1]:.4g} rad/s with the picked poles and zeros, "
+                f"{n_hits} hit(s) (1/K = {1 / gain:.4g} kg)",
+            )
+        )
         options = {"n_poles": n_poles, "n_zeros": n_zeros}
-    return RecordPriors(model, options, condition, tuple(r.source for r in records), tuple(entries), tuple(modes),
-                        tuple(decays), tuple(notes))
+    return RecordPriors(
+        model,
+        options,
+        condition,
+        tuple(r.source for r in records),
+        tuple(entries),
+        tuple(modes),
+        tuple(decays),
+        tuple(notes),
+    )
 
 
 def _spread(values: np.ndarray) -> float:
@@ -322,5 +389,8 @@ def _spread(values: np.ndarray) -> float:
 
 
 def _range(zeta: float) -> dict:
-    return {"distribution": "Uniform", "lower": max(zeta / DAMPING_RANGE_FACTOR, 1e-5),
-            "upper": min(zeta * DAMPING_RANGE_FACTOR, 1.0)}
+    return {
+        "distribution": "Uniform",
+        "lower": max(zeta / DAMPING_RANGE_FACTOR, 1e-5),
+        "upper": min(zeta * DAMPING_RANGE_FACTOR, 1.0),
+    }

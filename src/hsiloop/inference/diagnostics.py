@@ -24,11 +24,11 @@ from scipy.linalg import solve_toeplitz
 from ..errors import HsiloopError
 
 __all__ = [
-    "spectral_density_at_zero",
-    "geweke_z",
-    "geweke_curve",
-    "ParameterSummary",
     "Convergence",
+    "ParameterSummary",
+    "geweke_curve",
+    "geweke_z",
+    "spectral_density_at_zero",
     "summarize",
 ]
 
@@ -48,7 +48,7 @@ def spectral_density_at_zero(x: NDArray, max_order: int | None = None) -> float:
     acov = np.array([x[: n - k] @ x[k:] / n for k in range(max_order + 1)])
     if acov[0] <= 0:
         return 0.0
-    best_aic, best = n * np.log(acov[0]) , acov[0]
+    best_aic, best = n * np.log(acov[0]), acov[0]
     for p in range(1, max_order + 1):
         try:
             phi = solve_toeplitz(acov[:p], acov[1 : p + 1])
@@ -144,7 +144,9 @@ def summarize(
     az = _arviz()
     chains = np.asarray(chains, dtype=float)
     if chains.ndim != 3 or chains.shape[2] != len(names):
-        raise HsiloopError(f"summarize: expected chains of shape (n_chains, n_draws, {len(names)}), received {chains.shape}")
+        raise HsiloopError(
+            f"summarize: expected chains of shape (n_chains, n_draws, {len(names)}), received {chains.shape}"
+        )
     data = {n: chains[:, :, i] for i, n in enumerate(names)}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -160,8 +162,14 @@ def summarize(
         lo, hi = (float(v) for v in hdi[n].values)
         summaries.append(
             ParameterSummary(
-                n, float(flat.mean()), float(flat.std(ddof=1)), (lo, hi), float(ess_bulk[n].values), float(ess_tail[n].values),
-                float(rhat[n].values), float(z),
+                n,
+                float(flat.mean()),
+                float(flat.std(ddof=1)),
+                (lo, hi),
+                float(ess_bulk[n].values),
+                float(ess_tail[n].values),
+                float(rhat[n].values),
+                float(z),
             )
         )
     if max_geweke is None:

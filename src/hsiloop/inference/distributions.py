@@ -34,13 +34,13 @@ from ..errors import HsiloopError
 
 __all__ = [
     "Distribution",
-    "Normal",
-    "Uniform",
-    "LogNormal",
     "Gamma",
     "InverseGamma",
-    "TruncatedNormal",
+    "LogNormal",
     "MultivariateNormal",
+    "Normal",
+    "TruncatedNormal",
+    "Uniform",
 ]
 
 _LOG_SQRT_2PI = 0.5 * np.log(2.0 * np.pi)
@@ -210,7 +210,12 @@ class Gamma(_Univariate):
 
     def _log_pdf(self, x):
         with np.errstate(divide="ignore"):
-            return self.alpha * np.log(self.beta) - special.gammaln(self.alpha) + (self.alpha - 1) * np.log(x) - self.beta * x
+            return (
+                self.alpha * np.log(self.beta)
+                - special.gammaln(self.alpha)
+                + (self.alpha - 1) * np.log(x)
+                - self.beta * x
+            )
 
     def _ppf(self, u):
         return special.gammaincinv(self.alpha, u) / self.beta
@@ -234,7 +239,12 @@ class InverseGamma(_Univariate):
 
     def _log_pdf(self, x):
         with np.errstate(divide="ignore", invalid="ignore"):
-            out = self.alpha * np.log(self.beta) - special.gammaln(self.alpha) - (self.alpha + 1) * np.log(x) - self.beta / x
+            out = (
+                self.alpha * np.log(self.beta)
+                - special.gammaln(self.alpha)
+                - (self.alpha + 1) * np.log(x)
+                - self.beta / x
+            )
         return np.where(x > 0, out, -np.inf)
 
     def _ppf(self, u):
@@ -244,9 +254,7 @@ class InverseGamma(_Univariate):
     support = property(lambda self: (np.array([0.0]), np.array([np.inf])))
     mean = property(lambda self: np.array([self.beta / (self.alpha - 1) if self.alpha > 1 else np.inf]))
     std = property(
-        lambda self: np.array(
-            [self.beta / ((self.alpha - 1) * np.sqrt(self.alpha - 2)) if self.alpha > 2 else np.inf]
-        )
+        lambda self: np.array([self.beta / ((self.alpha - 1) * np.sqrt(self.alpha - 2)) if self.alpha > 2 else np.inf])
     )
 
     mode = property(lambda self: self.beta / (self.alpha + 1.0))
@@ -267,7 +275,9 @@ class TruncatedNormal(_Univariate):
         self._a, self._b = (self.lower - self.mu) / self.sigma, (self.upper - self.mu) / self.sigma
         self._mass = special.ndtr(self._b) - special.ndtr(self._a)
         if not self._mass > 1e-300:
-            raise HsiloopError(f"TruncatedNormal: the interval [{lower}, {upper}] holds no probability of Normal({mu}, {sigma})")
+            raise HsiloopError(
+                f"TruncatedNormal: the interval [{lower}, {upper}] holds no probability of Normal({mu}, {sigma})"
+            )
 
     def _log_pdf(self, x):
         z = (x - self.mu) / self.sigma

@@ -94,7 +94,9 @@ def preliminary_fit(
     names = likelihood.model.parameter_names
     x0 = np.asarray(start, dtype=float).reshape(-1)
     if x0.size != len(names):
-        raise HsiloopError(f"preliminary_fit: start must have {len(names)} values ({', '.join(names)}), received {x0.size}")
+        raise HsiloopError(
+            f"preliminary_fit: start must have {len(names)} values ({', '.join(names)}), received {x0.size}"
+        )
     if not likelihood.valid(x0[None, :])[0]:
         raise HsiloopError(
             f"preliminary_fit: the start {dict(zip(names, x0.tolist()))} is outside the model's domain or unstable"
@@ -102,8 +104,10 @@ def preliminary_fit(
     s = np.where(x0 != 0, 0.1 * np.abs(x0), 1.0) if scale is None else np.asarray(scale, dtype=float)
     if s.ndim == 2:
         if s.shape != (x0.size, x0.size) or not np.all(np.isfinite(s)) or abs(np.linalg.det(s)) == 0:
-            raise HsiloopError(f"preliminary_fit: a scale matrix must be a finite, invertible {x0.size} x {x0.size} "
-                               f"matrix, received shape {s.shape}")
+            raise HsiloopError(
+                f"preliminary_fit: a scale matrix must be a finite, invertible {x0.size} x {x0.size} "
+                f"matrix, received shape {s.shape}"
+            )
         transform = s
     else:
         s = s.reshape(-1)
@@ -135,9 +139,18 @@ def preliminary_fit(
         z0, used = _least_squares(likelihood, x0, transform, z0, log_prior)
         evaluations += used
     with np.errstate(invalid="ignore"):  # inf - inf in the simplex test where it touches zero prior density
-        best = minimize(mse, z0, method="Nelder-Mead",
-                        options={"maxfev": min(max_evaluations, 150 * x0.size), "xatol": 1e-9, "fatol": 1e-14, "adaptive": True,
-                                 "initial_simplex": z0 + np.vstack([np.zeros(x0.size), 1e-3 * np.eye(x0.size)])})
+        best = minimize(
+            mse,
+            z0,
+            method="Nelder-Mead",
+            options={
+                "maxfev": min(max_evaluations, 150 * x0.size),
+                "xatol": 1e-9,
+                "fatol": 1e-14,
+                "adaptive": True,
+                "initial_simplex": z0 + np.vstack([np.zeros(x0.size), 1e-3 * np.eye(x0.size)]),
+            },
+        )
     evaluations += int(best.nfev)
     if not best.fun <= mse(z0):  # keep the least-squares point if the polish found nothing better
         best.x = z0
@@ -148,7 +161,9 @@ def preliminary_fit(
     return PreliminaryFit(tuple(names), theta, value, float(np.sqrt(value)), evaluations, bool(best.success))
 
 
-def _least_squares(likelihood: FRFLikelihood, x0: NDArray, transform: NDArray, z0: NDArray, log_prior=None) -> tuple[NDArray, int]:
+def _least_squares(
+    likelihood: FRFLikelihood, x0: NDArray, transform: NDArray, z0: NDArray, log_prior=None
+) -> tuple[NDArray, int]:
     """Trust-region least squares in z, theta = x0 + transform @ z; batched central-difference Jacobian.
 
     Points of zero prior density (outside a support, a derived prior or a
@@ -274,8 +289,12 @@ def occupant_start(
     best, best_value = candidates[order[0]], values[order[0]]
     for c in candidates[order[:3]]:
         scale = np.where(c != 0, np.abs(c), 1.0)
-        res = minimize(lambda z: float(misfit(c + z * scale)[0]), np.zeros_like(c), method="Nelder-Mead",
-                       options={"maxfev": max_evaluations, "xatol": 1e-9, "fatol": 1e-14, "adaptive": True})
+        res = minimize(
+            lambda z: float(misfit(c + z * scale)[0]),  # noqa: B023 - called within this iteration only
+            np.zeros_like(c),
+            method="Nelder-Mead",
+            options={"maxfev": max_evaluations, "xatol": 1e-9, "fatol": 1e-14, "adaptive": True},
+        )
         if res.fun < best_value:
             best, best_value = c + res.x * scale, float(res.fun)
     return best

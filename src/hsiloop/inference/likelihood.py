@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 from typing import Literal
 
@@ -111,7 +112,9 @@ class FRFLikelihood:
             raise HsiloopError("FRFLikelihood: expected at least one observation, received none")
         for i, o in enumerate(obs):
             if not isinstance(o, Observation):
-                raise HsiloopError(f"FRFLikelihood: observation {i} must be an Observation, received {type(o).__name__}")
+                raise HsiloopError(
+                    f"FRFLikelihood: observation {i} must be an Observation, received {type(o).__name__}"
+                )
             if o.values.size == 0:
                 raise HsiloopError(f"FRFLikelihood: observation {i} has no points selected")
             if not np.all(np.isfinite(o.values)):
@@ -127,15 +130,24 @@ class FRFLikelihood:
         self.gain_scatter = gain_scatter
         self.frequency_drift = frequency_drift
         self.decay_drift = decay_drift
-        priors = [(n, d) for n, d in (("gain_scatter", gain_scatter), ("frequency_drift", frequency_drift),
-                                      ("decay_drift", decay_drift)) if d is not None]
+        priors = [
+            (n, d)
+            for n, d in (
+                ("gain_scatter", gain_scatter),
+                ("frequency_drift", frequency_drift),
+                ("decay_drift", decay_drift),
+            )
+            if d is not None
+        ]
         #: The between-hit effects modelled, in the order of a row of scales.
         self.effects: tuple[str, ...] = tuple(n for n, _ in priors)
         self.scatter = bool(priors)
         if self.scatter:
             n_nodes = n_scatter_nodes if n_scatter_nodes is not None else (64 if len(priors) == 1 else 256)
             if not (isinstance(n_nodes, int) and n_nodes >= 2):
-                raise HsiloopError(f"FRFLikelihood: n_scatter_nodes must be an integer >= 2, received {n_scatter_nodes!r}")
+                raise HsiloopError(
+                    f"FRFLikelihood: n_scatter_nodes must be an integer >= 2, received {n_scatter_nodes!r}"
+                )
             for name, prior in priors:
                 lo, _ = prior.support
                 if prior.dim != 1 or lo[0] < 0:
@@ -168,7 +180,7 @@ class FRFLikelihood:
         width = 2 if error == "complex" else 1
         edges = np.cumsum([0] + [width * o.values.size for o in obs])
         #: Each hit's residual columns in the whitened layout (complex: per-hit [re, im] blocks).
-        self._hits = [slice(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:])]
+        self._hits = [slice(int(a), int(b)) for a, b in itertools.pairwise(edges)]
 
     def _whitening_blocks(self) -> list[tuple[slice, NDArray, NDArray]]:
         """Cholesky factors of each record's error correlation, in the error form's residuals."""
@@ -296,13 +308,17 @@ class FRFLikelihood:
     def _scales(self, scales: NDArray | None, n: int, where: str) -> NDArray:
         """A row of between-hit scales per draw, (n, n_effects) (a 1-D array when one effect is modelled)."""
         if scales is None:
-            raise HsiloopError(f"FRFLikelihood.{where}: this likelihood models {', '.join(self.effects)} between hits; "
-                               "give their values per draw")
+            raise HsiloopError(
+                f"FRFLikelihood.{where}: this likelihood models {', '.join(self.effects)} between hits; "
+                "give their values per draw"
+            )
         out = np.asarray(scales, dtype=float)
         out = out.reshape(-1, 1) if out.ndim == 1 and len(self.effects) == 1 else out
         if out.shape != (n, len(self.effects)):
-            raise HsiloopError(f"FRFLikelihood.{where}: expected scales of shape ({n}, {len(self.effects)}) "
-                               f"({', '.join(self.effects)}), received {np.shape(scales)}")
+            raise HsiloopError(
+                f"FRFLikelihood.{where}: expected scales of shape ({n}, {len(self.effects)}) "
+                f"({', '.join(self.effects)}), received {np.shape(scales)}"
+            )
         return out
 
     def effect_draws(self, rng: np.random.Generator, scales: NDArray) -> list[NDArray]:
@@ -315,8 +331,9 @@ class FRFLikelihood:
         sizes = [o.values.size for o in self.observations]
         out = []
         for e in range(scales.shape[1]):
-            per_point = np.repeat(scales[:, e : e + 1] * rng.standard_normal((scales.shape[0], len(self.observations))),
-                                  sizes, axis=1)
+            per_point = np.repeat(
+                scales[:, e : e + 1] * rng.standard_normal((scales.shape[0], len(self.observations))), sizes, axis=1
+            )
             out.append(np.concatenate([per_point, per_point], axis=1) if self.error == "complex" else per_point)
         return out
 
@@ -335,8 +352,9 @@ class FRFLikelihood:
             if scales is None:
                 scales = np.column_stack([d.sample(rng, sigma.size)[:, 0] for d in self._priors])
             draws = self.effect_draws(rng, self._scales(scales, sigma.size, "predictive_draws"))
-            predicted = predicted + sum(effect * self._effect_columns(name, theta_model, predicted)
-                                        for name, effect in zip(self.effects, draws))
+            predicted = predicted + sum(
+                effect * self._effect_columns(name, theta_model, predicted) for name, effect in zip(self.effects, draws)
+            )
         return predicted + self.correlated_noise(rng, sigma)
 
     @property
@@ -419,7 +437,10 @@ class FRFLikelihood:
     def _scaled_system(a: NDArray, b: NDArray, scales: NDArray) -> tuple[list[list[NDArray]], list[NDArray]]:
         """I + S and c, with S = D^1/2 A D^1/2 and c = D^1/2 B, as lists of broadcast entries (D = diag(scales^2))."""
         k = a.shape[-1]
-        m = [[(1.0 if i == j else 0.0) + scales[..., i] * scales[..., j] * a[..., i, j] for j in range(k)] for i in range(k)]
+        m = [
+            [(1.0 if i == j else 0.0) + scales[..., i] * scales[..., j] * a[..., i, j] for j in range(k)]
+            for i in range(k)
+        ]
         return m, [scales[..., i] * b[..., i] for i in range(k)]
 
     @staticmethod
@@ -525,8 +546,11 @@ class FRFLikelihood:
             var = np.broadcast_to(s2, w.shape).copy()
             mean = np.zeros_like(w)
             if vs:
-                scales = (self._node_posterior(w, vs, sigma) @ self._nodes if scales is None
-                          else self._scales(scales, w.shape[0], "pointwise"))
+                scales = (
+                    self._node_posterior(w, vs, sigma) @ self._nodes
+                    if scales is None
+                    else self._scales(scales, w.shape[0], "pointwise")
+                )
                 k = len(vs)
                 for hit in self._hits:
                     v = np.stack([x[:, hit] for x in vs], axis=-1)  # (n, m, k)

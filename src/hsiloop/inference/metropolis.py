@@ -125,8 +125,15 @@ def metropolis(
     start = np.atleast_2d(np.asarray(start, dtype=float))
     n_chains, dim = start.shape
     if dim != len(target.names):
-        raise HsiloopError(f"metropolis: start must have {len(target.names)} columns ({', '.join(target.names)}), received {dim}")
-    for label, value, low in (("n_iterations", n_iterations, 1), ("thin", thin, 1), ("burn_in", burn_in, 0), ("adapt_every", adapt_every, 1)):
+        raise HsiloopError(
+            f"metropolis: start must have {len(target.names)} columns ({', '.join(target.names)}), received {dim}"
+        )
+    for label, value, low in (
+        ("n_iterations", n_iterations, 1),
+        ("thin", thin, 1),
+        ("burn_in", burn_in, 0),
+        ("adapt_every", adapt_every, 1),
+    ):
         if not (isinstance(value, (int, np.integer)) and value >= low):
             raise HsiloopError(f"metropolis: {label} must be an integer >= {low}, received {value!r}")
     if burn_in >= n_iterations:
@@ -228,8 +235,17 @@ def metropolis(
                 kept_ll[:, j // thin] = log_like
                 kept_lp[:, j // thin] = log_prior
     return MCMCResult(
-        target.names, kept, kept_ll, kept_lp, accepted_after / (n_iterations - burn_in), int(n_iterations),
-        int(burn_in), int(thin), target.n_evaluations - evaluations0, time.perf_counter() - t0, cov * scale**2,
+        target.names,
+        kept,
+        kept_ll,
+        kept_lp,
+        accepted_after / (n_iterations - burn_in),
+        int(n_iterations),
+        int(burn_in),
+        int(thin),
+        target.n_evaluations - evaluations0,
+        time.perf_counter() - t0,
+        cov * scale**2,
     )
 
 

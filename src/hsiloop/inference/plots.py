@@ -40,7 +40,9 @@ def plain(text: str) -> str:
     return str(text).replace("$", r"\$")
 
 
-def pair_plot(samples: NDArray, names: Sequence[str], *, max_points: int = 3000, seed: int = 0, title: str = "") -> bytes:
+def pair_plot(
+    samples: NDArray, names: Sequence[str], *, max_points: int = 3000, seed: int = 0, title: str = ""
+) -> bytes:
     """Marginal histograms on the diagonal, scatter of pairs below it (Figures 3.6, 4.2–4.7)."""
     samples = np.asarray(samples).reshape(-1, len(names))
     rng = np.random.default_rng(seed)
@@ -67,8 +69,14 @@ def pair_plot(samples: NDArray, names: Sequence[str], *, max_points: int = 3000,
                 ax.set_ylabel(plain(names[i]), fontsize=8)
     if title:
         fig.suptitle(plain(title))
-    fig.subplots_adjust(left=0.9 / (2.0 * d + 1), bottom=0.8 / (2.0 * d + 1), right=0.98, top=1 - 0.6 / (2.0 * d + 1),
-                        wspace=0.12, hspace=0.12)
+    fig.subplots_adjust(
+        left=0.9 / (2.0 * d + 1),
+        bottom=0.8 / (2.0 * d + 1),
+        right=0.98,
+        top=1 - 0.6 / (2.0 * d + 1),
+        wspace=0.12,
+        hspace=0.12,
+    )
     return png(fig)
 
 
@@ -97,14 +105,27 @@ def predictive_plot(check: PredictiveCheck, *, ylabel: str = "|accelerance| [1/k
     order = np.argsort(check.omega_rad_s)
     fig, ax = subplots(figsize=(6.5, 4.0), dpi=100)
     w = check.omega_rad_s[order]
-    ax.fill_between(w, check.lower[order], check.upper[order], color="C0", alpha=0.25, label=f"{100 * check.prob:.0f} % band")
+    ax.fill_between(
+        w, check.lower[order], check.upper[order], color="C0", alpha=0.25, label=f"{100 * check.prob:.0f} % band"
+    )
     ax.plot(w, check.median[order], color="C0", lw=1, label="median prediction")
-    ax.plot(w[check.inside[order]], check.observed[order][check.inside[order]], "o", ms=3.5, color="k", label="held-out data (inside)")
+    ax.plot(
+        w[check.inside[order]],
+        check.observed[order][check.inside[order]],
+        "o",
+        ms=3.5,
+        color="k",
+        label="held-out data (inside)",
+    )
     if np.any(~check.inside):
-        ax.plot(w[~check.inside[order]], check.observed[order][~check.inside[order]], "x", ms=5, color="C3", label="outside")
+        ax.plot(
+            w[~check.inside[order]], check.observed[order][~check.inside[order]], "x", ms=5, color="C3", label="outside"
+        )
     ax.set_xlabel("angular frequency ω [rad/s]")
     ax.set_ylabel(ylabel)
-    ax.set_title(plain(title) if title else f"Posterior predictive check: {100 * check.coverage:.0f} % of points inside")
+    ax.set_title(
+        plain(title) if title else f"Posterior predictive check: {100 * check.coverage:.0f} % of points inside"
+    )
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()

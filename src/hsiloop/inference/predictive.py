@@ -74,14 +74,18 @@ def posterior_predictive(
         raise HsiloopError(f"posterior_predictive: prob must be in (0, 1), received {prob!r}")
     samples = np.atleast_2d(np.asarray(samples, dtype=float))
     if samples.shape[1] != len(likelihood.names):
-        raise HsiloopError(f"posterior_predictive: samples must have {len(likelihood.names)} columns, received {samples.shape}")
+        raise HsiloopError(
+            f"posterior_predictive: samples must have {len(likelihood.names)} columns, received {samples.shape}"
+        )
     rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
     tau = None if hit_scales is None else np.asarray(hit_scales, dtype=float)
     if tau is not None:
         tau = tau.reshape(-1, 1) if tau.ndim == 1 else tau
         if tau.ndim != 2 or tau.shape[0] != samples.shape[0]:
-            raise HsiloopError(f"posterior_predictive: hit_scales must hold one row per draw ({samples.shape[0]}), "
-                               f"received shape {np.shape(hit_scales)}")
+            raise HsiloopError(
+                f"posterior_predictive: hit_scales must hold one row per draw ({samples.shape[0]}), "
+                f"received shape {np.shape(hit_scales)}"
+            )
     if samples.shape[0] > n_draws:
         pick = rng.choice(samples.shape[0], n_draws, replace=False)
         samples, tau = samples[pick], (None if tau is None else tau[pick])

@@ -25,15 +25,15 @@ from ..models import TransferModel
 from .distributions import Distribution, MultivariateNormal, Normal, Uniform
 
 __all__ = [
-    "DerivedPrior",
     "Constraint",
+    "DerivedPrior",
     "JointPrior",
+    "body_damping_constraint",
     "damping_ratio_prior",
     "natural_frequency_hz_prior",
     "natural_frequency_prior",
-    "total_mass_prior",
-    "body_damping_constraint",
     "posterior_to_prior",
+    "total_mass_prior",
 ]
 
 
@@ -115,13 +115,19 @@ class _DampingRatio:
 
 def natural_frequency_hz_prior(stiffness: str, mass: str, distribution: Distribution) -> DerivedPrior:
     """Prior on sqrt(k / m) / (2 pi) [Hz], a body's natural frequency."""
-    return DerivedPrior(f"sqrt({stiffness} / {mass}) / (2 pi)", (stiffness, mass), _FrequencyHz(stiffness, mass), distribution)
+    return DerivedPrior(
+        f"sqrt({stiffness} / {mass}) / (2 pi)", (stiffness, mass), _FrequencyHz(stiffness, mass), distribution
+    )
 
 
 def damping_ratio_prior(damping: str, stiffness: str, mass: str, distribution: Distribution) -> DerivedPrior:
     """Prior on c / (2 sqrt(k m)), a body's damping ratio (a fraction)."""
-    return DerivedPrior(f"{damping} / (2 sqrt({stiffness} {mass}))", (damping, stiffness, mass),
-                        _DampingRatio(damping, stiffness, mass), distribution)
+    return DerivedPrior(
+        f"{damping} / (2 sqrt({stiffness} {mass}))",
+        (damping, stiffness, mass),
+        _DampingRatio(damping, stiffness, mass),
+        distribution,
+    )
 
 
 @dataclass(frozen=True)
@@ -143,7 +149,9 @@ class _BodyDampingWithin:
 
         m1, c1, k1, m2, c2, k2 = (p[n] for n in self.names)
         # det(M s^2 + C s + K) of eq. 1.2 on a fixed base.
-        a = np.stack([m1 * m2, m1 * c2 + m2 * (c1 + c2), m1 * k2 + m2 * (k1 + k2) + c1 * c2, c1 * k2 + c2 * k1, k1 * k2], axis=1)
+        a = np.stack(
+            [m1 * m2, m1 * c2 + m2 * (c1 + c2), m1 * k2 + m2 * (k1 + k2) + c1 * c2, c1 * k2 + c2 * k1, k1 * k2], axis=1
+        )
         roots = poly_roots(a)
         with np.errstate(invalid="ignore", divide="ignore"):
             zeta = -roots.real / np.abs(roots)
@@ -167,8 +175,12 @@ def body_damping_constraint(prefix: str, lower: float = 0.1, upper: float = 0.6)
         raise HsiloopError(f"body_damping_constraint: need 0 <= lower < upper, received {lower!r}, {upper!r}")
     names = tuple(f"{prefix}.{n}" for n in ("m1", "c1", "k1", "m2", "c2", "k2"))
 
-    return Constraint(f"modal damping ratios of {prefix} in [{lower:g}, {upper:g}]", names, _BodyDampingWithin(names, lower, upper),
-                      "damping_ratios")
+    return Constraint(
+        f"modal damping ratios of {prefix} in [{lower:g}, {upper:g}]",
+        names,
+        _BodyDampingWithin(names, lower, upper),
+        "damping_ratios",
+    )
 
 
 @dataclass
@@ -207,12 +219,18 @@ class JointPrior:
         for key, dist in self.blocks.items():
             keys = (key,) if isinstance(key, str) else tuple(key)
             if not isinstance(dist, Distribution):
-                raise HsiloopError(f"JointPrior: the prior of {', '.join(keys)} must be a Distribution, received {dist!r}")
+                raise HsiloopError(
+                    f"JointPrior: the prior of {', '.join(keys)} must be a Distribution, received {dist!r}"
+                )
             if dist.dim != len(keys):
-                raise HsiloopError(f"JointPrior: {dist!r} is over {dist.dim} parameter(s), given for {len(keys)}: {keys}")
+                raise HsiloopError(
+                    f"JointPrior: {dist!r} is over {dist.dim} parameter(s), given for {len(keys)}: {keys}"
+                )
             for k in keys:
                 if k not in index:
-                    raise HsiloopError(f"JointPrior: prior given for unknown parameter '{k}'; parameters are {', '.join(self.names)}")
+                    raise HsiloopError(
+                        f"JointPrior: prior given for unknown parameter '{k}'; parameters are {', '.join(self.names)}"
+                    )
                 if k in covered:
                     raise HsiloopError(f"JointPrior: parameter '{k}' has two priors")
                 covered[k] = repr(dist)
@@ -364,7 +382,12 @@ class JointPrior:
         integrator(f, nitn=10, neval=neval)  # adaptation, discarded
         result = integrator(f, nitn=10, neval=neval, adapt=False)
         mean, sdev = float(result.mean), float(result.sdev)
-        if not (mean > 0 and sdev < 0.2 * mean) and self.stability_model is not None and not self.derived and not self.constraints:
+        if (
+            not (mean > 0 and sdev < 0.2 * mean)
+            and self.stability_model is not None
+            and not self.derived
+            and not self.constraints
+        ):
             # A stable region too thin for Vegas' grid to find: subset simulation,
             # repeated, its error taken from the repeats' spread (the per-run
             # formula understates it several times for a strip-shaped region).
@@ -405,10 +428,16 @@ class JointPrior:
         (log mass, standard error).
         """
         parts: dict[str, tuple[float, float]] = {}
-        pieces = {"stability": ((), (), self.stability_model), "derived": (self.derived, (), None),
-                  "constraints": ((), self.constraints, None)}
-        present = {"stability": self.stability_model is not None, "derived": bool(self.derived),
-                   "constraints": bool(self.constraints)}
+        pieces = {
+            "stability": ((), (), self.stability_model),
+            "derived": (self.derived, (), None),
+            "constraints": ((), self.constraints, None),
+        }
+        present = {
+            "stability": self.stability_model is not None,
+            "derived": bool(self.derived),
+            "constraints": bool(self.constraints),
+        }
         for key, (derived, constraints, model) in pieces.items():
             if present[key]:
                 parts[key] = JointPrior(self.names, self.blocks, derived, constraints, model).log_normaliser(rng, n)
@@ -492,7 +521,9 @@ class JointPrior:
         for cols, dist in self._columns:
             if not np.isfinite(dist.log_pdf(point[:, cols])[0]):
                 names = ", ".join(self.names[c] for c in cols)
-                raise HsiloopError(f"JointPrior: {label} {names} = {point[0, cols].tolist()} lies outside the support of {dist!r}")
+                raise HsiloopError(
+                    f"JointPrior: {label} {names} = {point[0, cols].tolist()} lies outside the support of {dist!r}"
+                )
         if self._stability_columns is not None:
             sub = point[:, self._stability_columns]
             if not self.stability_model.in_domain(sub)[0] or self.stability_model.stability(sub[0], check=False) != 0:
@@ -524,5 +555,9 @@ def posterior_to_prior(
         raise HsiloopError(f"posterior_to_prior: no samples for {', '.join(missing)}")
     data = np.column_stack([np.asarray(samples[n], dtype=float).reshape(-1) for n in names])
     if correlated:
-        return {tuple(names): MultivariateNormal(data.mean(axis=0), np.cov(data, rowvar=False).reshape(len(names), len(names)) * inflate**2)}
+        return {
+            tuple(names): MultivariateNormal(
+                data.mean(axis=0), np.cov(data, rowvar=False).reshape(len(names), len(names)) * inflate**2
+            )
+        }
     return {n: Normal(float(data[:, i].mean()), float(data[:, i].std(ddof=1)) * inflate) for i, n in enumerate(names)}

@@ -15,7 +15,7 @@ from .diagnostics import _arviz
 from .likelihood import FRFLikelihood
 from .metropolis import MCMCResult
 
-__all__ = ["to_inference_data", "save_netcdf", "load_netcdf"]
+__all__ = ["load_netcdf", "save_netcdf", "to_inference_data"]
 
 
 def to_inference_data(

@@ -35,7 +35,15 @@ from ..errors import HsiloopError
 from .diagnostics import _arviz
 from .likelihood import FRFLikelihood
 
-__all__ = ["PARETO_K_BAD", "PredictiveScore", "ScoreTable", "compare_scores", "heldout_score", "loo_score", "score_difference"]
+__all__ = [
+    "PARETO_K_BAD",
+    "PredictiveScore",
+    "ScoreTable",
+    "compare_scores",
+    "heldout_score",
+    "loo_score",
+    "score_difference",
+]
 
 #: Pareto-k above which a PSIS-LOO term is unreliable (Vehtari et al. 2024 for large samples).
 PARETO_K_BAD = 0.7
@@ -102,11 +110,15 @@ class PredictiveScore:
         return out
 
 
-def _checked(likelihood: FRFLikelihood, samples: NDArray, hit_scales: NDArray | None, where: str) -> tuple[NDArray, NDArray | None]:
+def _checked(
+    likelihood: FRFLikelihood, samples: NDArray, hit_scales: NDArray | None, where: str
+) -> tuple[NDArray, NDArray | None]:
     samples = np.atleast_2d(np.asarray(samples, dtype=float))
     if samples.shape[1] != len(likelihood.names):
-        raise HsiloopError(f"{where}: samples must have {len(likelihood.names)} columns ({', '.join(likelihood.names)}), "
-                           f"received shape {samples.shape}")
+        raise HsiloopError(
+            f"{where}: samples must have {len(likelihood.names)} columns ({', '.join(likelihood.names)}), "
+            f"received shape {samples.shape}"
+        )
     if samples.shape[0] < 10:
         raise HsiloopError(f"{where}: need at least 10 posterior draws, received {samples.shape[0]}")
     tau = None
@@ -116,8 +128,10 @@ def _checked(likelihood: FRFLikelihood, samples: NDArray, hit_scales: NDArray | 
         tau = np.asarray(hit_scales, dtype=float)
         tau = tau.reshape(-1, 1) if tau.ndim == 1 else tau
         if tau.shape != (samples.shape[0], len(likelihood.effects)):
-            raise HsiloopError(f"{where}: hit_scales must hold one row of {len(likelihood.effects)} per draw "
-                               f"({samples.shape[0]}), received shape {np.shape(hit_scales)}")
+            raise HsiloopError(
+                f"{where}: hit_scales must hold one row of {len(likelihood.effects)} per draw "
+                f"({samples.shape[0]}), received shape {np.shape(hit_scales)}"
+            )
     return samples, tau
 
 
@@ -143,16 +157,24 @@ def heldout_score(likelihood: FRFLikelihood, samples: NDArray, *, hit_scales: ND
     joint = float(logsumexp(total) - log_n)
     if not np.all(np.isfinite(pointwise)):
         raise HsiloopError("heldout_score: no posterior draw gives the held-out data a finite density")
-    return PredictiveScore("heldout", float(np.sum(pointwise)), float(np.sqrt(pointwise.size * np.var(pointwise))),
-                           pointwise, int(samples.shape[0]), joint=joint)
+    return PredictiveScore(
+        "heldout",
+        float(np.sum(pointwise)),
+        float(np.sqrt(pointwise.size * np.var(pointwise))),
+        pointwise,
+        int(samples.shape[0]),
+        joint=joint,
+    )
 
 
 def loo_score(pointwise_log_likelihood: NDArray) -> PredictiveScore:
     """PSIS leave-one-out (``arviz.loo``) from the calibration's pointwise log-likelihood, (n_chains, n_draws, n_points)."""
     values = np.asarray(pointwise_log_likelihood, dtype=float)
     if values.ndim != 3 or values.shape[1] < 10:
-        raise HsiloopError("loo_score: expected a pointwise log-likelihood of shape (n_chains, n_draws >= 10, n_points), "
-                           f"received shape {values.shape}")
+        raise HsiloopError(
+            "loo_score: expected a pointwise log-likelihood of shape (n_chains, n_draws >= 10, n_points), "
+            f"received shape {values.shape}"
+        )
     if not np.all(np.isfinite(values)):
         raise HsiloopError("loo_score: the pointwise log-likelihood holds non-finite values (draws outside the model)")
     az = _arviz()
@@ -162,15 +184,24 @@ def loo_score(pointwise_log_likelihood: NDArray) -> PredictiveScore:
         warnings.simplefilter("ignore")
         loo = az.loo(idata, pointwise=True, reff=1.0)  # thinned draws, near independent
     pointwise = np.asarray(loo["loo_i"].values, dtype=float).reshape(-1)
-    return PredictiveScore("loo", float(loo["elpd_loo"]), float(loo["se"]), pointwise, int(values.shape[0] * values.shape[1]),
-                           p_eff=float(loo["p_loo"]), pareto_k=np.asarray(loo["pareto_k"].values, dtype=float).reshape(-1))
+    return PredictiveScore(
+        "loo",
+        float(loo["elpd_loo"]),
+        float(loo["se"]),
+        pointwise,
+        int(values.shape[0] * values.shape[1]),
+        p_eff=float(loo["p_loo"]),
+        pareto_k=np.asarray(loo["pareto_k"].values, dtype=float).reshape(-1),
+    )
 
 
 def score_difference(a: PredictiveScore, b: PredictiveScore) -> tuple[float, float]:
     """elpd(a) - elpd(b) and its standard error, paired over points (as ``arviz.compare``'s dse)."""
     if a.kind != b.kind or a.n_points != b.n_points:
-        raise HsiloopError(f"score_difference: the scores must be of the same kind and points, received {a.kind} with "
-                           f"{a.n_points} points and {b.kind} with {b.n_points}")
+        raise HsiloopError(
+            f"score_difference: the scores must be of the same kind and points, received {a.kind} with "
+            f"{a.n_points} points and {b.kind} with {b.n_points}"
+        )
     d = a.pointwise - b.pointwise
     return float(np.sum(d)), float(np.sqrt(d.size * np.var(d)))
 
@@ -208,9 +239,19 @@ class ScoreTable:
 
     def as_dict(self) -> dict:
         """JSON-ready: the order and, per model, elpd, se, and the difference from the best with its se."""
-        return {"kind": self.kind, "order": list(self.models),
-                "models": {m: {"elpd": self.elpd[m], "se": self.se[m], "difference_from_best": self.difference[m],
-                               "difference_se": self.difference_se[m]} for m in self.models}}
+        return {
+            "kind": self.kind,
+            "order": list(self.models),
+            "models": {
+                m: {
+                    "elpd": self.elpd[m],
+                    "se": self.se[m],
+                    "difference_from_best": self.difference[m],
+                    "difference_se": self.difference_se[m],
+                }
+                for m in self.models
+            },
+        }
 
 
 def compare_scores(scores: Mapping[str, PredictiveScore]) -> ScoreTable:
@@ -219,9 +260,17 @@ def compare_scores(scores: Mapping[str, PredictiveScore]) -> ScoreTable:
         raise HsiloopError("compare_scores: need at least one model's score, received none")
     kinds = {(s.kind, s.n_points) for s in scores.values()}
     if len(kinds) > 1:
-        raise HsiloopError(f"compare_scores: the scores must be of one kind on the same points, received {sorted(kinds)}")
+        raise HsiloopError(
+            f"compare_scores: the scores must be of one kind on the same points, received {sorted(kinds)}"
+        )
     order = tuple(sorted(scores, key=lambda m: -scores[m].elpd))
     best = scores[order[0]]
     pairs = {m: score_difference(best, scores[m]) if m != order[0] else (0.0, 0.0) for m in order}
-    return ScoreTable(best.kind, order, {m: scores[m].elpd for m in order}, {m: scores[m].se for m in order},
-                      {m: pairs[m][0] for m in order}, {m: pairs[m][1] for m in order})
+    return ScoreTable(
+        best.kind,
+        order,
+        {m: scores[m].elpd for m in order},
+        {m: scores[m].se for m in order},
+        {m: pairs[m][0] for m in order},
+        {m: pairs[m][1] for m in order},
+    )

@@ -24,9 +24,18 @@ from .prior import (
     total_mass_prior,
 )
 
-__all__ = ["DERIVED_QUANTITIES", "DISTRIBUTIONS", "PriorSpec", "derived_prior", "distribution_from_spec", "distribution_parameters",
-           "table_mass_fraction", "table_parameters",
-           "thesis_priors", "thesis_table_names"]
+__all__ = [
+    "DERIVED_QUANTITIES",
+    "DISTRIBUTIONS",
+    "PriorSpec",
+    "derived_prior",
+    "distribution_from_spec",
+    "distribution_parameters",
+    "table_mass_fraction",
+    "table_parameters",
+    "thesis_priors",
+    "thesis_table_names",
+]
 
 #: Distribution name -> (class, its parameter names).
 DISTRIBUTIONS: dict[str, tuple[type[Distribution], tuple[str, ...]]] = {
@@ -54,13 +63,19 @@ def distribution_from_spec(spec: Mapping, where: str) -> Distribution:
         raise HsiloopError(f"{where}: expected a table with a 'distribution' key, received {spec!r}")
     kind = spec["distribution"]
     if kind not in DISTRIBUTIONS:
-        raise HsiloopError(f"{where}: unknown distribution {kind!r}{_suggest(str(kind), DISTRIBUTIONS)}; expected one of {', '.join(DISTRIBUTIONS)}")
+        raise HsiloopError(
+            f"{where}: unknown distribution {kind!r}{_suggest(str(kind), DISTRIBUTIONS)}; expected one of {', '.join(DISTRIBUTIONS)}"
+        )
     cls, params = DISTRIBUTIONS[kind]
     if "source" in spec and not isinstance(spec["source"], str):
-        raise HsiloopError(f"{where}.source: expected text saying where the numbers came from, received {spec['source']!r}")
+        raise HsiloopError(
+            f"{where}.source: expected text saying where the numbers came from, received {spec['source']!r}"
+        )
     extra = [k for k in spec if k not in ("distribution", "quantity", "source", *params)]
     if extra:
-        raise HsiloopError(f"{where}: unknown key '{extra[0]}' for {kind}{_suggest(extra[0], params)}; expected {', '.join(params)}")
+        raise HsiloopError(
+            f"{where}: unknown key '{extra[0]}' for {kind}{_suggest(extra[0], params)}; expected {', '.join(params)}"
+        )
     required = params if kind != "TruncatedNormal" else ("mu", "sigma")
     missing = [p for p in required if p not in spec]
     if missing:
@@ -80,8 +95,14 @@ def distribution_from_spec(spec: Mapping, where: str) -> Distribution:
 
 def distribution_parameters(dist: Distribution) -> dict[str, float]:
     """A distribution's public, finite parameters by name (``{"mu": 31.0, "sigma": 3.1}``), as a spec writes them."""
-    return {k: float(v) for k, v in vars(dist).items()
-            if not k.startswith("_") and isinstance(v, (int, float, np.floating)) and not isinstance(v, bool) and np.isfinite(v)}
+    return {
+        k: float(v)
+        for k, v in vars(dist).items()
+        if not k.startswith("_")
+        and isinstance(v, (int, float, np.floating))
+        and not isinstance(v, bool)
+        and np.isfinite(v)
+    }
 
 
 @dataclass
@@ -110,14 +131,18 @@ class PriorSpec:
             raise HsiloopError(f"PriorSpec: no prior for {', '.join(missing)}")
         return np.array([means[n] for n in names])
 
-    def merged(self, other: "PriorSpec") -> "PriorSpec":
+    def merged(self, other: PriorSpec) -> PriorSpec:
         """Both specs together (names must not overlap)."""
         overlap = set(self.blocks) & set(other.blocks)
         if overlap:
             raise HsiloopError(f"PriorSpec: parameter(s) {', '.join(sorted(overlap))} given twice")
-        return PriorSpec({**self.blocks, **other.blocks}, [*self.derived, *other.derived],
-                         [*self.constraints, *other.constraints], "; ".join(filter(None, [self.description, other.description])),
-                         {**self.sources, **other.sources})
+        return PriorSpec(
+            {**self.blocks, **other.blocks},
+            [*self.derived, *other.derived],
+            [*self.constraints, *other.constraints],
+            "; ".join(filter(None, [self.description, other.description])),
+            {**self.sources, **other.sources},
+        )
 
 
 #: The shipped prior tables: the thesis' as printed, and body priors grounded in the literature.
@@ -183,18 +208,24 @@ _DAMPING_RATIO = re.compile(r"^(\w+)\s*/\s*\(\s*2\s*sqrt\(\s*(\w+)\s+(\w+)\s*\)\
 _SUM = re.compile(r"^\w+(\s*\+\s*\w+)+$")
 
 #: The quantities a derived prior can be on, as written in a table or a study file.
-DERIVED_QUANTITIES = ("sqrt(k / m)  [rad/s]", "sqrt(k / m) / (2 pi)  [Hz]", "c / (2 sqrt(k m))  [damping ratio]",
-                      "m1 + m2  [a sum]")
+DERIVED_QUANTITIES = (
+    "sqrt(k / m)  [rad/s]",
+    "sqrt(k / m) / (2 pi)  [Hz]",
+    "c / (2 sqrt(k m))  [damping ratio]",
+    "m1 + m2  [a sum]",
+)
 
 
 def derived_prior(key: str, entry: Mapping, prefix: str, where: str) -> DerivedPrior:
     """A derived prior from a table or study-file entry ``{quantity = "...", distribution = ..., ...}``."""
     if not isinstance(entry, Mapping) or "quantity" not in entry:
-        raise HsiloopError(f"{where}: expected a table with 'quantity' and a distribution, or \"none\" to remove it, "
-                           f"received {entry!r}")
+        raise HsiloopError(
+            f"{where}: expected a table with 'quantity' and a distribution, or \"none\" to remove it, "
+            f"received {entry!r}"
+        )
     dist = distribution_from_spec(entry, where)
     quantity = str(entry["quantity"]).strip()
-    name = lambda x: f"{prefix}.{x}"  # noqa: E731
+    name = lambda x: f"{prefix}.{x}"
     if m := _SQRT_RATIO_HZ.match(quantity):
         out = natural_frequency_hz_prior(name(m[1]), name(m[2]), dist)
     elif m := _SQRT_RATIO.match(quantity):
@@ -204,11 +235,15 @@ def derived_prior(key: str, entry: Mapping, prefix: str, where: str) -> DerivedP
     elif _SUM.match(quantity):
         out = total_mass_prior([name(x.strip()) for x in quantity.split("+")], dist)
     else:
-        raise HsiloopError(f"{where}: cannot read the quantity {quantity!r}; expected one of: {'; '.join(DERIVED_QUANTITIES)}")
+        raise HsiloopError(
+            f"{where}: cannot read the quantity {quantity!r}; expected one of: {'; '.join(DERIVED_QUANTITIES)}"
+        )
     return replace(out, key=key)
 
 
-def thesis_priors(table: str, prefix: str, parameters: Sequence[str] | None = None, *, include_sigma: bool = False) -> PriorSpec:
+def thesis_priors(
+    table: str, prefix: str, parameters: Sequence[str] | None = None, *, include_sigma: bool = False
+) -> PriorSpec:
     """Priors of one of the thesis' tables, named for a model component.
 
     Parameters
@@ -224,7 +259,9 @@ def thesis_priors(table: str, prefix: str, parameters: Sequence[str] | None = No
     """
     tables = _tables()
     if table not in tables:
-        raise HsiloopError(f"thesis_priors: unknown table {table!r}{_suggest(table, tables)}; tables are {', '.join(tables)}")
+        raise HsiloopError(
+            f"thesis_priors: unknown table {table!r}{_suggest(table, tables)}; tables are {', '.join(tables)}"
+        )
     data = dict(tables[table])
     spec = PriorSpec(description=str(data.pop("description", table)))
     derived = data.pop("derived", {})
@@ -234,7 +271,9 @@ def thesis_priors(table: str, prefix: str, parameters: Sequence[str] | None = No
     if wanted is not None:
         unknown = sorted(wanted - set(data) - {"sigma"})
         if unknown:
-            raise HsiloopError(f"thesis_priors: {table} has no prior for {', '.join(unknown)}; it has {', '.join(k for k in data if k != 'sigma')}")
+            raise HsiloopError(
+                f"thesis_priors: {table} has no prior for {', '.join(unknown)}; it has {', '.join(k for k in data if k != 'sigma')}"
+            )
     for name, entry in data.items():
         if name == "sigma":
             if include_sigma:

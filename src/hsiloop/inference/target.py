@@ -79,7 +79,7 @@ class Reparameterised:
 
     def __init__(self, target: Target, columns=()) -> None:
         self.target = target
-        self.columns = np.asarray(sorted(set(int(c) for c in columns)), dtype=int)
+        self.columns = np.asarray(sorted({int(c) for c in columns}), dtype=int)
 
     @property
     def names(self) -> tuple[str, ...]:

@@ -157,7 +157,9 @@ def tmcmc(
     start = time.perf_counter()
     evaluations0 = target.n_evaluations
     if reference is None:
-        theta = target.prior.sample(rng, n_samples) if initial_samples is None else np.array(initial_samples, dtype=float)
+        theta = (
+            target.prior.sample(rng, n_samples) if initial_samples is None else np.array(initial_samples, dtype=float)
+        )
     else:
         theta = reference.sample(rng, n_samples)
     log_prior, log_like = target.evaluate(theta)
@@ -174,7 +176,9 @@ def tmcmc(
 
     gain = incremental(log_prior, log_like, log_ref)
     if not np.any(np.isfinite(gain)):
-        raise HsiloopError("tmcmc: the likelihood is -inf at every initial draw; check the data, the model and the priors")
+        raise HsiloopError(
+            "tmcmc: the likelihood is -inf at every initial draw; check the data, the model and the priors"
+        )
     dim = theta.shape[1]
     beta, log_z, var_log_z = 0.0, 0.0, 0.0
     betas, acceptance = [0.0], []
@@ -222,8 +226,18 @@ def tmcmc(
         if beta >= 1.0:
             break
     else:
-        raise HsiloopError(f"tmcmc: beta reached only {beta:.3g} after {max_stages} stages; raise max_stages or target_cov")
+        raise HsiloopError(
+            f"tmcmc: beta reached only {beta:.3g} after {max_stages} stages; raise max_stages or target_cov"
+        )
     return TMCMCResult(
-        target.names, theta, log_like, log_prior, log_z, float(np.sqrt(var_log_z)), tuple(betas), tuple(acceptance),
-        target.n_evaluations - evaluations0, time.perf_counter() - start,
+        target.names,
+        theta,
+        log_like,
+        log_prior,
+        log_z,
+        float(np.sqrt(var_log_z)),
+        tuple(betas),
+        tuple(acceptance),
+        target.n_evaluations - evaluations0,
+        time.perf_counter() - start,
     )

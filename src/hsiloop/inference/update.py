@@ -25,8 +25,16 @@ from .tables import PriorSpec
 from .target import Reparameterised, Target
 from .tmcmc import TMCMCResult, tmcmc
 
-__all__ = ["BETWEEN_HITS", "MAX_FIT_MISFIT", "UpdateSettings", "UpdateResult", "calibrate", "fit_failure", "fit_misfit",
-           "restore_update_result"]
+__all__ = [
+    "BETWEEN_HITS",
+    "MAX_FIT_MISFIT",
+    "UpdateResult",
+    "UpdateSettings",
+    "calibrate",
+    "fit_failure",
+    "fit_misfit",
+    "restore_update_result",
+]
 
 #: Models of the variability between impact tests (see :class:`UpdateSettings`).
 BETWEEN_HITS = ("gain", "gain_and_drift", "none")
@@ -93,21 +101,31 @@ class UpdateSettings:
 
     def __post_init__(self) -> None:
         if self.between_hits not in BETWEEN_HITS:
-            raise HsiloopError(f"UpdateSettings: between_hits must be one of {', '.join(BETWEEN_HITS)}, "
-                               f"received {self.between_hits!r}")
+            raise HsiloopError(
+                f"UpdateSettings: between_hits must be one of {', '.join(BETWEEN_HITS)}, received {self.between_hits!r}"
+            )
         if self.max_iterations is not None and self.max_iterations < self.n_iterations:
-            raise HsiloopError(f"UpdateSettings: max_iterations ({self.max_iterations}) must be at least n_iterations "
-                               f"({self.n_iterations})")
+            raise HsiloopError(
+                f"UpdateSettings: max_iterations ({self.max_iterations}) must be at least n_iterations "
+                f"({self.n_iterations})"
+            )
         if self.max_kept < 200:
-            raise HsiloopError(f"UpdateSettings: max_kept must be at least 200 draws per chain, received {self.max_kept!r}")
+            raise HsiloopError(
+                f"UpdateSettings: max_kept must be at least 200 draws per chain, received {self.max_kept!r}"
+            )
         if not (np.isfinite(self.gain_scatter_scale) and 0 < self.gain_scatter_scale <= 0.5):
-            raise HsiloopError(f"UpdateSettings: gain_scatter_scale must be in (0, 0.5], received {self.gain_scatter_scale!r}")
+            raise HsiloopError(
+                f"UpdateSettings: gain_scatter_scale must be in (0, 0.5], received {self.gain_scatter_scale!r}"
+            )
         if not (np.isfinite(self.frequency_drift_scale) and 0 < self.frequency_drift_scale <= 0.05):
-            raise HsiloopError("UpdateSettings: frequency_drift_scale must be in (0, 0.05], received "
-                               f"{self.frequency_drift_scale!r}")
+            raise HsiloopError(
+                f"UpdateSettings: frequency_drift_scale must be in (0, 0.05], received {self.frequency_drift_scale!r}"
+            )
         if not (np.isfinite(self.decay_drift_scale_rad_s) and 0 < self.decay_drift_scale_rad_s <= 1.0):
-            raise HsiloopError("UpdateSettings: decay_drift_scale_rad_s must be in (0, 1] rad/s, received "
-                               f"{self.decay_drift_scale_rad_s!r}")
+            raise HsiloopError(
+                "UpdateSettings: decay_drift_scale_rad_s must be in (0, 1] rad/s, received "
+                f"{self.decay_drift_scale_rad_s!r}"
+            )
 
 
 @dataclass(frozen=True)
@@ -168,11 +186,21 @@ class UpdateResult:
         total = mcmc.samples.shape[0] * mcmc.samples.shape[1]
         if max_draws is not None and total > max_draws:
             stride = -(-total // max_draws)
-            mcmc = replace(mcmc, samples=mcmc.samples[:, ::stride], log_likelihood=mcmc.log_likelihood[:, ::stride],
-                           log_prior=mcmc.log_prior[:, ::stride], thin=mcmc.thin * stride)
+            mcmc = replace(
+                mcmc,
+                samples=mcmc.samples[:, ::stride],
+                log_likelihood=mcmc.log_likelihood[:, ::stride],
+                log_prior=mcmc.log_prior[:, ::stride],
+                thin=mcmc.thin * stride,
+            )
             scales = None if scales is None else scales[:, ::stride]
-        return to_inference_data(mcmc, self.likelihood, self.prior_draws, attrs={**self.idata_attrs, "output_stride": stride},
-                                 hit_scales=scales)
+        return to_inference_data(
+            mcmc,
+            self.likelihood,
+            self.prior_draws,
+            attrs={**self.idata_attrs, "output_stride": stride},
+            hit_scales=scales,
+        )
 
     def __getstate__(self) -> dict:
         state = dict(self.__dict__)
@@ -252,8 +280,10 @@ def fit_failure(likelihood: FRFLikelihood, fit: PreliminaryFit) -> str | None:
     far = gap > max(2, observed.size // 4)
     if misfit > 2 * MAX_FIT_MISFIT or (misfit > MAX_FIT_MISFIT and far):
         where = f"; its peak is {gap} lines from the measured one" if far else ""
-        return (f"the preliminary fit on D1 failed: its RMS error is {100 * misfit:.0f} % of the measured FRF's{where}; "
-                "the model cannot follow the record from these starts, so it is not passed to the sampler")
+        return (
+            f"the preliminary fit on D1 failed: its RMS error is {100 * misfit:.0f} % of the measured FRF's{where}; "
+            "the model cannot follow the record from these starts, so it is not passed to the sampler"
+        )
     return None
 
 
@@ -342,8 +372,9 @@ def calibrate(
             # block supports: a +-1e4 box drawn uniformly never proposes ti ~ 0.04 s.
             n_occ = len(names) - n_struct
             magnitude = 10.0 ** rng.uniform(-3, 4, size=(4 * settings.n_start_candidates, n_occ))
-            spread = np.vstack([candidates[:, n_struct:], magnitude * rng.choice([-1.0, 1.0], size=magnitude.shape),
-                                magnitude])
+            spread = np.vstack(
+                [candidates[:, n_struct:], magnitude * rng.choice([-1.0, 1.0], size=magnitude.shape), magnitude]
+            )
             lo = np.array([_support(prior, n)[0] for n in names[n_struct:]])
             hi = np.array([_support(prior, n)[1] for n in names[n_struct:]])
             spread = spread[np.all((spread >= lo) & (spread <= hi), axis=1)]
@@ -356,13 +387,16 @@ def calibrate(
         objective = 0.5 * l1.n_points * np.log(np.mean(r * r, axis=1)) - base.log_density(candidates[ok])
         ranked = candidates[ok][np.argsort(objective)]
         transform = _prior_transform(prior, names)
+
         def objective_of(f: PreliminaryFit) -> float:
             return float(0.5 * l1.n_points * np.log(f.mse) - base.log_density(f.theta[None, :])[0])
 
         fits = [preliminary_fit(l1, c, transform, log_prior=base.log_density) for c in ranked[:3]]
         fit = min(fits, key=objective_of)
         if fit_failure(l1, fit) and ranked.shape[0] > 3:  # more starts before giving up
-            logger.info("%s: preliminary fit misses D1 by %.0f %%; trying more starts", label, 100 * fit_misfit(l1, fit))
+            logger.info(
+                "%s: preliminary fit misses D1 by %.0f %%; trying more starts", label, 100 * fit_misfit(l1, fit)
+            )
             fits += [preliminary_fit(l1, c, transform, log_prior=base.log_density) for c in ranked[3:10]]
             fit = min(fits, key=objective_of)
     else:
@@ -373,7 +407,9 @@ def calibrate(
     if failure:
         raise HsiloopError(f"calibrate: {label}: {failure}")
     beta = fit.sigma_beta(settings.sigma_alpha)
-    logger.info("preliminary fit on D1: rmse %.4g, sigma prior InverseGamma(%g, %.4g)", fit.rmse, settings.sigma_alpha, beta)
+    logger.info(
+        "preliminary fit on D1: rmse %.4g, sigma prior InverseGamma(%g, %.4g)", fit.rmse, settings.sigma_alpha, beta
+    )
     joint = _posterior_prior(model, prior, fit, settings, stability)
     error_priors = {"sigma": joint.blocks["sigma"]}
     error_names = tuple(error_priors)
@@ -387,7 +423,9 @@ def calibrate(
             base_cov = base_cov + settings.gain_scatter_scale**2 * np.outer(direction, direction)
         for shrink in 10.0 ** -np.arange(0, 11, 0.5):
             cov = base_cov * (settings.reference_inflation * shrink) ** 2
-            reference = JointPrior((*names, *error_names), {tuple(names): MultivariateNormal(fit.theta, cov), **error_priors})
+            reference = JointPrior(
+                (*names, *error_names), {tuple(names): MultivariateNormal(fit.theta, cov), **error_priors}
+            )
             try:
                 pilot = tmcmc(target, rng, n_samples=settings.n_tmcmc, reference=reference, progress=settings.progress)
                 break
@@ -404,61 +442,127 @@ def calibrate(
     pilot_u = sampler.to_u(pilot.samples)
     cov = np.cov(pilot_u, rowvar=False).reshape(dim, dim) * 2.38**2 / dim
     chains = metropolis(
-        sampler, pilot_u[picks], rng, n_iterations=settings.n_iterations, burn_in=settings.burn_in,
-        thin=settings.thin, proposal_covariance=cov, progress=settings.progress,
+        sampler,
+        pilot_u[picks],
+        rng,
+        n_iterations=settings.n_iterations,
+        burn_in=settings.burn_in,
+        thin=settings.thin,
+        proposal_covariance=cov,
+        progress=settings.progress,
     )
     scatter_rng = np.random.default_rng([seed, 1])  # the gain-scatter draws' own stream: extensions do not shift it
     chains, (summaries, convergence, corr), hit_scales = _until_converged(
-        sampler, chains, rng, settings, label, l2 if scatter is not None else None, scatter_rng)
+        sampler, chains, rng, settings, label, l2 if scatter is not None else None, scatter_rng
+    )
     chains = _in_theta(sampler, chains)
     if not convergence.converged:
-        logger.warning("%s: NOT CONVERGED after %d iterations per chain (the cap, sampler.max_iterations): %s", label,
-                       chains.n_iterations, "; ".join(convergence.reasons))
-    check = posterior_predictive(l3, chains.flat(), rng, n_draws=settings.n_predictive,
-                                 hit_scales=None if hit_scales is None else hit_scales.reshape(-1, hit_scales.shape[2]))
+        logger.warning(
+            "%s: NOT CONVERGED after %d iterations per chain (the cap, sampler.max_iterations): %s",
+            label,
+            chains.n_iterations,
+            "; ".join(convergence.reasons),
+        )
+    check = posterior_predictive(
+        l3,
+        chains.flat(),
+        rng,
+        n_draws=settings.n_predictive,
+        hit_scales=None if hit_scales is None else hit_scales.reshape(-1, hit_scales.shape[2]),
+    )
     heldout, loo = _scores(l2, l3, chains, hit_scales, label)
     try:
         prior_draws, prior_note = joint.sample(rng, 2000, max_rounds=50), "joint prior"
     except HsiloopError:
         prior_draws = joint.sample_blocks(rng, 2000)
         prior_note = "block priors only: the constraints leave too little mass for rejection sampling"
-    attrs = {"seed": int(seed), "tmcmc_log_evidence": pilot.log_evidence, "converged": int(convergence.converged),
-             "sigma_prior": f"InverseGamma(alpha={settings.sigma_alpha:g}, beta={beta:.6g})",
-             "stability_constraint": int(stability), "prior_group": prior_note,
-             "between_hits": settings.between_hits, "calibration_hits": len(l2.observations)}
-    return UpdateResult(model, joint.names, fit, joint, pilot, chains, summaries, convergence, corr, check, prior_draws,
-                        attrs, l2, hit_scales, heldout, loo)
+    attrs = {
+        "seed": int(seed),
+        "tmcmc_log_evidence": pilot.log_evidence,
+        "converged": int(convergence.converged),
+        "sigma_prior": f"InverseGamma(alpha={settings.sigma_alpha:g}, beta={beta:.6g})",
+        "stability_constraint": int(stability),
+        "prior_group": prior_note,
+        "between_hits": settings.between_hits,
+        "calibration_hits": len(l2.observations),
+    }
+    return UpdateResult(
+        model,
+        joint.names,
+        fit,
+        joint,
+        pilot,
+        chains,
+        summaries,
+        convergence,
+        corr,
+        check,
+        prior_draws,
+        attrs,
+        l2,
+        hit_scales,
+        heldout,
+        loo,
+    )
 
 
-def _likelihoods(model: TransferModel, d1, d2, d3, settings: UpdateSettings, error: ErrorForm,
-                 stability: bool) -> tuple[FRFLikelihood, FRFLikelihood, FRFLikelihood]:
+def _likelihoods(
+    model: TransferModel, d1, d2, d3, settings: UpdateSettings, error: ErrorForm, stability: bool
+) -> tuple[FRFLikelihood, FRFLikelihood, FRFLikelihood]:
     """The likelihoods of the fit (D1), the calibration (D1 + D2, or D2 without a between-hit model) and the check (D3)."""
     d1, d2, d3 = (list(d) if isinstance(d, (list, tuple)) else [d] for d in (d1, d2, d3))
     scatter = TruncatedNormal(0.0, settings.gain_scatter_scale, 0.0, 0.5) if settings.between_hits != "none" else None
     drifts = {}
     if settings.between_hits == "gain_and_drift":
-        drifts = {"frequency_drift": TruncatedNormal(0.0, settings.frequency_drift_scale, 0.0, 10 * settings.frequency_drift_scale),
-                  "decay_drift": TruncatedNormal(0.0, settings.decay_drift_scale_rad_s, 0.0, 10 * settings.decay_drift_scale_rad_s)}
+        drifts = {
+            "frequency_drift": TruncatedNormal(
+                0.0, settings.frequency_drift_scale, 0.0, 10 * settings.frequency_drift_scale
+            ),
+            "decay_drift": TruncatedNormal(
+                0.0, settings.decay_drift_scale_rad_s, 0.0, 10 * settings.decay_drift_scale_rad_s
+            ),
+        }
     # With the stability constraint in the prior the likelihood need not test it again.
     l1 = FRFLikelihood(model, d1, error, require_stable=True)
-    l2 = FRFLikelihood(model, d1 + d2 if scatter is not None else d2, error, require_stable=not stability, gain_scatter=scatter,
-                       **drifts)
+    l2 = FRFLikelihood(
+        model,
+        d1 + d2 if scatter is not None else d2,
+        error,
+        require_stable=not stability,
+        gain_scatter=scatter,
+        **drifts,
+    )
     l3 = FRFLikelihood(model, d3, error, require_stable=True, gain_scatter=scatter, **drifts)
     return l1, l2, l3
 
 
-def _posterior_prior(model: TransferModel, prior: PriorSpec, fit: PreliminaryFit, settings: UpdateSettings,
-                     stability: bool) -> JointPrior:
+def _posterior_prior(
+    model: TransferModel, prior: PriorSpec, fit: PreliminaryFit, settings: UpdateSettings, stability: bool
+) -> JointPrior:
     """The joint prior the posterior is sampled under: the model's priors and sigma's Inverse-Gamma from the fit on D1."""
     names = tuple(model.parameter_names)
     error_priors: dict = {"sigma": InverseGamma(settings.sigma_alpha, fit.sigma_beta(settings.sigma_alpha))}
-    return JointPrior((*names, *error_priors), {**prior.blocks, **error_priors}, prior.derived, prior.constraints,
-                      model if stability else None)
+    return JointPrior(
+        (*names, *error_priors),
+        {**prior.blocks, **error_priors},
+        prior.derived,
+        prior.constraints,
+        model if stability else None,
+    )
 
 
-def restore_update_result(result: UpdateResult, model: TransferModel, prior: PriorSpec, d1, d2, d3, *,
-                          settings: UpdateSettings | None = None, error: ErrorForm = "magnitude",
-                          stability: bool = True) -> UpdateResult:
+def restore_update_result(
+    result: UpdateResult,
+    model: TransferModel,
+    prior: PriorSpec,
+    d1,
+    d2,
+    d3,
+    *,
+    settings: UpdateSettings | None = None,
+    error: ErrorForm = "magnitude",
+    stability: bool = True,
+) -> UpdateResult:
     """A calibration's result read back from data (a checkpoint) with its model, joint prior and likelihood rebuilt.
 
     The arguments are those :func:`calibrate` was given; the joint prior takes
@@ -472,19 +576,26 @@ def restore_update_result(result: UpdateResult, model: TransferModel, prior: Pri
     settings = settings or UpdateSettings()
     expected = (*model.parameter_names, "sigma")
     if tuple(result.names) != expected or tuple(result.mcmc.names) != expected:
-        raise HsiloopError(f"the stored result has parameters {', '.join(result.names)}; the model has {', '.join(expected)}")
+        raise HsiloopError(
+            f"the stored result has parameters {', '.join(result.names)}; the model has {', '.join(expected)}"
+        )
     if result.mcmc.samples.ndim != 3 or result.mcmc.samples.shape[2] != len(expected):
-        raise HsiloopError(f"the stored samples have shape {result.mcmc.samples.shape}; expected (chains, draws, {len(expected)})")
+        raise HsiloopError(
+            f"the stored samples have shape {result.mcmc.samples.shape}; expected (chains, draws, {len(expected)})"
+        )
     _, l2, _ = _likelihoods(model, d1, d2, d3, settings, error, stability)
-    return replace(result, model=model, prior=_posterior_prior(model, prior, result.fit, settings, stability), likelihood=l2)
+    return replace(
+        result, model=model, prior=_posterior_prior(model, prior, result.fit, settings, stability), likelihood=l2
+    )
 
 
 #: Draws the predictive scores average over at most (PSIS-LOO's Pareto-k estimates are stable well below).
 MAX_SCORE_DRAWS = 8000
 
 
-def _scores(l2: FRFLikelihood, l3: FRFLikelihood, chains: MCMCResult, hit_scales: NDArray | None,
-            label: str) -> tuple[PredictiveScore | None, PredictiveScore | None]:
+def _scores(
+    l2: FRFLikelihood, l3: FRFLikelihood, chains: MCMCResult, hit_scales: NDArray | None, label: str
+) -> tuple[PredictiveScore | None, PredictiveScore | None]:
     """The held-out log score of D3 and PSIS-LOO on the calibration hits, on evenly thinned kept draws."""
     stride = max(1, -(-chains.n_chains * chains.samples.shape[1] // MAX_SCORE_DRAWS))
     draws = chains.samples[:, ::stride]
@@ -503,11 +614,16 @@ def _joined(first: MCMCResult, more: MCMCResult) -> MCMCResult:
     """Two consecutive runs of the same chains as one."""
     n1, n2 = first.samples.shape[1], more.samples.shape[1]
     return MCMCResult(
-        first.names, np.concatenate([first.samples, more.samples], axis=1),
+        first.names,
+        np.concatenate([first.samples, more.samples], axis=1),
         np.concatenate([first.log_likelihood, more.log_likelihood], axis=1),
         np.concatenate([first.log_prior, more.log_prior], axis=1),
-        (first.acceptance_rate * n1 + more.acceptance_rate * n2) / (n1 + n2), first.n_iterations + more.n_iterations,
-        first.burn_in, first.thin, first.n_evaluations + more.n_evaluations, first.wall_time_s + more.wall_time_s,
+        (first.acceptance_rate * n1 + more.acceptance_rate * n2) / (n1 + n2),
+        first.n_iterations + more.n_iterations,
+        first.burn_in,
+        first.thin,
+        first.n_evaluations + more.n_evaluations,
+        first.wall_time_s + more.wall_time_s,
         more.proposal_covariance,
     )
 
@@ -515,16 +631,26 @@ def _joined(first: MCMCResult, more: MCMCResult) -> MCMCResult:
 def _thinned(chains: MCMCResult, max_kept: int) -> MCMCResult:
     """Every second kept draw, thin doubled, until at most ``max_kept`` per chain (memory stays bounded)."""
     while chains.samples.shape[1] > max_kept:
-        chains = replace(chains, samples=chains.samples[:, 1::2], log_likelihood=chains.log_likelihood[:, 1::2],
-                         log_prior=chains.log_prior[:, 1::2], thin=2 * chains.thin)
+        chains = replace(
+            chains,
+            samples=chains.samples[:, 1::2],
+            log_likelihood=chains.log_likelihood[:, 1::2],
+            log_prior=chains.log_prior[:, 1::2],
+            thin=2 * chains.thin,
+        )
     return chains
 
 
 def _dropped_first_half(chains: MCMCResult) -> MCMCResult:
     """The chains with the first half of their kept draws counted as burn-in."""
     half = chains.samples.shape[1] // 2
-    return replace(chains, samples=chains.samples[:, half:], log_likelihood=chains.log_likelihood[:, half:],
-                   log_prior=chains.log_prior[:, half:], burn_in=chains.burn_in + half * chains.thin)
+    return replace(
+        chains,
+        samples=chains.samples[:, half:],
+        log_likelihood=chains.log_likelihood[:, half:],
+        log_prior=chains.log_prior[:, half:],
+        burn_in=chains.burn_in + half * chains.thin,
+    )
 
 
 def _reciprocal_names(model: TransferModel) -> set[str]:
@@ -541,8 +667,12 @@ def _in_theta(sampler: Reparameterised, chains: MCMCResult) -> MCMCResult:
     return replace(chains, samples=sampler.to_theta(chains.samples), log_prior=chains.log_prior - jac)
 
 
-def _verdict(chains: MCMCResult, likelihood: FRFLikelihood | None, rng: np.random.Generator,
-             sampler: Reparameterised | None = None):
+def _verdict(
+    chains: MCMCResult,
+    likelihood: FRFLikelihood | None,
+    rng: np.random.Generator,
+    sampler: Reparameterised | None = None,
+):
     """Summaries, convergence and correlation of the chains (in theta), with a draw of the between-hit scales per kept
     draw when modelled."""
     if sampler is not None:
@@ -554,8 +684,15 @@ def _verdict(chains: MCMCResult, likelihood: FRFLikelihood | None, rng: np.rando
     return summarize(augmented, (*chains.names, *likelihood.effects)), tau
 
 
-def _until_converged(target: Reparameterised, chains: MCMCResult, rng: np.random.Generator, settings: UpdateSettings, label: str,
-                     scatter: FRFLikelihood | None, scatter_rng: np.random.Generator) -> tuple[MCMCResult, tuple, NDArray | None]:
+def _until_converged(
+    target: Reparameterised,
+    chains: MCMCResult,
+    rng: np.random.Generator,
+    settings: UpdateSettings,
+    label: str,
+    scatter: FRFLikelihood | None,
+    scatter_rng: np.random.Generator,
+) -> tuple[MCMCResult, tuple, NDArray | None]:
     """Extend the chains by half their kept length at a time until converged or at ``settings.iteration_cap``.
 
     After each extension the draws are judged whole and, if the early part
@@ -569,10 +706,24 @@ def _until_converged(target: Reparameterised, chains: MCMCResult, rng: np.random
     while not verdict[1].converged and chains.n_iterations < cap:
         # Half again the kept length: R-hat just above 1.01 rarely needs the length doubled.
         extra = min(max(chains.samples.shape[1] * chains.thin // 2, 1), cap - chains.n_iterations)
-        logger.info("%s: not converged at %d iterations (%s); extending by %d", label, chains.n_iterations,
-                    "; ".join(verdict[1].reasons), extra)
-        more = metropolis(target, chains.samples[:, -1], rng, n_iterations=extra, burn_in=0, thin=chains.thin,
-                          proposal_covariance=chains.proposal_covariance, adapt=False, progress=settings.progress)
+        logger.info(
+            "%s: not converged at %d iterations (%s); extending by %d",
+            label,
+            chains.n_iterations,
+            "; ".join(verdict[1].reasons),
+            extra,
+        )
+        more = metropolis(
+            target,
+            chains.samples[:, -1],
+            rng,
+            n_iterations=extra,
+            burn_in=0,
+            thin=chains.thin,
+            proposal_covariance=chains.proposal_covariance,
+            adapt=False,
+            progress=settings.progress,
+        )
         chains = _thinned(_joined(chains, more), settings.max_kept)
         verdict, tau = _verdict(chains, scatter, scatter_rng, target)
         if not verdict[1].converged:
@@ -590,7 +741,9 @@ def structure_prior_from(result: UpdateResult, *, correlated: bool = True) -> Pr
     names = list(result.model_names)
     samples = result.samples()
     blocks = posterior_to_prior({n: samples[:, i] for i, n in enumerate(result.names)}, names, correlated=correlated)
-    kind = "correlated Normal" if correlated and isinstance(next(iter(blocks.values())), MultivariateNormal) else "Normal"
+    kind = (
+        "correlated Normal" if correlated and isinstance(next(iter(blocks.values())), MultivariateNormal) else "Normal"
+    )
     return PriorSpec(blocks, description=f"structure posterior as prior ({kind}, moment-matched)")
 
 

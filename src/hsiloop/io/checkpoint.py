@@ -101,8 +101,9 @@ def encode(value: Any, context: Mapping[type, str] | None = None) -> tuple[Any, 
     return walk(value), arrays
 
 
-def decode(tree: Any, arrays: Mapping[str, np.ndarray], registry: Mapping[str, type],
-           context: Mapping[str, Any] | None = None) -> Any:
+def decode(
+    tree: Any, arrays: Mapping[str, np.ndarray], registry: Mapping[str, type], context: Mapping[str, Any] | None = None
+) -> Any:
     """The value :func:`encode` encoded; dataclasses only from ``registry``, context objects from ``context``."""
     context = dict(context or {})
 
@@ -157,13 +158,17 @@ def _digest(tree_bytes: bytes, arrays: Mapping[str, np.ndarray]) -> str:
     return h.hexdigest()
 
 
-def write_checkpoint(path: str | os.PathLike, value: Any, *, header: Mapping[str, Any],
-                     context: Mapping[type, str] | None = None) -> bytes:
+def write_checkpoint(
+    path: str | os.PathLike, value: Any, *, header: Mapping[str, Any], context: Mapping[type, str] | None = None
+) -> bytes:
     """Write ``value`` with ``header`` (stage, fingerprint, ...) to ``path`` atomically; return the file's bytes."""
     tree, arrays = encode(value, context)
     body = json.dumps({"header": dict(header), "format": CHECKPOINT_FORMAT, "value": tree}, sort_keys=True).encode()
-    members = {"__tree__": np.frombuffer(body, dtype=np.uint8),
-               "__hash__": np.frombuffer(_digest(body, arrays).encode(), dtype=np.uint8), **arrays}
+    members = {
+        "__tree__": np.frombuffer(body, dtype=np.uint8),
+        "__hash__": np.frombuffer(_digest(body, arrays).encode(), dtype=np.uint8),
+        **arrays,
+    }
     buffer = io.BytesIO()
     np.savez(buffer, **members)
     data = buffer.getvalue()
@@ -171,8 +176,13 @@ def write_checkpoint(path: str | os.PathLike, value: Any, *, header: Mapping[str
     return data
 
 
-def read_checkpoint(source: str | os.PathLike | bytes, *, header: Mapping[str, Any], registry: Mapping[str, type],
-                    context: Mapping[str, Any] | None = None) -> tuple[dict, Any]:
+def read_checkpoint(
+    source: str | os.PathLike | bytes,
+    *,
+    header: Mapping[str, Any],
+    registry: Mapping[str, type],
+    context: Mapping[str, Any] | None = None,
+) -> tuple[dict, Any]:
     """Read a checkpoint whose header must agree with ``header`` on its keys; return its whole header and value.
 
     ``context`` supplies the objects the file only names (see :func:`decode`);
@@ -194,7 +204,9 @@ def read_checkpoint(source: str | os.PathLike | bytes, *, header: Mapping[str, A
         with np.load(io.BytesIO(source) if isinstance(source, bytes) else source, allow_pickle=False) as npz:
             members = {k: npz[k] for k in npz.files}
     except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
-        raise HsiloopError(f"{where}: not a readable hsiloop checkpoint ({type(exc).__name__}); run without --resume") from None
+        raise HsiloopError(
+            f"{where}: not a readable hsiloop checkpoint ({type(exc).__name__}); run without --resume"
+        ) from None
     body_array, hash_array = members.pop("__tree__", None), members.pop("__hash__", None)
     if body_array is None or hash_array is None or body_array.dtype != np.uint8 or hash_array.dtype != np.uint8:
         raise HsiloopError(f"{where}: not an hsiloop checkpoint; run without --resume")
@@ -206,10 +218,14 @@ def read_checkpoint(source: str | os.PathLike | bytes, *, header: Mapping[str, A
     except (UnicodeDecodeError, json.JSONDecodeError):
         raise HsiloopError(f"{where}: damaged checkpoint (unreadable tree); run without --resume") from None
     if document.get("format") != CHECKPOINT_FORMAT:
-        raise HsiloopError(f"{where}: checkpoint of another hsiloop format ({document.get('format')!r}); run without --resume")
+        raise HsiloopError(
+            f"{where}: checkpoint of another hsiloop format ({document.get('format')!r}); run without --resume"
+        )
     stored = document.get("header", {})
     for key, expected in header.items():
         if stored.get(key) != expected:
-            raise HsiloopError(f"{where}: checkpoint of another {key} ({stored.get(key)!r}, expected {expected!r}); "
-                               "run without --resume or use another --out")
+            raise HsiloopError(
+                f"{where}: checkpoint of another {key} ({stored.get(key)!r}, expected {expected!r}); "
+                "run without --resume or use another --out"
+            )
     return dict(stored), decode(document["value"], members, registry, context)

@@ -38,5 +38,7 @@ def regular_file(path: str | os.PathLike, what: str, *, max_bytes: int) -> Path:
         kind = "a folder" if stat.S_ISDIR(info.st_mode) else "not a regular file (a pipe, a device or a socket)"
         raise HsiloopError(f"{p}: the {what} is {kind}; expected a file")
     if info.st_size > max_bytes:
-        raise HsiloopError(f"{p}: the {what} is {info.st_size / 2**20:.0f} MiB, above the limit of {max_bytes / 2**20:.0f} MiB")
+        raise HsiloopError(
+            f"{p}: the {what} is {info.st_size / 2**20:.0f} MiB, above the limit of {max_bytes / 2**20:.0f} MiB"
+        )
     return p

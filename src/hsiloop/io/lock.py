@@ -41,8 +41,10 @@ def folder_lock(path: str | os.PathLike, *, label: str = "the output folder") ->
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             holder = os.pread(fd, 32, 0).decode("ascii", "replace").strip() or "unknown"
-            raise HsiloopError(f"{label} is in use by another hsiloop run (PID {holder}); wait for it to finish or choose "
-                               "another folder") from None
+            raise HsiloopError(
+                f"{label} is in use by another hsiloop run (PID {holder}); wait for it to finish or choose "
+                "another folder"
+            ) from None
         os.ftruncate(fd, 0)
         os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
         try:

@@ -92,7 +92,7 @@ def inspect_hit(
         )
     else:
         trigger = int(np.flatnonzero(magnitude >= trigger_fraction * peak)[0])
-        gap = max(1, int(round(min_separation_s * record.sampling_rate_hz)))
+        gap = max(1, round(min_separation_s * record.sampling_rate_hz))
         pulses = _runs(magnitude >= double_hit_fraction * peak)
         merged = [pulses[0]]
         for start, stop in pulses[1:]:
@@ -103,7 +103,7 @@ def inspect_hit(
         if len(merged) > 1:
             second = merged[1][0]
             problems.append(
-                f"double impact: a second pulse of {magnitude[second:merged[1][1]].max():.3g} {record.force_unit} "
+                f"double impact: a second pulse of {magnitude[second : merged[1][1]].max():.3g} {record.force_unit} "
                 f"at {second / record.sampling_rate_hz:.4f} s, {(second - merged[0][0]) / record.sampling_rate_hz * 1e3:.1f} ms "
                 "after the first"
             )

@@ -16,7 +16,7 @@ from ..io.files import MAX_RECORD_BYTES, regular_file
 from .frf import FRF
 from .record import Record
 
-__all__ = ["read_delimited", "write_record_csv", "write_frf_csv"]
+__all__ = ["read_delimited", "write_frf_csv", "write_record_csv"]
 
 
 def read_delimited(
@@ -86,8 +86,13 @@ def read_delimited(
         sampling_rate_hz = 1.0 / step
     names = tuple(response_names) if response_names is not None else tuple(f"column{c}" for c in response_columns)
     return Record(
-        data[:, force_column], data[:, list(response_columns)].T, float(sampling_rate_hz), names,
-        force_unit, response_unit, name,
+        data[:, force_column],
+        data[:, list(response_columns)].T,
+        float(sampling_rate_hz),
+        names,
+        force_unit,
+        response_unit,
+        name,
     )
 
 
@@ -106,6 +111,8 @@ def write_frf_csv(frf: FRF, path: str | os.PathLike) -> Path:
     tau = "none" if frf.exponential_tau_s is None else f"{frf.exponential_tau_s:g} s"
     buf.write(f"# form={frf.form} [1/kg]; channel={frf.channel}; hits={frf.n_hits}; exponential_tau={tau}\n")
     header = "frequency_hz,omega_rad_s,h1_re,h1_im,h2_re,h2_im,coherence"
-    data = np.column_stack([frf.frequency_hz, frf.omega_rad_s, frf.h1.real, frf.h1.imag, frf.h2.real, frf.h2.imag, frf.coherence])
+    data = np.column_stack(
+        [frf.frequency_hz, frf.omega_rad_s, frf.h1.real, frf.h1.imag, frf.h2.real, frf.h2.imag, frf.coherence]
+    )
     np.savetxt(buf, data, delimiter=",", header=header, comments="", fmt="%.12g")
     return atomic_write_text(path, buf.getvalue())

@@ -144,7 +144,9 @@ class FRF:
             raise HsiloopError(f"FRF: estimator must be 'H1' or 'H2', received {estimator!r}")
         return self.h1 if estimator == "H1" else self.h2
 
-    def select_peak(self, n_points: int, *, estimator: str = "H1", band_rad_s: tuple[float, float] | None = None) -> Observation:
+    def select_peak(
+        self, n_points: int, *, estimator: str = "H1", band_rad_s: tuple[float, float] | None = None
+    ) -> Observation:
         """The ``n_points`` grid points closest to the largest peak of |FRF|.
 
         The thesis uses n = 25 for configuration A and n = 100 for B. The
@@ -163,7 +165,9 @@ class FRF:
         indices = np.sort(order[order > 0][:n_points])
         return self._observation(indices, values)
 
-    def select_band(self, omega_min: float, omega_max: float, *, estimator: str = "H1", min_points: int = 1) -> Observation:
+    def select_band(
+        self, omega_min: float, omega_max: float, *, estimator: str = "H1", min_points: int = 1
+    ) -> Observation:
         """Every grid point with omega_min <= omega <= omega_max [rad/s] (28–38 for configuration A)."""
         indices = self.band_indices(omega_min, omega_max, minimum=min_points)
         return self._observation(indices, self._estimate(estimator))
@@ -269,7 +273,9 @@ def estimate_frf(
     used = [(r, rep) for r, rep in zip(records, reports) if rep.accepted or not check]
     for rep in reports:
         if not rep.accepted:
-            logger.warning("hit '%s' %s: %s", rep.source, "rejected" if check else "kept despite", "; ".join(rep.problems))
+            logger.warning(
+                "hit '%s' %s: %s", rep.source, "rejected" if check else "kept despite", "; ".join(rep.problems)
+            )
     if not used:
         reasons = "; ".join(f"'{rep.source}': {', '.join(rep.problems)}" for rep in reports)
         raise HsiloopError(f"estimate_frf: every hit was rejected ({reasons})")
@@ -298,7 +304,9 @@ def estimate_frf(
         noise_variances.append(_pretrigger_noise(record, rep, channel, pretrigger_s))
         if exponential_tau_s is not None or force_window_s is not None:
             if rep.trigger_index is None:
-                raise HsiloopError(f"estimate_frf: record '{record.source}' has no detected impact to place the windows at")
+                raise HsiloopError(
+                    f"estimate_frf: record '{record.source}' has no detected impact to place the windows at"
+                )
             start = max(0.0, rep.trigger_time_s - pretrigger_s)
             # Window edges fall on samples; a millionth of a step decides them the
             # same way whether the rate is 150 or 150.00000000000026 (a CSV's time column).
@@ -330,12 +338,25 @@ def estimate_frf(
         coherence = np.abs(s_fy) ** 2 / (s_ff * s_yy)
     name = channel if isinstance(channel, str) else records[0].response_names[channel]
     return FRF(
-        np.fft.rfftfreq(n_out, 1.0 / out_rate), h1, h2, coherence, "accelerance", exponential_tau_s, force_window_s,
-        len(used), tuple(reports), name, np.array(force_spectra), np.array(window_power), np.array(noise_variances),
+        np.fft.rfftfreq(n_out, 1.0 / out_rate),
+        h1,
+        h2,
+        coherence,
+        "accelerance",
+        exponential_tau_s,
+        force_window_s,
+        len(used),
+        tuple(reports),
+        name,
+        np.array(force_spectra),
+        np.array(window_power),
+        np.array(noise_variances),
     )
 
 
-def _pretrigger_noise(record: Record, report: HitReport, channel: int | str, pretrigger_s: float) -> tuple[float, float]:
+def _pretrigger_noise(
+    record: Record, report: HitReport, channel: int | str, pretrigger_s: float
+) -> tuple[float, float]:
     """Variances of the response and force noise, from the samples before the impact.
 
     Left out: the last ``pretrigger_s`` before the trigger (where an

@@ -11,7 +11,7 @@ from scipy.signal import resample_poly
 
 from ..errors import HsiloopError
 
-__all__ = ["Record", "resample", "ANTI_ALIAS_WINDOW"]
+__all__ = ["ANTI_ALIAS_WINDOW", "Record", "resample"]
 
 #: FIR design window of every resampling. scipy's default (Kaiser, beta 5)
 #: stops ~-80 dB; the hammer pulse's flat spectrum aliases through that and
@@ -70,7 +70,9 @@ class Record:
         if not np.any(force != 0):
             raise HsiloopError(f"{where}: the force channel is empty (all zeros)")
         if not (np.isfinite(self.sampling_rate_hz) and self.sampling_rate_hz > 0):
-            raise HsiloopError(f"{where}: sampling_rate_hz must be a finite number > 0, received {self.sampling_rate_hz!r}")
+            raise HsiloopError(
+                f"{where}: sampling_rate_hz must be a finite number > 0, received {self.sampling_rate_hz!r}"
+            )
         object.__setattr__(self, "force", force)
         object.__setattr__(self, "responses", responses)
         object.__setattr__(self, "response_names", tuple(self._names(responses.shape[0])))
@@ -81,9 +83,7 @@ class Record:
         if len(names) != n:
             if len(names) == 1 and n > 1:
                 return [f"{names[0]}{i + 1}" for i in range(n)]
-            raise HsiloopError(
-                f"record '{self.source}': expected {n} response channel name(s), received {len(names)}"
-            )
+            raise HsiloopError(f"record '{self.source}': expected {n} response channel name(s), received {len(names)}")
         return names
 
     @property
@@ -129,8 +129,14 @@ def resample(record: Record, target_rate_hz: float) -> Record:
     force = resample_poly(record.force, up, down, window=ANTI_ALIAS_WINDOW)
     responses = resample_poly(record.responses, up, down, axis=1, window=ANTI_ALIAS_WINDOW)
     return Record(
-        force, responses, record.sampling_rate_hz * up / down, record.response_names, record.force_unit,
-        record.response_unit, record.source, {**record.metadata, "resampled_from_hz": record.sampling_rate_hz},
+        force,
+        responses,
+        record.sampling_rate_hz * up / down,
+        record.response_names,
+        record.force_unit,
+        record.response_unit,
+        record.source,
+        {**record.metadata, "resampled_from_hz": record.sampling_rate_hz},
     )
 
 

@@ -13,7 +13,7 @@ from ..errors import HsiloopError
 from .frf import FRF
 from .record import Record
 
-__all__ = ["read_uff58", "write_uff58_record", "write_uff58_frf"]
+__all__ = ["read_uff58", "write_uff58_frf", "write_uff58_record"]
 
 # UFF 58 specific data types.
 _ACCELERATION, _FORCE, _TIME, _FREQUENCY = 12, 13, 17, 18
@@ -56,10 +56,14 @@ def read_uff58(
     if force_set is None:
         forces = [i for i, s in enumerate(series) if s.get("ordinate_spec_data_type") == _FORCE]
         if len(forces) != 1:
-            raise HsiloopError(f"{name}: expected one force time series (data type 13), found {len(forces)}; give force_set=")
+            raise HsiloopError(
+                f"{name}: expected one force time series (data type 13), found {len(forces)}; give force_set="
+            )
         force_set = forces[0]
     if response_sets is None:
-        response_sets = [i for i, s in enumerate(series) if i != force_set and s.get("ordinate_spec_data_type") == _ACCELERATION]
+        response_sets = [
+            i for i, s in enumerate(series) if i != force_set and s.get("ordinate_spec_data_type") == _ACCELERATION
+        ]
     for label, idx in (("force_set", [force_set]), ("response_sets", list(response_sets))):
         if not idx:
             raise HsiloopError(f"{name}: {label} selects no time series")
@@ -69,7 +73,9 @@ def read_uff58(
     chosen = [series[force_set], *(series[i] for i in response_sets)]
     increments = {float(s["abscissa_inc"]) for s in chosen}
     if len(increments) != 1 or next(iter(increments)) <= 0:
-        raise HsiloopError(f"{name}: the time series must share one positive sampling interval, received {sorted(increments)}")
+        raise HsiloopError(
+            f"{name}: the time series must share one positive sampling interval, received {sorted(increments)}"
+        )
     rate = _sampling_rate(chosen[0], next(iter(increments)))
     lengths = {len(s["data"]) for s in chosen}
     if len(lengths) != 1:
@@ -122,15 +128,31 @@ def write_uff58_record(record: Record, path: str | os.PathLike) -> Path:
     """Write a record as dataset-58 time series (force first, then each response), atomically."""
     pyuff = _pyuff()
     dt = 1.0 / record.sampling_rate_hz
-    channels = [("force", record.force, _FORCE, record.force_unit), *(
-        (n, r, _ACCELERATION, record.response_unit) for n, r in zip(record.response_names, record.responses))]
+    channels = [
+        ("force", record.force, _FORCE, record.force_unit),
+        *((n, r, _ACCELERATION, record.response_unit) for n, r in zip(record.response_names, record.responses)),
+    ]
     datasets = [
         pyuff.prepare_58(
-            binary=0, id1=label, id4=record.source[-80:], id5=f"sampling_rate_hz={record.sampling_rate_hz!r}",
-            func_type=_TIME_RESPONSE, abscissa_spacing=1, abscissa_min=0.0, abscissa_inc=dt, rsp_node=i + 1, rsp_dir=3,
-            ref_node=1, ref_dir=3, abscissa_spec_data_type=_TIME, abscissa_axis_units_lab="s",
-            ordinate_spec_data_type=kind, ordinate_axis_units_lab=unit, orddenom_spec_data_type=0,
-            orddenom_axis_units_lab="", data=np.asarray(values, dtype=float),
+            binary=0,
+            id1=label,
+            id4=record.source[-80:],
+            id5=f"sampling_rate_hz={record.sampling_rate_hz!r}",
+            func_type=_TIME_RESPONSE,
+            abscissa_spacing=1,
+            abscissa_min=0.0,
+            abscissa_inc=dt,
+            rsp_node=i + 1,
+            rsp_dir=3,
+            ref_node=1,
+            ref_dir=3,
+            abscissa_spec_data_type=_TIME,
+            abscissa_axis_units_lab="s",
+            ordinate_spec_data_type=kind,
+            ordinate_axis_units_lab=unit,
+            orddenom_spec_data_type=0,
+            orddenom_axis_units_lab="",
+            data=np.asarray(values, dtype=float),
             x=np.arange(values.size) * dt,
         )
         for i, (label, values, kind, unit) in enumerate(channels)
@@ -146,10 +168,21 @@ def write_uff58_frf(frf: FRF, path: str | os.PathLike, *, estimator: str = "H1")
         raise HsiloopError(f"write_uff58_frf: estimator must be 'H1' or 'H2', received {estimator!r}")
     keep = np.isfinite(values)
     dataset = pyuff.prepare_58(
-        binary=0, id1=f"{estimator} {frf.form} {frf.channel}",
+        binary=0,
+        id1=f"{estimator} {frf.form} {frf.channel}",
         id2="exponential window tau = " + ("none" if frf.exponential_tau_s is None else f"{frf.exponential_tau_s:g} s"),
-        func_type=_FRF, rsp_node=1, rsp_dir=3, ref_node=1, ref_dir=3, abscissa_spec_data_type=_FREQUENCY,
-        abscissa_axis_units_lab="Hz", ordinate_spec_data_type=_ACCELERATION, ordinate_axis_units_lab="m/s^2",
-        orddenom_spec_data_type=_FORCE, orddenom_axis_units_lab="N", data=values[keep], x=frf.frequency_hz[keep],
+        func_type=_FRF,
+        rsp_node=1,
+        rsp_dir=3,
+        ref_node=1,
+        ref_dir=3,
+        abscissa_spec_data_type=_FREQUENCY,
+        abscissa_axis_units_lab="Hz",
+        ordinate_spec_data_type=_ACCELERATION,
+        ordinate_axis_units_lab="m/s^2",
+        orddenom_spec_data_type=_FORCE,
+        orddenom_axis_units_lab="N",
+        data=values[keep],
+        x=frf.frequency_hz[keep],
     )
     return _write(path, [dataset])

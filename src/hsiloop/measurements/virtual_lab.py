@@ -20,7 +20,7 @@ from ..errors import HsiloopError
 from ..models import Occupant, TransferModel
 from .record import ANTI_ALIAS_WINDOW, Record, resample
 
-__all__ = ["ImpactTest", "MEASURED_LIKE", "measured_like", "simulate_impact", "simulate_hits", "thesis_conditions"]
+__all__ = ["MEASURED_LIKE", "ImpactTest", "measured_like", "simulate_hits", "simulate_impact", "thesis_conditions"]
 
 
 @dataclass(frozen=True)
@@ -102,8 +102,15 @@ class ImpactTest:
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0):
                 raise HsiloopError(f"ImpactTest: {name} must be a finite number > 0, received {value!r}")
-        for name in ("pretrigger_s", "force_noise_n", "response_noise", "gain_scatter", "frequency_drift", "damping_drift",
-                     "delay_s"):
+        for name in (
+            "pretrigger_s",
+            "force_noise_n",
+            "response_noise",
+            "gain_scatter",
+            "frequency_drift",
+            "damping_drift",
+            "delay_s",
+        ):
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0):
                 raise HsiloopError(f"ImpactTest: {name} must be a finite number >= 0, received {value!r}")
@@ -114,14 +121,22 @@ class ImpactTest:
             )
         for name in ("gain_scatter", "frequency_drift", "damping_drift"):
             if getattr(self, name) > 0.3:
-                raise HsiloopError(f"ImpactTest: {name} is a relative standard deviation of at most 0.3, "
-                                   f"received {getattr(self, name)!r}")
+                raise HsiloopError(
+                    f"ImpactTest: {name} is a relative standard deviation of at most 0.3, "
+                    f"received {getattr(self, name)!r}"
+                )
         if self.zero_before_impact_s is not None and not (0 <= self.zero_before_impact_s <= self.pretrigger_s):
-            raise HsiloopError(f"ImpactTest: zero_before_impact_s must be in [0, pretrigger_s = {self.pretrigger_s:g}], "
-                               f"received {self.zero_before_impact_s!r}")
-        if self.cutoff_s is not None and not (self.pretrigger_s + self.pulse_duration_s < self.cutoff_s <= self.duration_s):
-            raise HsiloopError(f"ImpactTest: cutoff_s must lie after the pulse and within the record "
-                               f"({self.pretrigger_s + self.pulse_duration_s:g} s to {self.duration_s:g} s), received {self.cutoff_s!r}")
+            raise HsiloopError(
+                f"ImpactTest: zero_before_impact_s must be in [0, pretrigger_s = {self.pretrigger_s:g}], "
+                f"received {self.zero_before_impact_s!r}"
+            )
+        if self.cutoff_s is not None and not (
+            self.pretrigger_s + self.pulse_duration_s < self.cutoff_s <= self.duration_s
+        ):
+            raise HsiloopError(
+                f"ImpactTest: cutoff_s must lie after the pulse and within the record "
+                f"({self.pretrigger_s + self.pulse_duration_s:g} s to {self.duration_s:g} s), received {self.cutoff_s!r}"
+            )
         if self.resample_to_hz is not None and not (0 < self.resample_to_hz <= self.sampling_rate_hz):
             raise HsiloopError(
                 f"ImpactTest: resample_to_hz must be in (0, {self.sampling_rate_hz:g}] or None, received {self.resample_to_hz!r}"
@@ -161,7 +176,7 @@ def measured_like(**overrides) -> ImpactTest:
 
 
 def _force(test: ImpactTest, rate_hz: float) -> np.ndarray:
-    t = np.arange(int(round(test.duration_s * test.sampling_rate_hz)) * int(round(rate_hz / test.sampling_rate_hz))) / rate_hz
+    t = np.arange(round(test.duration_s * test.sampling_rate_hz) * round(rate_hz / test.sampling_rate_hz)) / rate_hz
     force = np.zeros_like(t)
     pulses = [(test.pretrigger_s, 1.0)]
     if test.double_hit_delay_s is not None:
@@ -200,7 +215,9 @@ def _foh_response(num: np.ndarray, den: np.ndarray, force: np.ndarray, dt: float
     return response
 
 
-def _drifted(num: np.ndarray, den: np.ndarray, frequency_factor: float, decay_factor: float) -> tuple[np.ndarray, np.ndarray]:
+def _drifted(
+    num: np.ndarray, den: np.ndarray, frequency_factor: float, decay_factor: float
+) -> tuple[np.ndarray, np.ndarray]:
     """The polynomials with every root's frequency scaled, then every root's decay rate scaled.
 
     H(s / a) scales every pole and zero by a and keeps the damping ratios and
@@ -214,7 +231,9 @@ def _drifted(num: np.ndarray, den: np.ndarray, frequency_factor: float, decay_fa
         p = p * frequency_factor ** -(degree - np.arange(p.size, dtype=float))
         if decay_factor != 1.0 and degree > 0:
             roots = np.roots(p)
-            roots = np.where(np.abs(roots) > 1e-9 * np.max(np.abs(roots)), roots.real * decay_factor + 1j * roots.imag, roots)
+            roots = np.where(
+                np.abs(roots) > 1e-9 * np.max(np.abs(roots)), roots.real * decay_factor + 1j * roots.imag, roots
+            )
             p = p[0] * np.real(np.poly(roots))
         out.append(p)
     return out[0], out[1]
@@ -247,7 +266,7 @@ def simulate_impact(
     num, den = model.polynomials(theta)
     if int(model.stability(theta)) != 0:
         raise HsiloopError(f"simulate_impact: the {model.kind} model is not stable; an impact test would diverge")
-    n_samples = int(round(test.duration_s * test.sampling_rate_hz))
+    n_samples = round(test.duration_s * test.sampling_rate_hz)
     # Noise first, then the hit's own variability: a test without scatter gives
     # the same records as before these settings existed.
     force_noise = rng.normal(0.0, test.force_noise_n, n_samples)
@@ -260,7 +279,7 @@ def simulate_impact(
     internal_rate = test.sampling_rate_hz * test.oversampling
     force = _force(test, internal_rate)
     response = gain * _foh_response(num, den, force, 1.0 / internal_rate)
-    lag = int(round(test.delay_s * internal_rate))
+    lag = round(test.delay_s * internal_rate)
     if lag > 0:  # the response channel lags the force channel
         response = np.concatenate([np.zeros(lag), response[:-lag]])
     if test.oversampling > 1:  # the acquisition's anti-aliasing filter and decimation
@@ -271,7 +290,13 @@ def simulate_impact(
     if test.clip_response_at is not None:  # the acquisition saturates, noise included
         measured_response = np.clip(measured_response, -test.clip_response_at, test.clip_response_at)
     record = Record(
-        measured_force, measured_response[None, :], test.sampling_rate_hz, ("acceleration",), "N", "m/s^2", source,
+        measured_force,
+        measured_response[None, :],
+        test.sampling_rate_hz,
+        ("acceleration",),
+        "N",
+        "m/s^2",
+        source,
         {"model": repr(model), "impact_time_s": test.pretrigger_s, "gain": gain},
     )
     record = record if test.resample_to_hz is None else resample(record, test.resample_to_hz)
@@ -353,6 +378,8 @@ def thesis_conditions(
         raise HsiloopError(f"thesis_conditions: configuration must be 'A' or 'B', received {configuration!r}")
     seeds = np.random.SeedSequence(seed).spawn(len(models))
     return {
-        name: simulate_hits(model, int(s.generate_state(1)[0]), n_hits, test=test, label=f"configuration {configuration} {name}")
+        name: simulate_hits(
+            model, int(s.generate_state(1)[0]), n_hits, test=test, label=f"configuration {configuration} {name}"
+        )
         for (name, model), s in zip(models.items(), seeds)
     }

@@ -15,7 +15,7 @@ from ..stability import routh_hurwitz_batch
 from .modal import ModalProperties, modal_properties
 from .rational import RationalBatch
 
-__all__ = ["Parameter", "TransferModel", "Structure", "Occupant", "EVALUATION_BLOCK"]
+__all__ = ["EVALUATION_BLOCK", "Occupant", "Parameter", "Structure", "TransferModel"]
 
 #: Draws composed and evaluated together; (2048 x ~25) complex blocks stay in cache.
 EVALUATION_BLOCK = 2048
@@ -80,9 +80,7 @@ class TransferModel(abc.ABC):
         given = {k: v for k, v in values.items() if v is not None}
         if given and len(given) != len(parameters):
             missing = [p.name for p in parameters if p.name not in given]
-            raise HsiloopError(
-                f"{self.kind}: give all parameter values or none; missing {', '.join(missing)}"
-            )
+            raise HsiloopError(f"{self.kind}: give all parameter values or none; missing {', '.join(missing)}")
         self._values: NDArray[np.float64] | None = None
         if given:
             self._values = self.check_parameters(np.array([given[p.name] for p in parameters], dtype=float))
@@ -320,9 +318,7 @@ class TransferModel(abc.ABC):
         try:
             import control
         except ModuleNotFoundError as exc:  # optional peer
-            raise ModuleNotFoundError(
-                'to_control() needs python-control: pip install "hsiloop[control]"'
-            ) from exc
+            raise ModuleNotFoundError('to_control() needs python-control: pip install "hsiloop[control]"') from exc
         batch, _ = self._batch(theta, True)
         if batch.shape[0] != 1:
             raise HsiloopError(

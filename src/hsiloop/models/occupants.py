@@ -18,7 +18,7 @@ from ..polynomial import poly_add, poly_mul
 from .base import Occupant, Parameter
 from .rational import RationalBatch
 
-__all__ = ["PD", "PI", "PID", "Mass", "SDOFBody", "TwoDOFBody", "RationalOccupant"]
+__all__ = ["PD", "PI", "PID", "Mass", "RationalOccupant", "SDOFBody", "TwoDOFBody"]
 
 _KP = Parameter("kp", "kg", "proportional gain (force per unit acceleration)", "real")
 _TD = Parameter("td", "s", "derivative time", "real")
@@ -147,7 +147,7 @@ class SDOFBody(Occupant):
         return RationalBatch(m * theta[:, 1:3], theta[:, 0:3].copy(), 0, 0)
 
     @classmethod
-    def from_modal(cls, m: float, natural_frequency_hz: float, damping_ratio: float) -> "SDOFBody":
+    def from_modal(cls, m: float, natural_frequency_hz: float, damping_ratio: float) -> SDOFBody:
         """Build from mass [kg], natural frequency [Hz] and damping ratio (fraction).
 
         The UK grandstand guidance describes a passive person this way.
@@ -272,7 +272,9 @@ class RationalOccupant(Occupant):
             for t in terms:
                 if isinstance(t, str):
                     if not t.isidentifier():
-                        raise HsiloopError(f"{name}: parameter names must be identifiers, received {t!r} in the {label}")
+                        raise HsiloopError(
+                            f"{name}: parameter names must be identifiers, received {t!r} in the {label}"
+                        )
                     if t not in names:
                         names.append(t)
                 elif not (isinstance(t, (int, float, np.floating, np.integer)) and np.isfinite(t)):

@@ -41,7 +41,7 @@ class RationalBatch:
         """Number of draws in the batch."""
         return max(self.numerator.shape[0], self.denominator.shape[0])
 
-    def cancel_common_s(self) -> "RationalBatch":
+    def cancel_common_s(self) -> RationalBatch:
         """Remove the common factor ``s**min(num_power, den_power)`` exactly."""
         common = min(self.numerator_s_power, self.denominator_s_power)
         return RationalBatch(
@@ -92,7 +92,7 @@ class RationalBatch:
                 out[block] /= den[block] @ v_den
         return out
 
-    def __mul__(self, other: "RationalBatch") -> "RationalBatch":
+    def __mul__(self, other: RationalBatch) -> RationalBatch:
         return RationalBatch(
             poly_mul(self.numerator, other.numerator),
             poly_mul(self.denominator, other.denominator),

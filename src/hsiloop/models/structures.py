@@ -10,7 +10,7 @@ from ..polynomial import poly_from_quadratics
 from .base import Parameter, Structure
 from .rational import RationalBatch
 
-__all__ = ["SDOF", "PolesZeros", "MDOF"]
+__all__ = ["MDOF", "SDOF", "PolesZeros"]
 
 
 class SDOF(Structure):
@@ -81,9 +81,18 @@ class PolesZeros(Structure):
         if not (isinstance(n_zeros, int) and 0 <= n_zeros):
             raise HsiloopError(f"PolesZeros: n_zeros must be an integer >= 0, received {n_zeros!r}")
         params = (
-            [Parameter(f"omega{i + 1}", "rad/s", f"natural frequency of pole pair {i + 1}", "positive") for i in range(n_poles)]
-            + [Parameter(f"zeta{i + 1}", "-", f"damping ratio of pole pair {i + 1}", "nonnegative") for i in range(n_poles)]
-            + [Parameter(f"omega_z{j + 1}", "rad/s", f"natural frequency of zero pair {j + 1}", "positive") for j in range(n_zeros)]
+            [
+                Parameter(f"omega{i + 1}", "rad/s", f"natural frequency of pole pair {i + 1}", "positive")
+                for i in range(n_poles)
+            ]
+            + [
+                Parameter(f"zeta{i + 1}", "-", f"damping ratio of pole pair {i + 1}", "nonnegative")
+                for i in range(n_poles)
+            ]
+            + [
+                Parameter(f"omega_z{j + 1}", "rad/s", f"natural frequency of zero pair {j + 1}", "positive")
+                for j in range(n_zeros)
+            ]
             + [Parameter(f"zeta_z{j + 1}", "-", f"damping ratio of zero pair {j + 1}", "real") for j in range(n_zeros)]
             + [Parameter("K", "1/kg", "gain", "nonzero")]
         )

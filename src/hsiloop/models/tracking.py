@@ -76,7 +76,7 @@ def _parts(loop: ClosedLoop, theta: NDArray) -> tuple[NDArray, NDArray]:
     n = theta.shape[0]
     a, b = np.broadcast_to(a, (n, a.shape[1])), np.broadcast_to(b, (n, b.shape[1]))
     width = max(a.shape[1], b.shape[1])
-    pad = lambda x: np.concatenate([np.zeros((n, width - x.shape[1])), x], axis=1)  # noqa: E731
+    pad = lambda x: np.concatenate([np.zeros((n, width - x.shape[1])), x], axis=1)
     return pad(a), pad(b)
 
 
@@ -107,7 +107,9 @@ def _follow(a: NDArray, b: NDArray, start: NDArray, n_steps: int) -> tuple[NDArr
     return s, ok
 
 
-def track_modes(loop: ClosedLoop, theta: ArrayLike | None = None, *, n_steps: int = 32, check: bool = True) -> TrackedModes:
+def track_modes(
+    loop: ClosedLoop, theta: ArrayLike | None = None, *, n_steps: int = 32, check: bool = True
+) -> TrackedModes:
     """Each empty structural mode followed to the occupied structure (one-to-one), and the occupants' modes.
 
     Parameters
@@ -154,7 +156,9 @@ def track_modes(loop: ClosedLoop, theta: ArrayLike | None = None, *, n_steps: in
     occupant = _occupant_modes(poly_add(a, b), ends)
     out = TrackedModes(empty, occupied, occupant)
     if single:
-        out = TrackedModes(*(ModalProperties(m.natural_frequency_hz[0], m.damping_ratio[0], m.pole[0]) for m in out.__dict__.values()))
+        out = TrackedModes(
+            *(ModalProperties(m.natural_frequency_hz[0], m.damping_ratio[0], m.pole[0]) for m in out.__dict__.values())
+        )
     return out
 
 

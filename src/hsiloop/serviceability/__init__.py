@@ -9,5 +9,15 @@ from .measures import mtvv, rms, running_rms, vdv
 from .response import harmonic_acceleration, periodic_acceleration
 from .weighting import WEIGHTINGS, Weighting, apply_weighting, weighting_response
 
-__all__ = ["WEIGHTINGS", "Weighting", "apply_weighting", "harmonic_acceleration", "mtvv", "periodic_acceleration", "rms",
-           "running_rms", "vdv", "weighting_response"]
+__all__ = [
+    "WEIGHTINGS",
+    "Weighting",
+    "apply_weighting",
+    "harmonic_acceleration",
+    "mtvv",
+    "periodic_acceleration",
+    "rms",
+    "running_rms",
+    "vdv",
+    "weighting_response",
+]

@@ -25,7 +25,9 @@ def rms(acceleration: ArrayLike, sampling_rate_hz: float) -> NDArray[np.float64]
     return np.sqrt(np.mean(a**2, axis=-1))
 
 
-def running_rms(acceleration: ArrayLike, sampling_rate_hz: float, *, integration_time_s: float = 1.0) -> NDArray[np.float64]:
+def running_rms(
+    acceleration: ArrayLike, sampling_rate_hz: float, *, integration_time_s: float = 1.0
+) -> NDArray[np.float64]:
     """The running r.m.s. with linear integration over the last ``integration_time_s`` (eq. 2, tau = 1 s).
 
     Values start once a whole window is available: shape (..., n - window + 1).
@@ -33,8 +35,10 @@ def running_rms(acceleration: ArrayLike, sampling_rate_hz: float, *, integration
     a = _check(acceleration, sampling_rate_hz)
     window = round(integration_time_s * sampling_rate_hz)
     if not 1 <= window <= a.shape[-1]:
-        raise HsiloopError(f"running_rms: the {integration_time_s:g} s window must fit the record "
-                           f"({a.shape[-1] / sampling_rate_hz:g} s)")
+        raise HsiloopError(
+            f"running_rms: the {integration_time_s:g} s window must fit the record "
+            f"({a.shape[-1] / sampling_rate_hz:g} s)"
+        )
     c = np.cumsum(np.concatenate([np.zeros(a.shape[:-1] + (1,)), a**2], axis=-1), axis=-1)
     return np.sqrt(np.maximum(c[..., window:] - c[..., :-window], 0.0) / window)
 

@@ -19,7 +19,9 @@ __all__ = ["harmonic_acceleration", "periodic_acceleration"]
 Accelerance = Callable[[NDArray[np.complex128]], NDArray[np.complex128]]
 
 
-def harmonic_acceleration(accelerance: Accelerance, frequency_hz: ArrayLike, force_amplitude_n: ArrayLike) -> NDArray[np.float64]:
+def harmonic_acceleration(
+    accelerance: Accelerance, frequency_hz: ArrayLike, force_amplitude_n: ArrayLike
+) -> NDArray[np.float64]:
     """Steady-state acceleration amplitudes [m/s^2] of harmonic forces (one per frequency), each alone.
 
     |a| = |H(i 2 pi f)| F: at an SDOF's resonance F / (2 zeta m).

@@ -51,11 +51,14 @@ class Weighting:
 
 
 #: The weightings by name.
-WEIGHTINGS: dict[str, Weighting] = {w.name: w for w in (
-    Weighting("Wk", 0.4, 100.0, 12.5, 12.5, 0.63, 2.37, 0.91, 3.35, 0.91, "ISO 2631-1:1997, Table A.2"),
-    Weighting("Wd", 0.4, 100.0, 2.0, 2.0, 0.63, source="ISO 2631-1:1997, Table A.2"),
-    Weighting("Wb", 0.4, 100.0, 16.0, 16.0, 0.55, 2.5, 0.9, 4.0, 0.95, "BS 6841:1987; ISO 2631-4:2001"),
-)}
+WEIGHTINGS: dict[str, Weighting] = {
+    w.name: w
+    for w in (
+        Weighting("Wk", 0.4, 100.0, 12.5, 12.5, 0.63, 2.37, 0.91, 3.35, 0.91, "ISO 2631-1:1997, Table A.2"),
+        Weighting("Wd", 0.4, 100.0, 2.0, 2.0, 0.63, source="ISO 2631-1:1997, Table A.2"),
+        Weighting("Wb", 0.4, 100.0, 16.0, 16.0, 0.55, 2.5, 0.9, 4.0, 0.95, "BS 6841:1987; ISO 2631-4:2001"),
+    )
+}
 
 
 def _weighting(name: str) -> Weighting:

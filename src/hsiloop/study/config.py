@@ -54,11 +54,36 @@ NORMALISATIONS = ("renormalised", "thesis")
 #: Virtual-lab realism presets: the thesis' clean tests, or measured records' scatter, delay, cleaning.
 REALISM = ("thesis", "measured-like")
 #: Settings of a simulated impact test a study may override (hsiloop.measurements.ImpactTest).
-_TEST_KEYS = ("force_noise_n", "response_noise", "gain_scatter", "frequency_drift", "damping_drift", "delay_s",
-              "zero_before_impact_s", "cutoff_s", "duration_s", "pretrigger_s", "peak_force_n", "pulse_duration_s")
-_SAMPLER_KEYS = ("n_tmcmc", "n_chains", "n_iterations", "burn_in", "thin", "sigma_alpha", "n_predictive", "reference_inflation",
-                 "between_hits", "gain_scatter_scale", "frequency_drift_scale", "decay_drift_scale_rad_s", "max_iterations",
-                 "max_kept")
+_TEST_KEYS = (
+    "force_noise_n",
+    "response_noise",
+    "gain_scatter",
+    "frequency_drift",
+    "damping_drift",
+    "delay_s",
+    "zero_before_impact_s",
+    "cutoff_s",
+    "duration_s",
+    "pretrigger_s",
+    "peak_force_n",
+    "pulse_duration_s",
+)
+_SAMPLER_KEYS = (
+    "n_tmcmc",
+    "n_chains",
+    "n_iterations",
+    "burn_in",
+    "thin",
+    "sigma_alpha",
+    "n_predictive",
+    "reference_inflation",
+    "between_hits",
+    "gain_scatter_scale",
+    "frequency_drift_scale",
+    "decay_drift_scale_rad_s",
+    "max_iterations",
+    "max_kept",
+)
 
 
 @dataclass(frozen=True)
@@ -95,8 +120,10 @@ class FRFSpec:
     def for_condition(self, condition: str) -> FRFSpec:
         """The settings of one condition, its overrides applied."""
         extra = self.overrides.get(condition, {})
-        values = {k: getattr(self, k) for k in ("exponential_tau_s", "force_window_s", "pretrigger_s", "resample_to_hz",
-                                                  "channel", "selection")}
+        values = {
+            k: getattr(self, k)
+            for k in ("exponential_tau_s", "force_window_s", "pretrigger_s", "resample_to_hz", "channel", "selection")
+        }
         values.update(extra)
         return FRFSpec(**values)
 
@@ -258,7 +285,9 @@ def load_study(path: str | os.PathLike) -> Study:
     try:
         text = path.read_text(encoding="utf-8-sig")  # a byte-order mark, as some editors write, is accepted
     except UnicodeDecodeError as exc:
-        raise HsiloopError(f"{path}: the study file is not UTF-8 text (undecodable byte at position {exc.start})") from None
+        raise HsiloopError(
+            f"{path}: the study file is not UTF-8 text (undecodable byte at position {exc.start})"
+        ) from None
     except OSError as exc:
         raise HsiloopError(f"{path}: cannot read the study file ({exc.strerror})") from None
     return parse_study(text, str(path), base=path.parent)
@@ -272,9 +301,11 @@ def parse_study(text: str, source: str = "<study>", *, base: str | os.PathLike =
     except tomllib.TOMLDecodeError as exc:
         raise HsiloopError(f"{source}: not valid TOML: {exc}") from None
     top = Where(source, LineIndex(text))
-    top.table(raw, ("study", "data", "frf", "structure", "models", "groups", "sampler", "evidence", "people", "outputs",
-                    "crowd"),
-              ("study", "data", "structure", "models"))
+    top.table(
+        raw,
+        ("study", "data", "frf", "structure", "models", "groups", "sampler", "evidence", "people", "outputs", "crowd"),
+        ("study", "data", "structure", "models"),
+    )
     w = top / "study"
     study = w.table(raw["study"], ("name", "description", "seed", "error"), ("name", "seed"))
     name = (w / "name").string(study["name"])
@@ -287,14 +318,19 @@ def parse_study(text: str, source: str = "<study>", *, base: str | os.PathLike =
     people = _people(top / "people", raw.get("people", {}))
     models = _with_measured_masses(top / "people", _models(top / "models", raw["models"]), people)
     groups = _groups(top / "groups", raw.get("groups", {}), models)
-    for kind, names, where in (("study name", [name], w / "name"), ("model name", [m.name for m in models], top / "models"),
-                               ("group name", [g.name for g in groups], top / "groups"),
-                               ("condition", [structure.condition, *(m.condition for m in models)], top / "models"),
-                               ("person", list(people), top / "people")):
+    for kind, names, where in (
+        ("study name", [name], w / "name"),
+        ("model name", [m.name for m in models], top / "models"),
+        ("group name", [g.name for g in groups], top / "groups"),
+        ("condition", [structure.condition, *(m.condition for m in models)], top / "models"),
+        ("person", list(people), top / "people"),
+    ):
         for text in names:
             if len(text) > MAX_NAME_LENGTH or any(ord(ch) < 32 or ord(ch) == 127 for ch in text):
-                raise where.error(f"a {kind} must be at most {MAX_NAME_LENGTH} characters without control characters, "
-                                  f"received {text[:40]!r}{'...' if len(text) > 40 else ''} ({len(text)} characters)")
+                raise where.error(
+                    f"a {kind} must be at most {MAX_NAME_LENGTH} characters without control characters, "
+                    f"received {text[:40]!r}{'...' if len(text) > 40 else ''} ({len(text)} characters)"
+                )
     # Names become file names (posteriors, figures, checkpoints): two that would share one are refused.
     check_distinct_file_names(top / "models", "model", [m.name for m in models], reserved=("structure",))
     check_distinct_file_names(top / "groups", "group", [g.name for g in groups])
@@ -306,26 +342,51 @@ def parse_study(text: str, source: str = "<study>", *, base: str | os.PathLike =
         have = {r.condition for r in data.records}
         for c in conditions:
             if c not in have:
-                raise (top / "data" / "records").error(f"no records for condition '{c}'; conditions with records: {', '.join(sorted(have))}")
+                raise (top / "data" / "records").error(
+                    f"no records for condition '{c}'; conditions with records: {', '.join(sorted(have))}"
+                )
         for c in have:
             roles = sorted(r.role for r in data.records if r.condition == c)
             if c in (structure.condition, *(m.condition for m in models)) and sorted(set(roles)) != list(ROLES):
-                raise (top / "data" / "records").error(f"condition '{c}' needs at least one record for each of D1, D2, D3 "
-                                                       f"(several hits may share a role), received {roles}")
+                raise (top / "data" / "records").error(
+                    f"condition '{c}' needs at least one record for each of D1, D2, D3 "
+                    f"(several hits may share a role), received {roles}"
+                )
     for key in frf.overrides:
         if key not in conditions:
-            raise (top / "frf" / "overrides" / key).error(f"no such condition; conditions are {', '.join(dict.fromkeys(conditions))}")
+            raise (top / "frf" / "overrides" / key).error(
+                f"no such condition; conditions are {', '.join(dict.fromkeys(conditions))}"
+            )
     if structure.condition in {m.condition for m in models}:
-        raise (top / "structure" / "condition").error("the structure's condition must be the empty one, not an occupied model's")
+        raise (top / "structure" / "condition").error(
+            "the structure's condition must be the empty one, not an occupied model's"
+        )
     for person in people.values():
         for key in person.mass_kg:
             if key != "*" and key not in conditions:
                 raise (top / "people" / person.name / "mass_kg" / key).error(
-                    f"no such condition; conditions are {', '.join(dict.fromkeys(conditions))}")
+                    f"no such condition; conditions are {', '.join(dict.fromkeys(conditions))}"
+                )
     outputs = _outputs(top / "outputs", raw.get("outputs", {}))
     crowd = _crowd(top / "crowd", raw["crowd"], models) if "crowd" in raw else None
-    return Study(name, description, seed, error, data, frf, structure, models, groups, sampler, evidence, source, raw, people,
-                 outputs, crowd)
+    return Study(
+        name,
+        description,
+        seed,
+        error,
+        data,
+        frf,
+        structure,
+        models,
+        groups,
+        sampler,
+        evidence,
+        source,
+        raw,
+        people,
+        outputs,
+        crowd,
+    )
 
 
 #: The reference spectators a crowd may be made of (hsiloop.crowds).
@@ -341,17 +402,39 @@ def _numbers(w: Where, value: Any, *, positive: bool = False, nonnegative: bool 
 
 
 def _crowd(w: Where, value: Any, models: tuple[ModelSpec, ...]) -> CrowdSpec:
-    value = w.table(value, ("natural_frequency_hz", "damping_ratio", "modal_mass_kg", "shapes", "positions", "model",
-                            "population", "reference", "mass_kg", "scale", "n_draws", "frf"),
-                    ("natural_frequency_hz", "damping_ratio", "modal_mass_kg", "shapes", "positions"))
+    value = w.table(
+        value,
+        (
+            "natural_frequency_hz",
+            "damping_ratio",
+            "modal_mass_kg",
+            "shapes",
+            "positions",
+            "model",
+            "population",
+            "reference",
+            "mass_kg",
+            "scale",
+            "n_draws",
+            "frf",
+        ),
+        ("natural_frequency_hz", "damping_ratio", "modal_mass_kg", "shapes", "positions"),
+    )
     f = _numbers(w / "natural_frequency_hz", value["natural_frequency_hz"], positive=True)
     z = _numbers(w / "damping_ratio", value["damping_ratio"], nonnegative=True)
     m = _numbers(w / "modal_mass_kg", value["modal_mass_kg"], positive=True)
     if not len(f) == len(z) == len(m) or len(f) > 200:
-        raise w.error(f"natural_frequency_hz, damping_ratio and modal_mass_kg need one value per mode (at most 200 modes), "
-                      f"received {len(f)}, {len(z)}, {len(m)}")
+        raise w.error(
+            f"natural_frequency_hz, damping_ratio and modal_mass_kg need one value per mode (at most 200 modes), "
+            f"received {len(f)}, {len(z)}, {len(m)}"
+        )
     s = w / "shapes"
-    shapes = {str(k): _numbers(s / k, v) for k, v in s.table(value["shapes"], list(value["shapes"]) if isinstance(value["shapes"], Mapping) else ()).items()}
+    shapes = {
+        str(k): _numbers(s / k, v)
+        for k, v in s.table(
+            value["shapes"], list(value["shapes"]) if isinstance(value["shapes"], Mapping) else ()
+        ).items()
+    }
     for k, v in shapes.items():
         if len(v) != len(f):
             raise (s / k).error(f"expected {len(f)} shape values, one per mode, received {len(v)}")
@@ -363,8 +446,10 @@ def _crowd(w: Where, value: Any, models: tuple[ModelSpec, ...]) -> CrowdSpec:
         raise p.error(f"expected people per point, e.g. {{ {next(iter(shapes))} = 100 }}")
     who = [k for k in ("model", "population", "reference") if k in value]
     if len(who) != 1:
-        raise w.error("give exactly one of 'model' (a calibrated candidate), 'population' (three or more of them) and "
-                      f"'reference' ({', '.join(CROWD_REFERENCES)}), received {who or 'none'}")
+        raise w.error(
+            "give exactly one of 'model' (a calibrated candidate), 'population' (three or more of them) and "
+            f"'reference' ({', '.join(CROWD_REFERENCES)}), received {who or 'none'}"
+        )
     names = {mm.name: mm for mm in models}
     model = population = reference = None
     if "model" in value:
@@ -373,8 +458,10 @@ def _crowd(w: Where, value: Any, models: tuple[ModelSpec, ...]) -> CrowdSpec:
         population = tuple((w / "population").strings(value["population"], tuple(names)))
         kinds = {names[n].occupant for n in population}
         if len(population) < 3 or len(kinds) != 1 or len(set(population)) != len(population):
-            raise (w / "population").error(f"expected three or more different candidates of one occupant kind, received "
-                                           f"{list(population)} ({', '.join(sorted(kinds))})")
+            raise (w / "population").error(
+                f"expected three or more different candidates of one occupant kind, received "
+                f"{list(population)} ({', '.join(sorted(kinds))})"
+            )
     else:
         reference = (w / "reference").string(value["reference"], CROWD_REFERENCES)
     mass = (w / "mass_kg").number(value.get("mass_kg", 75.0), positive=True)
@@ -385,15 +472,21 @@ def _crowd(w: Where, value: Any, models: tuple[ModelSpec, ...]) -> CrowdSpec:
     frf = None
     if "frf" in value:
         fw = w / "frf"
-        entry = fw.table(value["frf"], ("output", "input", "frequency_hz", "n_points"), ("output", "input", "frequency_hz"))
+        entry = fw.table(
+            value["frf"], ("output", "input", "frequency_hz", "n_points"), ("output", "input", "frequency_hz")
+        )
         band = _numbers(fw / "frequency_hz", entry["frequency_hz"], positive=True)
         if len(band) != 2 or not band[0] < band[1]:
             raise (fw / "frequency_hz").error(f"expected [low, high] in Hz, received {list(band)}")
-        frf = {"output": (fw / "output").string(entry["output"], tuple(shapes)),
-               "input": (fw / "input").string(entry["input"], tuple(shapes)), "frequency_hz": band,
-               "n_points": (fw / "n_points").integer(entry.get("n_points", 400), minimum=2)}
-    return CrowdSpec(f, z, m, shapes, positions, model, population or (), reference, mass, scale,
-                     1 if reference else n_draws, frf)
+        frf = {
+            "output": (fw / "output").string(entry["output"], tuple(shapes)),
+            "input": (fw / "input").string(entry["input"], tuple(shapes)),
+            "frequency_hz": band,
+            "n_points": (fw / "n_points").integer(entry.get("n_points", 400), minimum=2),
+        }
+    return CrowdSpec(
+        f, z, m, shapes, positions, model, population or (), reference, mass, scale, 1 if reference else n_draws, frf
+    )
 
 
 #: Kept draws a posterior file holds by default (evenly thinned; the summaries use every draw).
@@ -436,7 +529,9 @@ def _people(w: Where, value: Any) -> dict[str, PersonSpec]:
     return out
 
 
-def _with_measured_masses(w: Where, models: tuple[ModelSpec, ...], people: dict[str, PersonSpec]) -> tuple[ModelSpec, ...]:
+def _with_measured_masses(
+    w: Where, models: tuple[ModelSpec, ...], people: dict[str, PersonSpec]
+) -> tuple[ModelSpec, ...]:
     """Each body model whose occupant is a listed person takes the person's mass on its condition (unless it gives
     ``occupant_mass_kg`` itself)."""
     out = []
@@ -456,11 +551,16 @@ def _data(w: Where, value: Any, base: Path) -> DataSpec:
         raise w.error("give exactly one of 'virtual_lab' (simulated records) and 'records' (files)")
     if "virtual_lab" in value:
         v = w / "virtual_lab"
-        lab = v.table(value["virtual_lab"], ("configuration", "seed", "occupant", "realism", "test", "hits"),
-                      ("configuration", "seed"))
-        out = {"configuration": (v / "configuration").string(lab["configuration"], ("A", "B")),
-               "seed": (v / "seed").integer(lab["seed"], minimum=0),
-               "realism": (v / "realism").string(lab.get("realism", "thesis"), REALISM)}
+        lab = v.table(
+            value["virtual_lab"],
+            ("configuration", "seed", "occupant", "realism", "test", "hits"),
+            ("configuration", "seed"),
+        )
+        out = {
+            "configuration": (v / "configuration").string(lab["configuration"], ("A", "B")),
+            "seed": (v / "seed").integer(lab["seed"], minimum=0),
+            "realism": (v / "realism").string(lab.get("realism", "thesis"), REALISM),
+        }
         if "test" in lab:
             t = v / "test"
             entries = t.table(lab["test"], _TEST_KEYS)
@@ -488,9 +588,27 @@ def _data(w: Where, value: Any, base: Path) -> DataSpec:
     specs = []
     for i, entry in enumerate(records):
         e = r / i
-        entry = e.table(entry, ("condition", "role", "path", "format", "force_column", "response_columns", "time_column",
-                                "sampling_rate_hz", "delimiter", "skip_rows", "force_channel", "response_channels", "group",
-                                "force_set", "response_sets"), ("condition", "role", "path"))
+        entry = e.table(
+            entry,
+            (
+                "condition",
+                "role",
+                "path",
+                "format",
+                "force_column",
+                "response_columns",
+                "time_column",
+                "sampling_rate_hz",
+                "delimiter",
+                "skip_rows",
+                "force_channel",
+                "response_channels",
+                "group",
+                "force_set",
+                "response_sets",
+            ),
+            ("condition", "role", "path"),
+        )
         condition = (e / "condition").string(entry["condition"])
         role = (e / "role").string(entry["role"], ROLES)
         path = Path((e / "path").string(entry["path"]))
@@ -498,9 +616,18 @@ def _data(w: Where, value: Any, base: Path) -> DataSpec:
         fmt = entry.get("format") or _guess_format(path)
         fmt = (e / "format").string(fmt, FORMATS)
         options = {k: v for k, v in entry.items() if k not in ("condition", "role", "path", "format")}
-        allowed = {"delimited": ("force_column", "response_columns", "time_column", "sampling_rate_hz", "delimiter", "skip_rows"),
-                   "tdms": ("force_channel", "response_channels", "group", "sampling_rate_hz"),
-                   "uff58": ("force_set", "response_sets")}[fmt]
+        allowed = {
+            "delimited": (
+                "force_column",
+                "response_columns",
+                "time_column",
+                "sampling_rate_hz",
+                "delimiter",
+                "skip_rows",
+            ),
+            "tdms": ("force_channel", "response_channels", "group", "sampling_rate_hz"),
+            "uff58": ("force_set", "response_sets"),
+        }[fmt]
         for k in options:
             if k not in allowed:
                 raise (e / k).error(f"not an option of the {fmt} format; its options are {', '.join(allowed)}")
@@ -509,7 +636,7 @@ def _data(w: Where, value: Any, base: Path) -> DataSpec:
                 (e / k).integer(v, minimum=0)
             elif k == "delimiter":
                 if not isinstance(v, str) or not 1 <= len(v) <= 3:
-                    raise (e / k).error(f"expected one to three characters, e.g. \",\" or \";\", received {v!r}")
+                    raise (e / k).error(f'expected one to three characters, e.g. "," or ";", received {v!r}')
             elif k in ("group", "force_channel"):
                 (e / k).string(v)
             elif k == "response_sets":
@@ -556,8 +683,10 @@ def _check_lab_occupant(w: Where, kind: str, params: dict) -> None:
     except HsiloopError as exc:
         raise w.error(str(exc)) from None
     if not stable:
-        raise w.error(f"configuration A with this {kind} occupant ({', '.join(f'{k}={v:g}' for k, v in params.items())}) is "
-                      "unstable (Routh-Hurwitz): a virtual test would ring without bound")
+        raise w.error(
+            f"configuration A with this {kind} occupant ({', '.join(f'{k}={v:g}' for k, v in params.items())}) is "
+            "unstable (Routh-Hurwitz): a virtual test would ring without bound"
+        )
 
 
 def _guess_format(path: Path) -> str:
@@ -585,7 +714,9 @@ def _frf_values(w: Where, value: Mapping) -> dict:
         out["channel"] = (w / "channel").integer(c, minimum=0) if not isinstance(c, str) else c
     if "selection" in value:
         s = w / "selection"
-        sel = s.table(value["selection"], ("method", "n_points", "band_rad_s", "omega_min_rad_s", "omega_max_rad_s"), ("method",))
+        sel = s.table(
+            value["selection"], ("method", "n_points", "band_rad_s", "omega_min_rad_s", "omega_max_rad_s"), ("method",)
+        )
         method = (s / "method").string(sel["method"], tuple(_SELECTION))
         s.table(sel, _SELECTION[method])
         if method == "peak":
@@ -635,7 +766,9 @@ def _priors_file(w: Where, value: Any, base: Path | None) -> tuple[str, dict]:
     except HsiloopError as exc:
         raise w.error(str(exc)) from None
     except UnicodeDecodeError as exc:
-        raise w.error(f"the priors file {str(path)!r} is not UTF-8 text (undecodable byte at position {exc.start})") from None
+        raise w.error(
+            f"the priors file {str(path)!r} is not UTF-8 text (undecodable byte at position {exc.start})"
+        ) from None
     except OSError as exc:
         raise w.error(f"cannot read the priors file {str(path)!r} ({exc.strerror})") from None
     except tomllib.TOMLDecodeError as exc:
@@ -651,7 +784,9 @@ def _priors_file(w: Where, value: Any, base: Path | None) -> tuple[str, dict]:
 def _priors(w: Where, value: Any, *, base: Path | None = None, structure: bool = False) -> PriorSource:
     if value == FROM_RECORDS:
         if not structure:
-            raise w.error("only the structure's priors can be derived from its records; an occupant's need a table or distributions")
+            raise w.error(
+                "only the structure's priors can be derived from its records; an occupant's need a table or distributions"
+            )
         return PriorSource(None, {}, str(w), from_records=True)
     if isinstance(value, str):
         value = {"table": value}
@@ -665,7 +800,9 @@ def _priors(w: Where, value: Any, *, base: Path | None = None, structure: bool =
             table = (w / "table").string(value["table"], thesis_table_names())
     if "file" in value:
         if not structure:
-            raise (w / "file").error("a priors file holds a structure's priors; an occupant's need a table or distributions")
+            raise (w / "file").error(
+                "a priors file holds a structure's priors; an occupant's need a table or distributions"
+            )
         if "table" in value:
             raise w.error("give one of 'table' and 'file', not both")
         file, entries = _priors_file(w / "file", value["file"], base)
@@ -690,7 +827,10 @@ def _priors(w: Where, value: Any, *, base: Path | None = None, structure: bool =
                     continue
                 e = c / label
                 bounds = e.table(entry, ("lower", "upper"), ("lower", "upper"))
-                lo, hi = (e / "lower").number(bounds["lower"], nonnegative=True), (e / "upper").number(bounds["upper"], positive=True)
+                lo, hi = (
+                    (e / "lower").number(bounds["lower"], nonnegative=True),
+                    (e / "upper").number(bounds["upper"], positive=True),
+                )
                 if not lo < hi:
                     raise e.error(f"lower must be below upper, received {lo:g} and {hi:g}")
                 constraints[label] = {"lower": lo, "upper": hi}
@@ -698,8 +838,10 @@ def _priors(w: Where, value: Any, *, base: Path | None = None, structure: bool =
         distribution_from_spec(spec, str(w / key))  # fails early, with the position
         entries[key] = dict(spec)
     if table is None and not entries and not from_records:
-        raise w.error("expected 'table' (one of the shipped prior tables), 'file', \"from_records\" or distributions for "
-                      "the parameters")
+        raise w.error(
+            "expected 'table' (one of the shipped prior tables), 'file', \"from_records\" or distributions for "
+            "the parameters"
+        )
     return PriorSource(table, entries, str(w), derived, constraints, file, from_records)
 
 
@@ -708,10 +850,14 @@ def _inventory(w: Where, value: Any) -> Inventory:
     masses = {}
     for key in ("lumped_masses_kg", "distributed_masses_kg"):
         t = w / key
-        entries = t.table(value.get(key, {}), list(value.get(key, {})) if isinstance(value.get(key, {}), Mapping) else ())
+        entries = t.table(
+            value.get(key, {}), list(value.get(key, {})) if isinstance(value.get(key, {}), Mapping) else ()
+        )
         masses[key] = {str(k): (t / k).number(v, positive=True) for k, v in entries.items()}
     if not masses["lumped_masses_kg"] and not masses["distributed_masses_kg"]:
-        raise w.error("expected lumped_masses_kg and/or distributed_masses_kg, e.g. lumped_masses_kg = { blocks = 356.0 }")
+        raise w.error(
+            "expected lumped_masses_kg and/or distributed_masses_kg, e.g. lumped_masses_kg = { blocks = 356.0 }"
+        )
     options = {}
     for key in ("effective_mass_factor", "relative_sd"):
         if key in value:
@@ -727,17 +873,25 @@ def _start(w: Where, value: Any) -> dict:
 
 
 def _structure(w: Where, value: Any, base: Path) -> StructureSpec:
-    value = w.table(value, ("model", "n_poles", "n_zeros", "condition", "priors", "start", "inventory"), ("model", "priors"))
+    value = w.table(
+        value, ("model", "n_poles", "n_zeros", "condition", "priors", "start", "inventory"), ("model", "priors")
+    )
     kind = (w / "model").string(value["model"], STRUCTURE_KINDS)
     options = {}
     if kind == "PolesZeros":
-        options = {"n_poles": (w / "n_poles").integer(value.get("n_poles", 2), minimum=1),
-                   "n_zeros": (w / "n_zeros").integer(value.get("n_zeros", 1), minimum=0)}
+        options = {
+            "n_poles": (w / "n_poles").integer(value.get("n_poles", 2), minimum=1),
+            "n_zeros": (w / "n_zeros").integer(value.get("n_zeros", 1), minimum=0),
+        }
         for key, n in options.items():
             if n > MAX_PAIRS:
-                raise (w / key).error(f"at most {MAX_PAIRS} pairs (a measured FRF band shows a few modes), received {n}")
+                raise (w / key).error(
+                    f"at most {MAX_PAIRS} pairs (a measured FRF band shows a few modes), received {n}"
+                )
         if options["n_zeros"] >= options["n_poles"] + 1:
-            raise (w / "n_zeros").error(f"an accelerance needs n_zeros <= n_poles, received {options['n_zeros']} > {options['n_poles']}")
+            raise (w / "n_zeros").error(
+                f"an accelerance needs n_zeros <= n_poles, received {options['n_zeros']} > {options['n_poles']}"
+            )
     else:
         for k in ("n_poles", "n_zeros"):
             if k in value:
@@ -748,11 +902,15 @@ def _structure(w: Where, value: Any, base: Path) -> StructureSpec:
     inventory = None
     if "inventory" in value:
         if kind != "SDOF":
-            raise (w / "inventory").error("the inventory gives the SDOF structure's modal mass (eq. 3.2); a PolesZeros "
-                                          "structure has no mass parameter")
+            raise (w / "inventory").error(
+                "the inventory gives the SDOF structure's modal mass (eq. 3.2); a PolesZeros "
+                "structure has no mass parameter"
+            )
         if not priors.from_records:
-            raise (w / "inventory").error('the inventory is used by priors = "from_records"; with a table or distributions, '
-                                          "give m's prior directly")
+            raise (w / "inventory").error(
+                'the inventory is used by priors = "from_records"; with a table or distributions, '
+                "give m's prior directly"
+            )
         inventory = _inventory(w / "inventory", value["inventory"])
     return StructureSpec(kind, options, condition, priors, start, inventory)
 
@@ -763,8 +921,11 @@ def _models(w: Where, value: Any) -> tuple[ModelSpec, ...]:
     out = []
     for name, entry in value.items():
         m = w / name
-        entry = m.table(entry, ("occupant", "occupant_name", "condition", "priors", "start", "occupant_mass_kg"),
-                        ("occupant", "condition", "priors"))
+        entry = m.table(
+            entry,
+            ("occupant", "occupant_name", "condition", "priors", "start", "occupant_mass_kg"),
+            ("occupant", "condition", "priors"),
+        )
         occupant = (m / "occupant").string(entry["occupant"], OCCUPANT_KINDS)
         occupant_name = (m / "occupant_name").string(entry.get("occupant_name", "occupant1"))
         if "." in occupant_name or occupant_name == "structure" or occupant_name == "sigma":
@@ -774,12 +935,22 @@ def _models(w: Where, value: Any) -> tuple[ModelSpec, ...]:
         if "occupant_mass_kg" in entry:
             mass = (m / "occupant_mass_kg").number(entry["occupant_mass_kg"], positive=True)
             if occupant not in MASS_OCCUPANTS:
-                raise (m / "occupant_mass_kg").error(f"applies to the body models ({', '.join(MASS_OCCUPANTS)}), not to a "
-                                                     f"{occupant} controller")
+                raise (m / "occupant_mass_kg").error(
+                    f"applies to the body models ({', '.join(MASS_OCCUPANTS)}), not to a {occupant} controller"
+                )
             if not 10 <= mass <= 300:
                 raise (m / "occupant_mass_kg").error(f"expected a person's mass in kg (10-300), received {mass:g}")
-        out.append(ModelSpec(str(name), occupant, occupant_name, (m / "condition").string(entry["condition"]),
-                             _priors(m / "priors", entry["priors"]), start, mass))
+        out.append(
+            ModelSpec(
+                str(name),
+                occupant,
+                occupant_name,
+                (m / "condition").string(entry["condition"]),
+                _priors(m / "priors", entry["priors"]),
+                start,
+                mass,
+            )
+        )
     return tuple(out)
 
 
@@ -812,42 +983,62 @@ def _sampler(w: Where, value: Any) -> UpdateSettings:
             elif key == "gain_scatter_scale":
                 values[key] = (w / key).number(value[key], positive=True)
                 if values[key] > 0.5:
-                    raise (w / key).error(f"the half-normal scale of the gain scatter must be at most 0.5, received {values[key]}")
+                    raise (w / key).error(
+                        f"the half-normal scale of the gain scatter must be at most 0.5, received {values[key]}"
+                    )
             elif key == "decay_drift_scale_rad_s":
                 values[key] = (w / key).number(value[key], positive=True)
                 if values[key] > 1.0:
-                    raise (w / key).error(f"the half-normal scale of the decay-rate drift must be at most 1 rad/s, received {values[key]}")
+                    raise (w / key).error(
+                        f"the half-normal scale of the decay-rate drift must be at most 1 rad/s, received {values[key]}"
+                    )
             elif key == "frequency_drift_scale":
                 values[key] = (w / key).number(value[key], positive=True)
                 if values[key] > 0.05:
-                    raise (w / key).error(f"the half-normal scale of the frequency drift must be at most 0.05, received {values[key]}")
+                    raise (w / key).error(
+                        f"the half-normal scale of the frequency drift must be at most 0.05, received {values[key]}"
+                    )
             else:
                 values[key] = (w / key).integer(value[key], minimum=1 if key != "burn_in" else 0)
     if values.get("max_kept", UpdateSettings.max_kept) < 200:
         raise (w / "max_kept").error(f"must be at least 200 draws per chain, received {values['max_kept']}")
-    if "max_iterations" in values and values["max_iterations"] < values.get("n_iterations", UpdateSettings.n_iterations):
-        raise (w / "max_iterations").error(f"must be at least n_iterations ({values.get('n_iterations', UpdateSettings.n_iterations)}), "
-                                           f"received {values['max_iterations']}")
+    if "max_iterations" in values and values["max_iterations"] < values.get(
+        "n_iterations", UpdateSettings.n_iterations
+    ):
+        raise (w / "max_iterations").error(
+            f"must be at least n_iterations ({values.get('n_iterations', UpdateSettings.n_iterations)}), "
+            f"received {values['max_iterations']}"
+        )
     settings = UpdateSettings(**values)
     if settings.burn_in >= settings.n_iterations:
-        raise (w / "burn_in").error(f"must be below n_iterations ({settings.n_iterations}), received {settings.burn_in}")
+        raise (w / "burn_in").error(
+            f"must be below n_iterations ({settings.n_iterations}), received {settings.burn_in}"
+        )
     kept = (settings.n_iterations - settings.burn_in) // settings.thin
     if kept < MIN_KEPT_PER_CHAIN:
-        raise w.error(f"(n_iterations - burn_in) / thin leaves {kept} draws per chain; the diagnostics (Geweke, ESS, R-hat) "
-                      f"need at least {MIN_KEPT_PER_CHAIN}: received n_iterations {settings.n_iterations}, burn_in "
-                      f"{settings.burn_in}, thin {settings.thin}")
+        raise w.error(
+            f"(n_iterations - burn_in) / thin leaves {kept} draws per chain; the diagnostics (Geweke, ESS, R-hat) "
+            f"need at least {MIN_KEPT_PER_CHAIN}: received n_iterations {settings.n_iterations}, burn_in "
+            f"{settings.burn_in}, thin {settings.thin}"
+        )
     need = _sampler_memory_bytes(settings)
     have = _physical_memory_bytes()
     if have is not None and need > 0.5 * have:
-        raise w.error(f"these settings need about {need / 2**30:.1f} GiB of memory for the draws alone, more than half of "
-                      f"this machine's {have / 2**30:.1f} GiB: reduce n_chains, max_kept or n_tmcmc")
+        raise w.error(
+            f"these settings need about {need / 2**30:.1f} GiB of memory for the draws alone, more than half of "
+            f"this machine's {have / 2**30:.1f} GiB: reduce n_chains, max_kept or n_tmcmc"
+        )
     evaluations = settings.n_chains * max(settings.n_iterations, settings.max_iterations or 0)
     if evaluations > MAX_EVALUATIONS:
-        raise w.error(f"n_chains x n_iterations (or max_iterations) is {evaluations:.3g} likelihood evaluations per "
-                      f"calibration, about {evaluations * SECONDS_PER_EVALUATION / 3600:.0f} h on a core; the limit is "
-                      f"{MAX_EVALUATIONS:.0e}")
+        raise w.error(
+            f"n_chains x n_iterations (or max_iterations) is {evaluations:.3g} likelihood evaluations per "
+            f"calibration, about {evaluations * SECONDS_PER_EVALUATION / 3600:.0f} h on a core; the limit is "
+            f"{MAX_EVALUATIONS:.0e}"
+        )
     if settings.sigma_alpha <= 1:
-        raise (w / "sigma_alpha").error(f"must be > 1 (the prior mean of sigma must exist), received {settings.sigma_alpha}")
+        raise (w / "sigma_alpha").error(
+            f"must be > 1 (the prior mean of sigma must exist), received {settings.sigma_alpha}"
+        )
     if settings.n_chains < 2:
         raise (w / "n_chains").error(f"R-hat needs at least 2 chains, received {settings.n_chains}")
     return settings
@@ -883,15 +1074,20 @@ def _physical_memory_bytes() -> float | None:
 
 
 def _evidence(w: Where, value: Any) -> EvidenceSpec:
-    value = w.table(value, ("methods", "normalisation", "neval", "n_repeats", "tmcmc_runs", "tmcmc_samples",
-                            "prior_sensitivity"))
+    value = w.table(
+        value, ("methods", "normalisation", "neval", "n_repeats", "tmcmc_runs", "tmcmc_samples", "prior_sensitivity")
+    )
     values: dict = {}
     if "methods" in value:
         values["methods"] = tuple((w / "methods").strings(value["methods"], METHODS))
     if "normalisation" in value:
         values["normalisation"] = (w / "normalisation").string(value["normalisation"], NORMALISATIONS)
-    for key, minimum, maximum in (("neval", 1000, 10_000_000), ("n_repeats", 2, 1000), ("tmcmc_runs", 2, 1000),
-                                  ("tmcmc_samples", 200, 1_000_000)):
+    for key, minimum, maximum in (
+        ("neval", 1000, 10_000_000),
+        ("n_repeats", 2, 1000),
+        ("tmcmc_runs", 2, 1000),
+        ("tmcmc_samples", 200, 1_000_000),
+    ):
         if key in value:
             values[key] = (w / key).integer(value[key], minimum=minimum)
             if values[key] > maximum:
@@ -900,8 +1096,10 @@ def _evidence(w: Where, value: Any) -> EvidenceSpec:
         factors = value["prior_sensitivity"]
         s = w / "prior_sensitivity"
         if not isinstance(factors, list):
-            raise s.error(f"expected a list of factors for the controllers' uniform prior widths, e.g. [0.1, 10.0], "
-                          f"received {factors!r}")
+            raise s.error(
+                f"expected a list of factors for the controllers' uniform prior widths, e.g. [0.1, 10.0], "
+                f"received {factors!r}"
+            )
         values["prior_sensitivity"] = tuple((s / i).number(f, positive=True) for i, f in enumerate(factors))
     return EvidenceSpec(**values)
 

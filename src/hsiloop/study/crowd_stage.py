@@ -47,8 +47,12 @@ class CrowdResult:
 
 def crowd_structure(spec: CrowdSpec) -> ModalStructure:
     """The ``[crowd]`` section's modal structure."""
-    return ModalStructure(np.array(spec.natural_frequency_hz), np.array(spec.damping_ratio), np.array(spec.modal_mass_kg),
-                          {k: np.array(v) for k, v in spec.shapes.items()})
+    return ModalStructure(
+        np.array(spec.natural_frequency_hz),
+        np.array(spec.damping_ratio),
+        np.array(spec.modal_mass_kg),
+        {k: np.array(v) for k, v in spec.shapes.items()},
+    )
 
 
 def _occupant_draws(prepared: PreparedStudy, name: str, result: UpdateResult) -> NDArray[np.float64]:
@@ -79,12 +83,14 @@ def run_crowd(prepared: PreparedStudy, inputs: dict, seed: int) -> CrowdResult:
             return np.tile(draws[picks[state["i"]]], (n, 1))
     else:
         kind = build_occupant(prepared.models[spec.population[0]].spec.occupant)
-        population = fit_population(kind, [_occupant_draws(prepared, n, inputs[f"model/{n}"]) for n in spec.population],
-                                    rng=rng)
+        population = fit_population(
+            kind, [_occupant_draws(prepared, n, inputs[f"model/{n}"]) for n in spec.population], rng=rng
+        )
         who = f"people of the population fitted to {', '.join(spec.population)}, one population draw per crowd"
 
         def people(n: int) -> NDArray:
             return population.draw_crowd(n, rng=rng)
+
     points = list(spec.positions)
     psi = structure.mass_normalised(points)
     s = None
@@ -109,5 +115,13 @@ def run_crowd(prepared: PreparedStudy, inputs: dict, seed: int) -> CrowdResult:
             if s is not None and j == largest:
                 frfs.append(crowd.frf(s, spec.frf["output"], spec.frf["input"]))
     empty = None if s is None else structure.accelerance(s, spec.frf["output"], spec.frf["input"])
-    return CrowdResult(sizes, np.array([c.sum() for c in counts]), freqs, damping, None if s is None else frequency,
-                       np.array(frfs) if frfs else None, empty, who)
+    return CrowdResult(
+        sizes,
+        np.array([c.sum() for c in counts]),
+        freqs,
+        damping,
+        None if s is None else frequency,
+        np.array(frfs) if frfs else None,
+        empty,
+        who,
+    )

@@ -18,8 +18,14 @@ from ..inference.tables import PriorSpec
 from ..measurements import Record
 from ..measurements.checks import inspect_hit
 
-__all__ = ["MIN_PPC_COVERAGE", "PEAK_DRIFT_LIMIT", "THESIS_BODY_FREQUENCY_PRIOR", "input_doubts", "peak_drift",
-           "result_doubts"]
+__all__ = [
+    "MIN_PPC_COVERAGE",
+    "PEAK_DRIFT_LIMIT",
+    "THESIS_BODY_FREQUENCY_PRIOR",
+    "input_doubts",
+    "peak_drift",
+    "result_doubts",
+]
 
 #: Below this fraction of held-out points inside the 95 % band, a model's predictions are doubtful.
 MIN_PPC_COVERAGE = 0.8
@@ -72,22 +78,30 @@ def _record_doubts(record: Record, *, channel, pretrigger_s: float, windowed: bo
     out = []
     if record.responses.shape[0] > 1:
         used = channel if isinstance(channel, str) else record.response_names[channel]
-        out.append(f"{record.responses.shape[0]} response channels ({', '.join(record.response_names)}); only "
-                   f"'{used}' is used (frf.channel)")
+        out.append(
+            f"{record.responses.shape[0]} response channels ({', '.join(record.response_names)}); only "
+            f"'{used}' is used (frf.channel)"
+        )
     report = inspect_hit(record)
     if report.trigger_index is not None:
-        before = record.response(channel)[: max(int((report.trigger_time_s - 2 * pretrigger_s) * record.sampling_rate_hz), 0)]
+        before = record.response(channel)[
+            : max(int((report.trigger_time_s - 2 * pretrigger_s) * record.sampling_rate_hz), 0)
+        ]
         if before.size >= 50 and not np.any(before):
-            out.append("exact zeros before the impact (pre-cleaned): no noise estimate; the error correlation between "
-                       "FRF lines assumes response noise alone, of unknown size (sigma)")
+            out.append(
+                "exact zeros before the impact (pre-cleaned): no noise estimate; the error correlation between "
+                "FRF lines assumes response noise alone, of unknown size (sigma)"
+            )
         response = record.response(channel)[report.trigger_index :]
         nonzero = np.flatnonzero(response)
         if nonzero.size > 20 and not windowed:
             live = response[: nonzero[-1] + 1]
             tail = live[-max(len(live) // 20, 10) :]
             if np.sqrt(np.mean(tail**2)) > _RINGING_FRACTION * np.max(np.abs(live)):
-                out.append("the response still rings when the record ends (or is cut to zeros), and no exponential "
-                           "window is set: leakage distorts the FRF; set frf.exponential_tau_s")
+                out.append(
+                    "the response still rings when the record ends (or is cut to zeros), and no exponential "
+                    "window is set: leakage distorts the FRF; set frf.exponential_tau_s"
+                )
     return out
 
 
@@ -104,29 +118,36 @@ def input_doubts(study, conditions: Mapping, model_priors: Mapping[str, PriorSpe
     for name, cond in conditions.items():
         s = cond.settings
         for role, record in zip(cond.roles, cond.records):
-            for doubt in _record_doubts(record, channel=s.channel, pretrigger_s=s.pretrigger_s,
-                                        windowed=s.exponential_tau_s is not None):
+            for doubt in _record_doubts(
+                record, channel=s.channel, pretrigger_s=s.pretrigger_s, windowed=s.exponential_tau_s is not None
+            ):
                 by_doubt.setdefault(doubt, []).append(f"{name} {role}")
     out += [f"{_records_label(labels)}: {doubt}" for doubt, labels in by_doubt.items()]
     if study.sampler.between_hits != "gain_and_drift":
         for name, cond in conditions.items():
             drift = peak_drift(cond.observations)
             if drift is not None and drift > PEAK_DRIFT_LIMIT:
-                out.append(f"condition {name}: the hits' peak frequencies spread by {1e3 * drift:.1f} per mille (more than "
-                           f"noise gives, {1e3 * PEAK_DRIFT_LIMIT:.1f}): the structure drifts between hits, which "
-                           f"between_hits = \"{study.sampler.between_hits}\" does not model; predictions of a new hit and "
-                           "the held-out scores will be too confident; set sampler.between_hits = \"gain_and_drift\"")
+                out.append(
+                    f"condition {name}: the hits' peak frequencies spread by {1e3 * drift:.1f} per mille (more than "
+                    f"noise gives, {1e3 * PEAK_DRIFT_LIMIT:.1f}): the structure drifts between hits, which "
+                    f'between_hits = "{study.sampler.between_hits}" does not model; predictions of a new hit and '
+                    'the held-out scores will be too confident; set sampler.between_hits = "gain_and_drift"'
+                )
     for group in study.groups:
         n = len(conditions[group.condition].records)
         if n < 2:
-            out.append(f"group {group.name}: its condition '{group.condition}' has {n} record; a band checked against one "
-                       "hit says little")
+            out.append(
+                f"group {group.name}: its condition '{group.condition}' has {n} record; a band checked against one "
+                "hit says little"
+            )
     for model, prior in model_priors.items():
         for label, table in _uses_thesis_gamma(prior):
-            out.append(f"{model}: uses Tables 4.6/4.8's prior {label} ~ Gamma(8.143, 1.429), mean 5.7 rad/s (0.91 Hz) as "
-                       "the thesis' own posterior reads it, while standing bodies resonate near 5 Hz (31 rad/s): it can "
-                       f"decide the ranking; the same Gamma read in Hz (Griffin's 5.74 Hz body) is table '{table}', "
-                       "priors grounded in the literature are 'body_sdof_literature' and 'body_2dof_literature'")
+            out.append(
+                f"{model}: uses Tables 4.6/4.8's prior {label} ~ Gamma(8.143, 1.429), mean 5.7 rad/s (0.91 Hz) as "
+                "the thesis' own posterior reads it, while standing bodies resonate near 5 Hz (31 rad/s): it can "
+                f"decide the ranking; the same Gamma read in Hz (Griffin's 5.74 Hz body) is table '{table}', "
+                "priors grounded in the literature are 'body_sdof_literature' and 'body_2dof_literature'"
+            )
     return tuple(out)
 
 
@@ -147,8 +168,10 @@ def _bound_doubts(name: str, result) -> list[str]:
             continue
         for bound, end, side in ((lo, s.hdi_95[0], "lower"), (hi, s.hdi_95[1], "upper")):
             if np.isfinite(bound) and abs(end - bound) < 0.02 * width:
-                out.append(f"{name}: the posterior of {s.name} is piled against its prior's {side} bound {bound:g}: the "
-                           "prior, not the data, sets that end")
+                out.append(
+                    f"{name}: the posterior of {s.name} is piled against its prior's {side} bound {bound:g}: the "
+                    "prior, not the data, sets that end"
+                )
     return out
 
 
@@ -159,15 +182,21 @@ def result_doubts(structure, models: Mapping, groups: Mapping, failures: Mapping
     for name, r in labelled:
         c = r.convergence
         if not c.converged:
-            out.append(f"{name}: NOT CONVERGED after {r.mcmc.n_iterations} iterations per chain (sampler.max_iterations): "
-                       f"{'; '.join(c.reasons)}")
+            out.append(
+                f"{name}: NOT CONVERGED after {r.mcmc.n_iterations} iterations per chain (sampler.max_iterations): "
+                f"{'; '.join(c.reasons)}"
+            )
         if r.predictive.coverage < MIN_PPC_COVERAGE:
-            out.append(f"{name}: only {100 * r.predictive.coverage:.0f} % of the held-out D3 points lie inside its 95 % "
-                       "band: the model, or its error model, does not describe a new hit")
+            out.append(
+                f"{name}: only {100 * r.predictive.coverage:.0f} % of the held-out D3 points lie inside its 95 % "
+                "band: the model, or its error model, does not describe a new hit"
+            )
         out += _bound_doubts(name, r)
     for name, g in groups.items():
         if g.check.coverage < MIN_PPC_COVERAGE:
-            out.append(f"group {name}: only {100 * g.check.coverage:.0f} % of its records' points inside the predicted band")
+            out.append(
+                f"group {name}: only {100 * g.check.coverage:.0f} % of its records' points inside the predicted band"
+            )
     for stage, reason in failures.items():
         if not reason.startswith("needs "):  # a stage that needs a failed model: the model's own line says why
             out.append(f"{stage}: failed: {reason}")

@@ -72,21 +72,27 @@ def write_simulated_study(study: Study, text: str, out_dir: str | os.PathLike, f
     wanted = study.conditions()
     out.mkdir(parents=True, exist_ok=True)
     written: list[Path] = []
-    entries = [f"# Records simulated by `hsiloop simulate` from {study.source} "
-               f"(virtual lab configuration {study.data.virtual_lab['configuration']}, seed {study.data.virtual_lab['seed']})."]
+    entries = [
+        (
+            f"# Records simulated by `hsiloop simulate` from {study.source} "
+            f"(virtual lab configuration {study.data.virtual_lab['configuration']}, seed {study.data.virtual_lab['seed']})."
+        )
+    ]
     for condition in wanted:
         for i, (role, record) in enumerate(zip(roles, records[condition])):
             stem = f"{file_name(condition)}_{role}" + (f"_{i + 1}" if roles.count(role) > 1 else "")
             if fmt == "csv":
                 path = write_record_csv(record, out / f"{stem}.csv")
-                options = "format = \"delimited\"\ntime_column = 0\nforce_column = 1\nresponse_columns = [2]\n"
+                options = 'format = "delimited"\ntime_column = 0\nforce_column = 1\nresponse_columns = [2]\n'
             else:
                 from ..measurements.uff import write_uff58_record
 
                 path = write_uff58_record(record, out / f"{stem}.uff")
-                options = "format = \"uff58\"\n"
+                options = 'format = "uff58"\n'
             written.append(path)
-            entries.append(f"[[data.records]]\ncondition = \"{condition}\"\nrole = \"{role}\"\npath = \"{path.name}\"\n{options}")
+            entries.append(
+                f'[[data.records]]\ncondition = "{condition}"\nrole = "{role}"\npath = "{path.name}"\n{options}'
+            )
     study_file = atomic_write_text(out / "study.toml", body + "\n" + "\n".join(entries))
     return [*written, study_file]
 

@@ -65,7 +65,10 @@ class StudyFiles:
 
 
 def _parameter_table(title: str, parameters: dict) -> Table:
-    rows = [[name, p["mean"], p["sd"], p["hdi_95"], p["ess_bulk"], p["rhat"], p["geweke_z"]] for name, p in parameters.items()]
+    rows = [
+        [name, p["mean"], p["sd"], p["hdi_95"], p["ess_bulk"], p["rhat"], p["geweke_z"]]
+        for name, p in parameters.items()
+    ]
     return Table(title, ["parameter", "mean", "sd", "95 % HPD", "ESS (bulk)", "R-hat", "|Geweke z|"], rows)
 
 
@@ -80,27 +83,54 @@ def _tables(summary: dict, result: StudyResult) -> dict[str, Table]:
     prior_rows = []
     prior = result.prepared.structure_prior
     for key, dist in prior.blocks.items():
-        prior_rows.append([key, type(dist).__name__, ", ".join(f"{k}={v:g}" for k, v in distribution_parameters(dist).items()),
-                           prior.sources.get(key, "")])
-    tables["structure_priors"] = Table("Priors of the empty structure (the layout of Table 3.1) and where each came from",
-                                       ["parameter", "distribution", "values", "source"], prior_rows)
+        prior_rows.append(
+            [
+                key,
+                type(dist).__name__,
+                ", ".join(f"{k}={v:g}" for k, v in distribution_parameters(dist).items()),
+                prior.sources.get(key, ""),
+            ]
+        )
+    tables["structure_priors"] = Table(
+        "Priors of the empty structure (the layout of Table 3.1) and where each came from",
+        ["parameter", "distribution", "values", "source"],
+        prior_rows,
+    )
     occupant_rows = []
     for name, pm in result.prepared.models.items():
         for key, dist in pm.occupant_prior.blocks.items():
-            occupant_rows.append([name, key, type(dist).__name__,
-                                  ", ".join(f"{k}={v:g}" for k, v in distribution_parameters(dist).items()),
-                                  pm.occupant_prior.sources.get(key, "")])
+            occupant_rows.append(
+                [
+                    name,
+                    key,
+                    type(dist).__name__,
+                    ", ".join(f"{k}={v:g}" for k, v in distribution_parameters(dist).items()),
+                    pm.occupant_prior.sources.get(key, ""),
+                ]
+            )
         for d in pm.occupant_prior.derived:
-            occupant_rows.append([name, d.label, type(d.distribution).__name__,
-                                  ", ".join(f"{k}={v:g}" for k, v in distribution_parameters(d.distribution).items()),
-                                  f"derived prior ({pm.occupant_prior.description})"])
-    tables["occupant_priors"] = Table("Priors of the candidate occupant models and where each came from",
-                                      ["model", "parameter", "distribution", "values", "source"], occupant_rows)
-    tables["structure_posterior"] = _parameter_table("Empty structure: posterior moments", summary["structure"]["parameters"])
+            occupant_rows.append(
+                [
+                    name,
+                    d.label,
+                    type(d.distribution).__name__,
+                    ", ".join(f"{k}={v:g}" for k, v in distribution_parameters(d.distribution).items()),
+                    f"derived prior ({pm.occupant_prior.description})",
+                ]
+            )
+    tables["occupant_priors"] = Table(
+        "Priors of the candidate occupant models and where each came from",
+        ["model", "parameter", "distribution", "values", "source"],
+        occupant_rows,
+    )
+    tables["structure_posterior"] = _parameter_table(
+        "Empty structure: posterior moments", summary["structure"]["parameters"]
+    )
     for name, m in summary["models"].items():
         if m["status"] == "ok":
-            tables[f"posterior_{name}"] = _parameter_table(f"{name}: posterior moments (the layout of Tables 4.5, 4.7, 4.9-4.10, 4.15)",
-                                                            m["parameters"])
+            tables[f"posterior_{name}"] = _parameter_table(
+                f"{name}: posterior moments (the layout of Tables 4.5, 4.7, 4.9-4.10, 4.15)", m["parameters"]
+            )
     rows = []
     for name, m in summary["models"].items():
         if m["status"] != "ok" or not m.get("log_evidence"):
@@ -108,15 +138,40 @@ def _tables(summary: dict, result: StudyResult) -> dict[str, Table]:
             continue
         for method, e in m["log_evidence"].items():
             parts = e.get("log_prior_mass_parts", {})
-            rows.append([name, m["condition"], method, e["value"], e["error"], e["value_thesis_normalisation"],
-                         e["value_renormalised"], *(_part(parts, k) for k in ("stability", "derived", "constraints")),
-                         e["log_prior_mass"], e["n_evaluations"]])
+            rows.append(
+                [
+                    name,
+                    m["condition"],
+                    method,
+                    e["value"],
+                    e["error"],
+                    e["value_thesis_normalisation"],
+                    e["value_renormalised"],
+                    *(_part(parts, k) for k in ("stability", "derived", "constraints")),
+                    e["log_prior_mass"],
+                    e["n_evaluations"],
+                ]
+            )
     tables["evidence"] = Table(
         f"Log-evidence of each candidate (the layout of Table 4.11; the study reads it {summary['evidence_normalisation']}). "
         "The two readings differ by the log prior mass; its parts, each alone: the stable share of the prior, the "
         "derived priors' normalising constant, the share inside the constraints' bounds (– where a model has none)",
-        ["model", "condition", "method", "ln Z", "error", "ln Z, thesis' reading", "ln Z, renormalised",
-         "ln mass: stability", "ln mass: derived priors", "ln mass: constraints", "ln mass: all together", "evaluations"], rows)
+        [
+            "model",
+            "condition",
+            "method",
+            "ln Z",
+            "error",
+            "ln Z, thesis' reading",
+            "ln Z, renormalised",
+            "ln mass: stability",
+            "ln mass: derived priors",
+            "ln mass: constraints",
+            "ln mass: all together",
+            "evaluations",
+        ],
+        rows,
+    )
     for condition, sel in summary["model_selection"].items():
         order = sel["order"]
         if len(order) < 2:
@@ -125,11 +180,16 @@ def _tables(summary: dict, result: StudyResult) -> dict[str, Table]:
         tables[f"bayes_factors_{condition}"] = Table(
             f"2 ln K, condition {condition} (rows over columns; the layout of Table 4.12)",
             ["model (i) \\ model (j)", *order[1:]],
-            [[row, *[(matrix[row][col] if j > i else "") for j, col in enumerate(order[1:], start=1)]] for i, row in enumerate(order[:-1])])
+            [
+                [row, *[(matrix[row][col] if j > i else "") for j, col in enumerate(order[1:], start=1)]]
+                for i, row in enumerate(order[:-1])
+            ],
+        )
         tables[f"interpretation_{condition}"] = Table(
             f"Kass-Raftery reading, condition {condition} (the layout of Table 4.13)",
             ["numerator", "denominator", "2 ln K", "evidence against the denominator"],
-            [[x["numerator"], x["denominator"], x["two_ln_k"], x["label"]] for x in sel["interpretation"]])
+            [[x["numerator"], x["denominator"], x["two_ln_k"], x["label"]] for x in sel["interpretation"]],
+        )
     rows = []
     for condition, sel in summary["model_selection"].items():
         ranking = sel.get("prediction") or {}
@@ -138,16 +198,41 @@ def _tables(summary: dict, result: StudyResult) -> dict[str, Table]:
             h = heldout["models"][name] if heldout else {}
             scores = summary["models"][name]["predictive_scores"]
             l = scores["loo"] or {}
-            rows.append([name, condition, h.get("elpd", ""), h.get("se", ""), h.get("difference_from_best", ""),
-                         h.get("difference_se", ""), l.get("elpd", ""), l.get("se", ""), l.get("p_eff", ""),
-                         l.get("max_pareto_k", ""), summary["models"][name]["ppc_coverage"]])
+            rows.append(
+                [
+                    name,
+                    condition,
+                    h.get("elpd", ""),
+                    h.get("se", ""),
+                    h.get("difference_from_best", ""),
+                    h.get("difference_se", ""),
+                    l.get("elpd", ""),
+                    l.get("se", ""),
+                    l.get("p_eff", ""),
+                    l.get("max_pareto_k", ""),
+                    summary["models"][name]["ppc_coverage"],
+                ]
+            )
     if rows:
         tables["predictive_scores"] = Table(
             "Predictive scores (nats, higher is better): log score of the held-out hits D3 under each posterior, and "
             "PSIS-LOO on the calibration hits; differences from the condition's best, paired over points. The coverage "
             "of the 95 % band is a diagnostic, not a ranking",
-            ["model", "condition", "D3 elpd", "se", "behind best", "se of difference", "LOO elpd", "LOO se", "p_loo",
-             "max Pareto k", "D3 inside 95 % band"], rows)
+            [
+                "model",
+                "condition",
+                "D3 elpd",
+                "se",
+                "behind best",
+                "se of difference",
+                "LOO elpd",
+                "LOO se",
+                "p_loo",
+                "max Pareto k",
+                "D3 inside 95 % band",
+            ],
+            rows,
+        )
     for condition, sel in summary["model_selection"].items():
         sensitivity = sel.get("prior_sensitivity")
         if not sensitivity:
@@ -157,27 +242,63 @@ def _tables(summary: dict, result: StudyResult) -> dict[str, Table]:
             f"Change of 2 ln K when the controllers' uniform prior widths (Table 4.3) are scaled, condition {condition} "
             "(– where the scaled box would cut a model's posterior)",
             ["numerator", "denominator", "2 ln K", *(f"change at x{f}" for f in factors)],
-            [[x["numerator"], x["denominator"], x["two_ln_k"],
-              *(sensitivity[f]["change_2lnK"][x["numerator"]][x["denominator"]] for f in factors)]
-             for x in sel["interpretation"]])
+            [
+                [
+                    x["numerator"],
+                    x["denominator"],
+                    x["two_ln_k"],
+                    *(sensitivity[f]["change_2lnK"][x["numerator"]][x["denominator"]] for f in factors),
+                ]
+                for x in sel["interpretation"]
+            ],
+        )
     rows = []
     for i, mode in enumerate(summary["structure"]["modes"]):
-        rows.append(["empty", i + 1, mode["frequency_hz"]["mean"], mode["frequency_hz"]["hdi_95"],
-                     100 * mode["damping_ratio"]["mean"], [100 * x for x in mode["damping_ratio"]["hdi_95"]]])
+        rows.append(
+            [
+                "empty",
+                i + 1,
+                mode["frequency_hz"]["mean"],
+                mode["frequency_hz"]["hdi_95"],
+                100 * mode["damping_ratio"]["mean"],
+                [100 * x for x in mode["damping_ratio"]["hdi_95"]],
+            ]
+        )
     for name, m in summary["models"].items():
         for i, mode in enumerate(m.get("occupied_modes", [])):
-            rows.append([name, i + 1, mode["frequency_hz"]["mean"], mode["frequency_hz"]["hdi_95"],
-                         100 * mode["damping_ratio"]["mean"], [100 * x for x in mode["damping_ratio"]["hdi_95"]]])
+            rows.append(
+                [
+                    name,
+                    i + 1,
+                    mode["frequency_hz"]["mean"],
+                    mode["frequency_hz"]["hdi_95"],
+                    100 * mode["damping_ratio"]["mean"],
+                    [100 * x for x in mode["damping_ratio"]["hdi_95"]],
+                ]
+            )
         for i, mode in enumerate(m.get("occupant_modes", [])):
-            rows.append([name, f"occupant {i + 1}", mode["frequency_hz"]["mean"], mode["frequency_hz"]["hdi_95"],
-                         100 * mode["damping_ratio"]["mean"], [100 * x for x in mode["damping_ratio"]["hdi_95"]]])
-    tables["modes"] = Table("Natural frequency and damping ratio, empty and occupied (cf. Table 1.1); structural modes "
-                            "followed from the empty ones by continuation, the occupants' own modes labelled 'occupant'",
-                            ["model", "mode", "frequency [Hz]", "95 % HPD [Hz]", "damping ratio [%]", "95 % HPD [%]"], rows)
+            rows.append(
+                [
+                    name,
+                    f"occupant {i + 1}",
+                    mode["frequency_hz"]["mean"],
+                    mode["frequency_hz"]["hdi_95"],
+                    100 * mode["damping_ratio"]["mean"],
+                    [100 * x for x in mode["damping_ratio"]["hdi_95"]],
+                ]
+            )
+    tables["modes"] = Table(
+        "Natural frequency and damping ratio, empty and occupied (cf. Table 1.1); structural modes "
+        "followed from the empty ones by continuation, the occupants' own modes labelled 'occupant'",
+        ["model", "mode", "frequency [Hz]", "95 % HPD [Hz]", "damping ratio [%]", "95 % HPD [%]"],
+        rows,
+    )
     if summary["groups"]:
-        tables["groups"] = Table("Groups predicted from individual posteriors (eq. 4.2)",
-                                 ["group", "members", "points", "inside the 95 % band"],
-                                 [[g, " + ".join(v["members"]), v["n_points"], v["ppc_coverage"]] for g, v in summary["groups"].items()])
+        tables["groups"] = Table(
+            "Groups predicted from individual posteriors (eq. 4.2)",
+            ["group", "members", "points", "inside the 95 % band"],
+            [[g, " + ".join(v["members"]), v["n_points"], v["ppc_coverage"]] for g, v in summary["groups"].items()],
+        )
     del study
     return tables
 
@@ -192,13 +313,26 @@ def _frf_figure(result: StudyResult, best: dict[str, str]) -> bytes:
         lo, hi = obs.omega_rad_s.min(), obs.omega_rad_s.max()
         pad = 0.5 * (hi - lo)
         keep = (frf.omega_rad_s >= max(lo - pad, 0)) & (frf.omega_rad_s <= hi + pad)
-        ax.plot(frf.omega_rad_s[keep], np.abs(frf.h1[keep]), ".", ms=3, color=f"C{i}", label=plain(f"{name}: measured H1 (D2)"))
+        ax.plot(
+            frf.omega_rad_s[keep],
+            np.abs(frf.h1[keep]),
+            ".",
+            ms=3,
+            color=f"C{i}",
+            label=plain(f"{name}: measured H1 (D2)"),
+        )
         fit = result.structure if name == prepared.study.structure.condition else result.models.get(best.get(name, ""))
         if fit is not None:
             theta = fit.model_means()
             s = frf.s[keep]
-            ax.plot(frf.omega_rad_s[keep], np.abs(fit.model.evaluate(s, theta)), "-", lw=1, color=f"C{i}",
-                    label=plain(f"{name}: {'structure' if fit is result.structure else best[name]} (posterior mean)"))
+            ax.plot(
+                frf.omega_rad_s[keep],
+                np.abs(fit.model.evaluate(s, theta)),
+                "-",
+                lw=1,
+                color=f"C{i}",
+                label=plain(f"{name}: {'structure' if fit is result.structure else best[name]} (posterior mean)"),
+            )
     ax.set_yscale("log")
     ax.set_xlabel("angular frequency ω [rad/s]")
     ax.set_ylabel("|accelerance| [1/kg]")
@@ -335,7 +469,10 @@ def write_study_outputs(result: StudyResult, summary: dict, folder: Path, relati
             atomic_write_text(path, text)
             rel(path)
     best = {c: s["order"][0] for c, s in summary["model_selection"].items()}
-    figures: dict[str, bytes | None] = {"frf_empty_vs_occupied": _frf_figure(result, best), "bayes_factors": _bayes_figure(summary)}
+    figures: dict[str, bytes | None] = {
+        "frf_empty_vs_occupied": _frf_figure(result, best),
+        "bayes_factors": _bayes_figure(summary),
+    }
     for condition in summary["model_selection"]:
         figures[f"apparent_mass_{condition}"] = _apparent_mass_figure(result, condition)
     fits = {"structure": result.structure, **result.models}
@@ -343,11 +480,15 @@ def write_study_outputs(result: StudyResult, summary: dict, folder: Path, relati
         label = "empty structure" if name == "structure" else name
         figures[f"pair_{name}"] = pair_plot(r.samples(), r.names, title=f"{label}: posterior samples")
         figures[f"geweke_{name}"] = geweke_plot(r.mcmc.samples, r.names, title=f"{label}: Geweke z-scores")
-        figures[f"ppc_{name}"] = predictive_plot(r.predictive, title=f"{label}: predictive check on D3, "
-                                                       f"{100 * r.predictive.coverage:.0f} % inside")
+        figures[f"ppc_{name}"] = predictive_plot(
+            r.predictive, title=f"{label}: predictive check on D3, {100 * r.predictive.coverage:.0f} % inside"
+        )
     for name, g in result.groups.items():
-        figures[f"group_{name}"] = predictive_plot(g.check, title=f"{name} predicted from {' + '.join(g.members)}: "
-                                                         f"{100 * g.check.coverage:.0f} % inside (cf. Figure 4.22)")
+        figures[f"group_{name}"] = predictive_plot(
+            g.check,
+            title=f"{name} predicted from {' + '.join(g.members)}: "
+            f"{100 * g.check.coverage:.0f} % inside (cf. Figure 4.22)",
+        )
     if "crowd" in summary:
         figures["crowd_modes"] = _crowd_modes_figure(summary["crowd"])
         figures["crowd_frf"] = _crowd_frf_figure(summary["crowd"])
@@ -360,8 +501,9 @@ def write_study_outputs(result: StudyResult, summary: dict, folder: Path, relati
     for name, r in fits.items():
         path = folder / "posteriors" / f"{file_name(name)}.nc"
         # Thinned to what the diagnostics and the predictive scores need ([outputs] posterior_draws = "all": every draw).
-        save_netcdf(r.inference_data(max_draws=result.prepared.study.outputs.get("posterior_draws", POSTERIOR_FILE_DRAWS)),
-                    path)
+        save_netcdf(
+            r.inference_data(max_draws=result.prepared.study.outputs.get("posterior_draws", POSTERIOR_FILE_DRAWS)), path
+        )
         files.posteriors[name] = rel(path)
     return files
 

@@ -54,8 +54,19 @@ from .config import GroupSpec
 from .prepare import PreparedStudy, build_occupant
 from .schema import file_name
 
-__all__ = ["Checkpoints", "GroupPrediction", "StudyResult", "predict_group", "run_pipeline", "run_pipelines", "run_stage",
-           "stage_fingerprints", "stage_graph", "stage_seed", "worker_setup"]
+__all__ = [
+    "Checkpoints",
+    "GroupPrediction",
+    "StudyResult",
+    "predict_group",
+    "run_pipeline",
+    "run_pipelines",
+    "run_stage",
+    "stage_fingerprints",
+    "stage_graph",
+    "stage_seed",
+    "worker_setup",
+]
 
 logger = logging.getLogger(__name__)
 
@@ -70,9 +81,21 @@ def stage_seed(seed: int, stage: str) -> int:
 
 
 #: The result types a checkpoint may hold (nothing else is ever built from a file).
-_REGISTRY: dict[str, type] = {cls.__name__: cls for cls in (
-    UpdateResult, PreliminaryFit, TMCMCResult, MCMCResult, ParameterSummary, Convergence, PredictiveCheck, PredictiveScore,
-    EvidenceEstimate, BayesFactorTable)}
+_REGISTRY: dict[str, type] = {
+    cls.__name__: cls
+    for cls in (
+        UpdateResult,
+        PreliminaryFit,
+        TMCMCResult,
+        MCMCResult,
+        ParameterSummary,
+        Convergence,
+        PredictiveCheck,
+        PredictiveScore,
+        EvidenceEstimate,
+        BayesFactorTable,
+    )
+}
 #: Code, not data: rebuilt from the prepared study when a checkpoint is read.
 _CONTEXT = {TransferModel: "model", JointPrior: "prior", FRFLikelihood: "likelihood"}
 _PLACEHOLDERS = {"model": None, "prior": None, "likelihood": None}
@@ -99,7 +122,9 @@ class Checkpoints:
         for stage in self.fingerprints:
             name = f"{file_name(stage)}.npz"
             if name in names:
-                raise HsiloopError(f"stages '{names[name]}' and '{stage}' would share the checkpoint file {name}; rename one")
+                raise HsiloopError(
+                    f"stages '{names[name]}' and '{stage}' would share the checkpoint file {name}; rename one"
+                )
             names[name] = stage
         self._files = names
 
@@ -114,7 +139,9 @@ class Checkpoints:
             raise HsiloopError(f"{self.folder}: the checkpoint folder is a link or not a folder; refused")
         for entry in self.folder.iterdir():
             if entry.name not in self._files or entry.is_symlink() or not entry.is_file():
-                raise HsiloopError(f"{entry}: not a checkpoint of this study; refusing to resume (run without --resume)")
+                raise HsiloopError(
+                    f"{entry}: not a checkpoint of this study; refusing to resume (run without --resume)"
+                )
 
     def load(self, stage: str) -> tuple[Any, float] | None:
         """The stage's value (its model, prior and likelihood still to restore) and wall time, or None (not done)."""
@@ -133,8 +160,9 @@ class Checkpoints:
         """Write the stage's checkpoint atomically; return the value as a resumed run would read it (to restore)."""
         self.folder.mkdir(parents=True, exist_ok=True)
         header = {"stage": stage, "fingerprint": self.fingerprints[stage]}
-        data = write_checkpoint(self._path(stage), {"value": value, "seconds": float(seconds)}, header=header,
-                                context=_CONTEXT)
+        data = write_checkpoint(
+            self._path(stage), {"value": value, "seconds": float(seconds)}, header=header, context=_CONTEXT
+        )
         # Later stages get the copy read back, resumed or not: memory layout (a
         # view vs a contiguous copy) changes summation order in the last bit,
         # and a last bit can move a draw across a constraint.
@@ -169,18 +197,26 @@ def stage_fingerprints(prepared: PreparedStudy) -> dict[str, str]:
     out = {"structure": _digest("structure", common, raw["structure"], condition(study.structure.condition))}
     for name, pm in prepared.models.items():
         spec = pm.spec
-        out[f"model/{name}"] = _digest("model", common, out["structure"], raw["models"][name], spec.occupant_mass_kg,
-                                       condition(spec.condition))
+        out[f"model/{name}"] = _digest(
+            "model", common, out["structure"], raw["models"][name], spec.occupant_mass_kg, condition(spec.condition)
+        )
         out[f"evidence/{name}"] = _digest("evidence", out[f"model/{name}"], evidence)
     for g in study.groups:
-        out[f"group/{g.name}"] = _digest("group", common, out["structure"], raw["groups"][g.name],
-                                         [out[f"model/{m}"] for m in g.members], condition(g.condition))
+        out[f"group/{g.name}"] = _digest(
+            "group",
+            common,
+            out["structure"],
+            raw["groups"][g.name],
+            [out[f"model/{m}"] for m in g.members],
+            condition(g.condition),
+        )
     for stage, needs in stage_graph(prepared).items():
         if stage == "crowd":
             out[stage] = _digest("crowd", __version__, study.seed, raw["crowd"], [out[n] for n in needs])
         if stage.startswith("sensitivity/"):
-            out[stage] = _digest("sensitivity", evidence, raw.get("evidence", {}).get("prior_sensitivity"),
-                                 [out[n] for n in needs])
+            out[stage] = _digest(
+                "sensitivity", evidence, raw.get("evidence", {}).get("prior_sensitivity"), [out[n] for n in needs]
+            )
     return out
 
 
@@ -197,8 +233,9 @@ def _restore(prepared: PreparedStudy, stage: str, value: Any, values: Mapping[st
         model, condition = pm.model, pm.spec.condition
         spec = structure_prior_from(values["structure"]).merged(pm.occupant_prior)
     try:
-        return restore_update_result(value, model, spec, *prepared.conditions[condition].by_role(), settings=study.sampler,
-                                     error=study.error)
+        return restore_update_result(
+            value, model, spec, *prepared.conditions[condition].by_role(), settings=study.sampler, error=study.error
+        )
     except HsiloopError as exc:
         raise HsiloopError(f"checkpoint of {stage}: {exc}; run without --resume") from None
 
@@ -246,8 +283,16 @@ def _calibrate_structure(prepared: PreparedStudy) -> UpdateResult:
     start = None
     if study.structure.start is not None:
         start = np.array([study.structure.start[p.name] for p in prepared.structure.structure.parameters])
-    return calibrate(prepared.structure, prepared.structure_prior, *cond.by_role(), seed=stage_seed(study.seed, "structure"),
-                     settings=study.sampler, start=start, error=study.error, label="structure")
+    return calibrate(
+        prepared.structure,
+        prepared.structure_prior,
+        *cond.by_role(),
+        seed=stage_seed(study.seed, "structure"),
+        settings=study.sampler,
+        start=start,
+        error=study.error,
+        label="structure",
+    )
 
 
 def _calibrate_model(prepared: PreparedStudy, name: str, structure: UpdateResult) -> UpdateResult:
@@ -260,23 +305,44 @@ def _calibrate_model(prepared: PreparedStudy, name: str, structure: UpdateResult
         means = list(structure.model_means())
         occupant = pm.model.occupants[pm.spec.occupant_name]
         start = np.array(means + [pm.spec.start[p.name] for p in occupant.parameters])
-    return calibrate(pm.model, prior, *cond.by_role(), seed=stage_seed(study.seed, f"model/{name}"), settings=study.sampler,
-                     start=start, error=study.error, label=name)
+    return calibrate(
+        pm.model,
+        prior,
+        *cond.by_role(),
+        seed=stage_seed(study.seed, f"model/{name}"),
+        settings=study.sampler,
+        start=start,
+        error=study.error,
+        label=name,
+    )
 
 
 def _evidence(prepared: PreparedStudy, name: str, result: UpdateResult) -> dict[str, EvidenceEstimate]:
     e = prepared.study.evidence
-    return model_evidence(result, stage_seed(prepared.study.seed, f"evidence/{name}"), normalisation=e.normalisation,
-                          neval=e.neval, n_repeats=e.n_repeats, tmcmc_runs=e.tmcmc_runs, tmcmc_samples=e.tmcmc_samples,
-                          methods=e.methods)
+    return model_evidence(
+        result,
+        stage_seed(prepared.study.seed, f"evidence/{name}"),
+        normalisation=e.normalisation,
+        neval=e.neval,
+        n_repeats=e.n_repeats,
+        tmcmc_runs=e.tmcmc_runs,
+        tmcmc_samples=e.tmcmc_samples,
+        methods=e.methods,
+    )
 
 
 def _columns(result: UpdateResult, prefix: str) -> list[int]:
     return [i for i, n in enumerate(result.names) if n.startswith(prefix + ".")]
 
 
-def predict_group(prepared: PreparedStudy, group: GroupSpec, structure: UpdateResult,
-                  members: dict[str, UpdateResult], seed: int, n_draws: int = 4000) -> GroupPrediction:
+def predict_group(
+    prepared: PreparedStudy,
+    group: GroupSpec,
+    structure: UpdateResult,
+    members: dict[str, UpdateResult],
+    seed: int,
+    n_draws: int = 4000,
+) -> GroupPrediction:
     """Eq. 4.2: the members' controllers in parallel on the structure, each from its own posterior.
 
     The structure's parameters are draws of the empty structure's posterior; each
@@ -305,12 +371,19 @@ def predict_group(prepared: PreparedStudy, group: GroupSpec, structure: UpdateRe
     samples = np.column_stack([*columns, np.mean(sigmas, axis=0)])
     observations = prepared.conditions[group.condition].observations
     first = members[specs[0].name].likelihood
-    likelihood = FRFLikelihood(loop, list(observations), prepared.study.error, require_stable=True,
-                               gain_scatter=first.gain_scatter if taus else None,
-                               frequency_drift=first.frequency_drift if taus else None,
-                               decay_drift=first.decay_drift if taus else None)
+    likelihood = FRFLikelihood(
+        loop,
+        list(observations),
+        prepared.study.error,
+        require_stable=True,
+        gain_scatter=first.gain_scatter if taus else None,
+        frequency_drift=first.frequency_drift if taus else None,
+        decay_drift=first.decay_drift if taus else None,
+    )
     # The members' scales are those of one condition's hits: their mean per draw is the group's.
-    check = posterior_predictive(likelihood, samples, rng, n_draws=n, hit_scales=np.mean(taus, axis=0) if taus else None)
+    check = posterior_predictive(
+        likelihood, samples, rng, n_draws=n, hit_scales=np.mean(taus, axis=0) if taus else None
+    )
     return GroupPrediction(group.name, group.members, check, n)
 
 
@@ -340,12 +413,19 @@ def _run_stage(prepared: PreparedStudy, stage: str, inputs: dict[str, Any]) -> t
     elif kind == "sensitivity":
         e = prepared.study.evidence
         # Failed candidates are left out; the others' sensitivity still tells.
-        results = {m: inputs[f"model/{m}"] for m in _candidates(prepared, name) if not isinstance(inputs[f"model/{m}"], str)}
+        results = {
+            m: inputs[f"model/{m}"] for m in _candidates(prepared, name) if not isinstance(inputs[f"model/{m}"], str)
+        }
         if len(results) < 2:
             return f"fewer than two candidates calibrated on {name}", time.perf_counter() - start
         try:
-            value = prior_sensitivity(results, stage_seed(prepared.study.seed, stage), factors=e.prior_sensitivity,
-                                      normalisation=e.normalisation, neval=e.neval)
+            value = prior_sensitivity(
+                results,
+                stage_seed(prepared.study.seed, stage),
+                factors=e.prior_sensitivity,
+                normalisation=e.normalisation,
+                neval=e.neval,
+            )
         except HsiloopError as exc:
             logger.warning("prior sensitivity on %s failed: %s", name, exc)
             value = str(exc)
@@ -360,8 +440,14 @@ def _run_stage(prepared: PreparedStudy, stage: str, inputs: dict[str, Any]) -> t
     else:
         group = next(g for g in prepared.study.groups if g.name == name)
         members = {m: inputs[f"model/{m}"] for m in group.members}
-        value = predict_group(prepared, group, inputs["structure"], members, stage_seed(prepared.study.seed, stage),
-                              prepared.study.sampler.n_predictive)
+        value = predict_group(
+            prepared,
+            group,
+            inputs["structure"],
+            members,
+            stage_seed(prepared.study.seed, stage),
+            prepared.study.sampler.n_predictive,
+        )
     return value, time.perf_counter() - start
 
 
@@ -485,6 +571,7 @@ def run_pipelines(
     if executor is not None:
         _run_on(executor, prepared, max(1, workers), pending, running, ready, start, finish)
     elif workers <= 1:
+
         def run_here(i, stage, inputs):
             finish(i, stage, *run_stage(prepared[i], stage, inputs))
 
@@ -541,6 +628,7 @@ def _keep_completed(running, finish) -> None:
 
 def _run_on(executor: Executor, prepared, workers, pending, running, ready, start, finish) -> None:
     """The scheduling loop on a caller's executor (a Dask cluster, say), ``workers`` stages at a time."""
+
     def submit(i, stage, inputs):
         running[executor.submit(run_stage, prepared[i], stage, inputs)] = (i, stage)
 
@@ -576,8 +664,12 @@ def _run_pool(prepared, workers, pending, running, ready, start, finish) -> None
     from concurrent.futures import ProcessPoolExecutor
 
     before = set(multiprocessing.active_children())
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"), initializer=worker_setup,
-                               initargs=(os.getpid(), logging.getLogger("hsiloop").getEffectiveLevel()))
+    pool = ProcessPoolExecutor(
+        max_workers=workers,
+        mp_context=multiprocessing.get_context("spawn"),
+        initializer=worker_setup,
+        initargs=(os.getpid(), logging.getLogger("hsiloop").getEffectiveLevel()),
+    )
 
     def submit(i, stage, inputs):
         running[pool.submit(run_stage, prepared[i], stage, inputs)] = (i, stage)

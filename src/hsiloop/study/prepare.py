@@ -32,13 +32,27 @@ from ..measurements import FRF, MEASURED_LIKE, ImpactTest, Observation, Record, 
 from ..models import PD, PI, PID, SDOF, ClosedLoop, Mass, Occupant, PolesZeros, SDOFBody, TwoDOFBody
 from .config import FRFSpec, ModelSpec, PriorSource, RecordSpec, Study
 
-__all__ = ["Condition", "PreparedModel", "PreparedStudy", "build_occupant", "derive_structure_priors", "prepare", "read_record",
-           "record_priors"]
+__all__ = [
+    "Condition",
+    "PreparedModel",
+    "PreparedStudy",
+    "build_occupant",
+    "derive_structure_priors",
+    "prepare",
+    "read_record",
+    "record_priors",
+]
 
 logger = logging.getLogger(__name__)
 
-_OCCUPANTS: dict[str, type[Occupant]] = {"PD": PD, "PI": PI, "PID": PID, "Mass": Mass, "SDOFBody": SDOFBody,
-                                         "TwoDOFBody": TwoDOFBody}
+_OCCUPANTS: dict[str, type[Occupant]] = {
+    "PD": PD,
+    "PI": PI,
+    "PID": PID,
+    "Mass": Mass,
+    "SDOFBody": SDOFBody,
+    "TwoDOFBody": TwoDOFBody,
+}
 
 
 @dataclass(frozen=True)
@@ -119,12 +133,23 @@ def read_record(spec: RecordSpec) -> Record:
         if spec.format == "delimited":
             delimiter = o.get("delimiter", "," if spec.path.suffix.lower() == ".csv" else None)
             skip = o.get("skip_rows", 1 if spec.path.suffix.lower() == ".csv" else 0)
-            record = read_delimited(spec.path, force_column=o["force_column"], response_columns=o["response_columns"],
-                                    sampling_rate_hz=o.get("sampling_rate_hz"), time_column=o.get("time_column"),
-                                    delimiter=delimiter, skip_rows=skip)
+            record = read_delimited(
+                spec.path,
+                force_column=o["force_column"],
+                response_columns=o["response_columns"],
+                sampling_rate_hz=o.get("sampling_rate_hz"),
+                time_column=o.get("time_column"),
+                delimiter=delimiter,
+                skip_rows=skip,
+            )
         elif spec.format == "tdms":
-            record = read_tdms(spec.path, force_channel=o["force_channel"], response_channels=o["response_channels"],
-                               group=o.get("group"), sampling_rate_hz=o.get("sampling_rate_hz"))
+            record = read_tdms(
+                spec.path,
+                force_channel=o["force_channel"],
+                response_channels=o["response_channels"],
+                group=o.get("group"),
+                sampling_rate_hz=o.get("sampling_rate_hz"),
+            )
         else:
             record = read_uff58(spec.path, force_set=o.get("force_set"), response_sets=o.get("response_sets"))
     except HsiloopError as exc:
@@ -150,7 +175,11 @@ def _virtual_lab(study: Study) -> tuple[dict[str, list[Record]], tuple[str, ...]
     try:
         if lab["configuration"] == "A":
             occupant = lab.get("occupant")
-            occ = "default" if occupant is None else build_occupant(occupant["model"], {k: v for k, v in occupant.items() if k != "model"})
+            occ = (
+                "default"
+                if occupant is None
+                else build_occupant(occupant["model"], {k: v for k, v in occupant.items() if k != "model"})
+            )
             return thesis_conditions("A", lab["seed"], occupant=occ, test=test, n_hits=len(roles)), roles
         return thesis_conditions("B", lab["seed"], test=test, n_hits=len(roles)), roles
     except HsiloopError as exc:
@@ -174,8 +203,10 @@ def _conditions(study: Study, wanted: list[str] | None = None) -> dict[str, Cond
         simulated, lab_roles = _virtual_lab(study)
         missing = [c for c in wanted if c not in simulated]
         if missing:
-            raise HsiloopError(f"{study.source}: virtual lab configuration {study.data.virtual_lab['configuration']} has no "
-                               f"condition '{missing[0]}'; it has {', '.join(simulated)}")
+            raise HsiloopError(
+                f"{study.source}: virtual lab configuration {study.data.virtual_lab['configuration']} has no "
+                f"condition '{missing[0]}'; it has {', '.join(simulated)}"
+            )
         records = {c: simulated[c] for c in wanted}
         roles = {c: lab_roles for c in wanted}
     else:
@@ -192,19 +223,28 @@ def _conditions(study: Study, wanted: list[str] | None = None) -> dict[str, Cond
         for role, record in zip(roles[c], recs):
             where = f"{study.source}: condition '{c}', {role} ({record.source})"
             if settings.pretrigger_s >= record.duration_s:
-                raise HsiloopError(f"{where}: frf.pretrigger_s ({settings.pretrigger_s:g} s) must be shorter than the record "
-                                   f"({record.duration_s:g} s)")
+                raise HsiloopError(
+                    f"{where}: frf.pretrigger_s ({settings.pretrigger_s:g} s) must be shorter than the record "
+                    f"({record.duration_s:g} s)"
+                )
             try:
-                frf = estimate_frf([record], channel=settings.channel, exponential_tau_s=settings.exponential_tau_s,
-                                   force_window_s=settings.force_window_s, pretrigger_s=settings.pretrigger_s,
-                                   resample_to_hz=settings.resample_to_hz)
+                frf = estimate_frf(
+                    [record],
+                    channel=settings.channel,
+                    exponential_tau_s=settings.exponential_tau_s,
+                    force_window_s=settings.force_window_s,
+                    pretrigger_s=settings.pretrigger_s,
+                    resample_to_hz=settings.resample_to_hz,
+                )
             except HsiloopError as exc:
                 raise HsiloopError(f"{where}: {exc}") from None
             frfs.append(frf)
             band = _selection_band(settings)
             if band is not None and band[0] > 0 and record.duration_s * band[0] / (2 * np.pi) < 1.0:
-                raise HsiloopError(f"{where}: the record ({record.duration_s:g} s) is shorter than one period of the lowest "
-                                   f"frequency of the band ({band[0] / (2 * np.pi):.4g} Hz): its FRF's first line lies above it")
+                raise HsiloopError(
+                    f"{where}: the record ({record.duration_s:g} s) is shorter than one period of the lowest "
+                    f"frequency of the band ({band[0] / (2 * np.pi):.4g} Hz): its FRF's first line lies above it"
+                )
             observations.append(_observation(frf, settings, where))
         out[c] = Condition(c, tuple(recs), tuple(frfs), tuple(observations), settings, tuple(roles[c]))
     return out
@@ -216,30 +256,46 @@ def _sub(where: str, key: str) -> str:
     return f"{match[1]}.{key}{match[2] or ''}"
 
 
-def prior_spec(source: PriorSource, prefix: str, parameters: tuple[str, ...], *, occupant_mass_kg: float | None = None,
-               occupant: str | None = None) -> PriorSpec:
+def prior_spec(
+    source: PriorSource,
+    prefix: str,
+    parameters: tuple[str, ...],
+    *,
+    occupant_mass_kg: float | None = None,
+    occupant: str | None = None,
+) -> PriorSpec:
     """The PriorSpec of one component: a prior table (its entries for ``parameters``), inline overrides, derived
     priors and constraints replaced or removed, and a measured body mass."""
-    spec = PriorSpec(description=source.table or ("the records" if source.from_records else source.file or "study file"))
+    spec = PriorSpec(
+        description=source.table or ("the records" if source.from_records else source.file or "study file")
+    )
     if source.table is not None:
         table_params = [p for p in parameters if p in table_parameters(source.table)]
         spec = thesis_priors(source.table, prefix, table_params)
     for key, entry in source.entries.items():
         if key not in parameters:
-            raise HsiloopError(f"{_sub(source.where, key)}: not a parameter of this model; its parameters are {', '.join(parameters)}")
+            raise HsiloopError(
+                f"{_sub(source.where, key)}: not a parameter of this model; its parameters are {', '.join(parameters)}"
+            )
         spec.blocks[f"{prefix}.{key}"] = distribution_from_spec(entry, _sub(source.where, key))
-        spec.sources[f"{prefix}.{key}"] = entry.get("source", f"the priors file {source.file}" if source.file else "the study file")
+        spec.sources[f"{prefix}.{key}"] = entry.get(
+            "source", f"the priors file {source.file}" if source.file else "the study file"
+        )
     for key, entry in source.derived.items():
         if entry is None and not any(d.key == key for d in spec.derived):
-            raise HsiloopError(f"{_sub(source.where, f'derived.{key}')}: no such derived prior to remove; the priors have "
-                               f"{', '.join(d.key for d in spec.derived) or 'none'}")
+            raise HsiloopError(
+                f"{_sub(source.where, f'derived.{key}')}: no such derived prior to remove; the priors have "
+                f"{', '.join(d.key for d in spec.derived) or 'none'}"
+            )
         spec.derived = [d for d in spec.derived if d.key != key]
         if entry is not None:
             d = derived_prior(key, entry, prefix, f"{_sub(source.where, f'derived.{key}')}")
             unknown = [p.split(".", 1)[1] for p in d.parameters if p.split(".", 1)[1] not in parameters]
             if unknown:
-                raise HsiloopError(f"{_sub(source.where, f'derived.{key}')}: {unknown[0]} is not a parameter of this model; its "
-                                   f"parameters are {', '.join(parameters)}")
+                raise HsiloopError(
+                    f"{_sub(source.where, f'derived.{key}')}: {unknown[0]} is not a parameter of this model; its "
+                    f"parameters are {', '.join(parameters)}"
+                )
             spec.derived.append(d)
     for key, entry in source.constraints.items():
         if entry is None and not any(c.key == key for c in spec.constraints):
@@ -247,7 +303,9 @@ def prior_spec(source: PriorSource, prefix: str, parameters: tuple[str, ...], *,
         spec.constraints = [c for c in spec.constraints if c.key != key]
         if entry is not None:
             if occupant != "TwoDOFBody":
-                raise HsiloopError(f"{_sub(source.where, f'constraints.{key}')}: only the TwoDOFBody has modal damping ratios to bound")
+                raise HsiloopError(
+                    f"{_sub(source.where, f'constraints.{key}')}: only the TwoDOFBody has modal damping ratios to bound"
+                )
             spec.constraints.append(body_damping_constraint(prefix, entry["lower"], entry["upper"]))
     if occupant_mass_kg is not None:
         # A scale's reading; Falati's body (Table 1.2) is a third of the person.
@@ -258,12 +316,16 @@ def prior_spec(source: PriorSource, prefix: str, parameters: tuple[str, ...], *,
             spec.derived.append(replace(total_mass_prior([f"{prefix}.m1", f"{prefix}.m2"], measured), key="total_mass"))
         else:
             spec.blocks[f"{prefix}.m"] = measured
-        spec.sources[f"{prefix}.m"] = (f"the person's measured mass, {occupant_mass_kg:g} kg, sd 1 kg (a scale's reading)"
-                                       + (f", times {share:.4g}" if share != 1.0 else ""))
+        spec.sources[f"{prefix}.m"] = (
+            f"the person's measured mass, {occupant_mass_kg:g} kg, sd 1 kg (a scale's reading)"
+            + (f", times {share:.4g}" if share != 1.0 else "")
+        )
     missing = [p for p in parameters if f"{prefix}.{p}" not in spec.blocks]
     if missing:
-        raise HsiloopError(f"{source.where}: no prior for {', '.join(missing)}"
-                           + (f" (table {source.table} has none)" if source.table else ""))
+        raise HsiloopError(
+            f"{source.where}: no prior for {', '.join(missing)}"
+            + (f" (table {source.table} has none)" if source.table else "")
+        )
     return spec
 
 
@@ -273,7 +335,9 @@ def _check_start(model: ClosedLoop, prior: PriorSpec, theta: np.ndarray, where: 
     if not model.in_domain(theta[None, :])[0]:
         raise HsiloopError(f"{where}: the start {dict(zip(names, theta.tolist()))} is outside the model's domain")
     if not model.is_stable(theta)[()]:
-        raise HsiloopError(f"{where}: the start is unstable (Routh-Hurwitz); choose values for which the occupied structure is stable")
+        raise HsiloopError(
+            f"{where}: the start is unstable (Routh-Hurwitz); choose values for which the occupied structure is stable"
+        )
     if not np.isfinite(joint.log_density(theta[None, :])[0]):
         raise HsiloopError(f"{where}: the start has zero prior density (outside a prior's support or a constraint)")
 
@@ -286,8 +350,10 @@ def _check_prior(prior: PriorSpec, names: tuple[str, ...], where: str) -> None:
     for _ in range(10):  # a thin constraint may need many draws (Table 4.8's admits about half)
         if np.any(np.isfinite(joint.log_density(joint.sample_blocks(rng, 10_000)))):
             return
-    raise HsiloopError(f"{where}: none of 100,000 draws from the priors satisfies their derived priors and "
-                       "constraints; the priors contradict each other")
+    raise HsiloopError(
+        f"{where}: none of 100,000 draws from the priors satisfies their derived priors and "
+        "constraints; the priors contradict each other"
+    )
 
 
 def _selection_band(settings: FRFSpec) -> tuple[float, float] | None:
@@ -308,10 +374,17 @@ def derive_structure_priors(study: Study, condition: Condition) -> RecordPriors:
     s = study.structure
     hits = [i for i, role in enumerate(condition.roles) if role == "D1"]
     try:
-        return structure_priors([condition.records[i] for i in hits], [condition.frfs[i] for i in hits], model=s.kind,
-                                n_poles=s.options.get("n_poles", 2), n_zeros=s.options.get("n_zeros", 1),
-                                band_rad_s=_selection_band(condition.settings), inventory=s.inventory,
-                                channel=condition.settings.channel, condition=condition.name)
+        return structure_priors(
+            [condition.records[i] for i in hits],
+            [condition.frfs[i] for i in hits],
+            model=s.kind,
+            n_poles=s.options.get("n_poles", 2),
+            n_zeros=s.options.get("n_zeros", 1),
+            band_rad_s=_selection_band(condition.settings),
+            inventory=s.inventory,
+            channel=condition.settings.channel,
+            condition=condition.name,
+        )
     except HsiloopError as exc:
         raise HsiloopError(f"{s.priors.where}: from_records: {exc}") from None
 
@@ -339,7 +412,9 @@ def prepare(study: Study) -> PreparedStudy:
     if s.start is not None:
         unknown = [k for k in s.start if k not in names]
         if unknown or len(s.start) != len(names):
-            raise HsiloopError(f"{study.source}: structure.start: expected values for {', '.join(names)}, received {', '.join(s.start)}")
+            raise HsiloopError(
+                f"{study.source}: structure.start: expected values for {', '.join(names)}, received {', '.join(s.start)}"
+            )
         _check_start(empty, structure_prior, np.array([s.start[n] for n in names]), f"{study.source}: structure.start")
     structure_means = structure_prior.means(empty.parameter_names)
     models = {}
@@ -347,13 +422,17 @@ def prepare(study: Study) -> PreparedStudy:
         occupant = build_occupant(m.occupant)
         loop = ClosedLoop(structure, {m.occupant_name: occupant})
         occ_names = tuple(p.name for p in occupant.parameters)
-        occ_prior = prior_spec(m.priors, m.occupant_name, occ_names, occupant_mass_kg=m.occupant_mass_kg, occupant=m.occupant)
+        occ_prior = prior_spec(
+            m.priors, m.occupant_name, occ_names, occupant_mass_kg=m.occupant_mass_kg, occupant=m.occupant
+        )
         _check_prior(occ_prior, tuple(f"{m.occupant_name}.{n}" for n in occ_names), m.priors.where)
         if m.start is not None:
             unknown = [k for k in m.start if k not in occ_names]
             if unknown or len(m.start) != len(occ_names):
-                raise HsiloopError(f"{study.source}: models.{m.name}.start: expected values for {', '.join(occ_names)}, "
-                                   f"received {', '.join(m.start)}")
+                raise HsiloopError(
+                    f"{study.source}: models.{m.name}.start: expected values for {', '.join(occ_names)}, "
+                    f"received {', '.join(m.start)}"
+                )
             theta = np.concatenate([structure_means, [m.start[n] for n in occ_names]])
             _check_start(loop, structure_prior.merged(occ_prior), theta, f"{study.source}: models.{m.name}.start")
         models[m.name] = PreparedModel(m, loop, occ_prior)

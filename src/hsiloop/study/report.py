@@ -33,7 +33,9 @@ def _table(t: Table) -> str:
 
     def cell(v) -> str:
         text = _cell(v)
-        numeric = isinstance(v, (int, float)) or (isinstance(v, (list, tuple)) and all(isinstance(x, (int, float)) for x in v))
+        numeric = isinstance(v, (int, float)) or (
+            isinstance(v, (list, tuple)) and all(isinstance(x, (int, float)) for x in v)
+        )
         return f"<td>{_esc(text)}</td>" if numeric else f'<td class="t">{_esc(text)}</td>'
 
     body = "".join("<tr>" + "".join(cell(v) for v in row) + "</tr>" for row in t.rows)
@@ -44,8 +46,10 @@ def _figure(out_dir: Path, path: str | None, caption: str) -> str:
     if not path:
         return ""
     data = base64.b64encode((out_dir / path).read_bytes()).decode("ascii")
-    return (f'<figure><img alt="{_esc(caption)}" src="data:image/png;base64,{data}">'
-            f"<figcaption>{_esc(caption)} (file <code>{_esc(path)}</code>)</figcaption></figure>")
+    return (
+        f'<figure><img alt="{_esc(caption)}" src="data:image/png;base64,{data}">'
+        f"<figcaption>{_esc(caption)} (file <code>{_esc(path)}</code>)</figcaption></figure>"
+    )
 
 
 def _verdict(name: str, summary: dict) -> str:
@@ -56,19 +60,25 @@ def _verdict(name: str, summary: dict) -> str:
             continue
         p = sel["posterior_probability"][sel["best"]]
         text = " ".join(_esc(x) for x in verdict.sentences())
-        parts.append(f"On condition <b>{_esc(condition)}</b>: {text} Posterior probability of "
-                     f"{_esc(sel['best'])} {p:.3f} with equal prior probabilities ({_esc(sel['method'])} evidence).")
+        parts.append(
+            f"On condition <b>{_esc(condition)}</b>: {text} Posterior probability of "
+            f"{_esc(sel['best'])} {p:.3f} with equal prior probabilities ({_esc(sel['method'])} evidence)."
+        )
         other = sel.get("other_normalisation")
         if other:
             ob = other["best_over_next"]
-            reading = ("the thesis' reading of the stability constraint (prior not renormalised)"
-                       if other["normalisation"] == "thesis" else "the renormalised reading (prior renormalised over the "
-                       "stable and constrained region)")
-            parts.append(f"&nbsp;&nbsp;Under {reading} "
-                         f"the order is {_esc(' > '.join(other['order']))}: {_esc(other['order'][0])} by 2 ln K = "
-                         f"{ob['two_ln_k']:.1f} (<i>{_esc(ob['label'])}</i>). The two readings differ by each model's log "
-                         "prior mass: the share of its prior inside the stable region and inside its constraints and "
-                         "derived priors (table of evidences, column by column).")
+            reading = (
+                "the thesis' reading of the stability constraint (prior not renormalised)"
+                if other["normalisation"] == "thesis"
+                else "the renormalised reading (prior renormalised over the stable and constrained region)"
+            )
+            parts.append(
+                f"&nbsp;&nbsp;Under {reading} "
+                f"the order is {_esc(' > '.join(other['order']))}: {_esc(other['order'][0])} by 2 ln K = "
+                f"{ob['two_ln_k']:.1f} (<i>{_esc(ob['label'])}</i>). The two readings differ by each model's log "
+                "prior mass: the share of its prior inside the stable region and inside its constraints and "
+                "derived priors (table of evidences, column by column)."
+            )
     if not parts:
         return ""
     return '<p class="verdict">' + "<br>".join(parts) + "</p>"
@@ -90,73 +100,116 @@ def _study_section(out_dir: Path, name: str, summary: dict, files: StudyFiles) -
     conditions = "".join(
         f"<tr><td>{_esc(c)}</td><td>{v['n_points']}</td><td>{v['band_rad_s'][0]:.2f}–{v['band_rad_s'][1]:.2f}</td>"
         f"<td>{_esc(v['exponential_tau_s'] if v['exponential_tau_s'] is not None else 'none')}</td>"
-        f"<td class=\"t\">{_esc('; '.join(v['sources']))}</td></tr>" for c, v in summary["conditions"].items())
-    out = [f"<h2>Study: {_esc(name)}</h2>", f"<p>{_esc(summary['description'])}</p>" if summary["description"] else "",
-           _verdict(name, summary), _warnings(summary),
-           "<h3>What was measured</h3>",
-           "<p>Each condition has impact tests in three roles: D1 for the preliminary fit, D2 for the calibration, D3 held "
-           "out for the predictive check; a role may hold several hits. The FRF points used are those in the band "
-           f"below. Variability between hits: {_esc(summary.get('between_hits', ''))}.</p>",
-           "<table><caption>Conditions</caption><thead><tr><th>condition</th><th>points per record</th><th>band [rad/s]</th>"
-           f"<th>exponential window τ [s]</th><th>records</th></tr></thead><tbody>{conditions}</tbody></table>",
-           _figure(out_dir, f.get("frf_empty_vs_occupied"), "Measured FRFs (D2) and the posterior-mean models"),
-           "<h3>The empty structure</h3>", _table(t["structure_priors"]), _table(t["structure_posterior"]),
-           _figure(out_dir, f.get("ppc_structure"), "Empty structure: predictive check on D3"),
-           _figure(out_dir, f.get("pair_structure"), "Empty structure: posterior samples"),
-           "<h3>Candidate occupant models</h3>",
-           "<p>Each candidate is calibrated with the empty structure's posterior as the prior of the structure's "
-           f"parameters (eq. 2.11). Evidence normalisation: {_esc(summary['evidence_normalisation_note'])}.</p>",
-           _table(t["occupant_priors"]), _table(t["evidence"])]
+        f'<td class="t">{_esc("; ".join(v["sources"]))}</td></tr>'
+        for c, v in summary["conditions"].items()
+    )
+    out = [
+        f"<h2>Study: {_esc(name)}</h2>",
+        f"<p>{_esc(summary['description'])}</p>" if summary["description"] else "",
+        _verdict(name, summary),
+        _warnings(summary),
+        "<h3>What was measured</h3>",
+        (
+            "<p>Each condition has impact tests in three roles: D1 for the preliminary fit, D2 for the calibration, D3 held "
+            "out for the predictive check; a role may hold several hits. The FRF points used are those in the band "
+            f"below. Variability between hits: {_esc(summary.get('between_hits', ''))}.</p>"
+        ),
+        (
+            "<table><caption>Conditions</caption><thead><tr><th>condition</th><th>points per record</th><th>band [rad/s]</th>"
+            f"<th>exponential window τ [s]</th><th>records</th></tr></thead><tbody>{conditions}</tbody></table>"
+        ),
+        _figure(out_dir, f.get("frf_empty_vs_occupied"), "Measured FRFs (D2) and the posterior-mean models"),
+        "<h3>The empty structure</h3>",
+        _table(t["structure_priors"]),
+        _table(t["structure_posterior"]),
+        _figure(out_dir, f.get("ppc_structure"), "Empty structure: predictive check on D3"),
+        _figure(out_dir, f.get("pair_structure"), "Empty structure: posterior samples"),
+        "<h3>Candidate occupant models</h3>",
+        (
+            "<p>Each candidate is calibrated with the empty structure's posterior as the prior of the structure's "
+            f"parameters (eq. 2.11). Evidence normalisation: {_esc(summary['evidence_normalisation_note'])}.</p>"
+        ),
+        _table(t["occupant_priors"]),
+        _table(t["evidence"]),
+    ]
     for key in t:
         if key.startswith(("bayes_factors_", "interpretation_", "prior_sensitivity_")):
             out.append(_table(t[key]))
     out.append(_figure(out_dir, f.get("bayes_factors"), "2 ln K of the best model over each candidate"))
     if "predictive_scores" in t:
-        out += ["<p>The evidence ranks the models by how well their priors predicted the calibration data, so it moves "
+        out += [
+            (
+                "<p>The evidence ranks the models by how well their priors predicted the calibration data, so it moves "
                 "with prior widths; the log score of the held-out hits ranks their posteriors by how well they predict "
                 "a new hit, and PSIS-LOO does the same on the calibration hits (a Pareto k above 0.7 marks an "
                 "unreliable term). Both are proper scores: a model cannot score better by widening its band, which the "
-                "coverage of the 95 % band rewards.</p>", _table(t["predictive_scores"])]
+                "coverage of the 95 % band rewards.</p>"
+            ),
+            _table(t["predictive_scores"]),
+        ]
     for key in f:
         if key.startswith("apparent_mass_"):
-            out.append(_figure(out_dir, f[key], f"Apparent mass of each candidate over the fitted band, condition "
-                                                f"{key[len('apparent_mass_'):]}: models whose bands overlap the measured "
-                                                "points there cannot be told apart by these data"))
+            out.append(
+                _figure(
+                    out_dir,
+                    f[key],
+                    f"Apparent mass of each candidate over the fitted band, condition "
+                    f"{key[len('apparent_mass_') :]}: models whose bands overlap the measured "
+                    "points there cannot be told apart by these data",
+                )
+            )
     out += ["<h3>Occupied structure: natural frequency and damping</h3>", _table(t["modes"])]
     if "groups" in t:
-        out += ["<h3>Groups of people</h3>",
+        out += [
+            "<h3>Groups of people</h3>",
+            (
                 "<p>Each group's FRF is predicted with the members' controllers in parallel (eq. 4.2), each from its "
-                "own posterior, and compared with the group's three records, none of them used for fitting.</p>",
-                _table(t["groups"])]
+                "own posterior, and compared with the group's three records, none of them used for fitting.</p>"
+            ),
+            _table(t["groups"]),
+        ]
         out += [_figure(out_dir, f.get(f"group_{g}"), f"Group {g}: prediction and records") for g in summary["groups"]]
     if "crowd" in summary:
         c = summary["crowd"]
-        rows = "".join(f"<tr><td>{s['n_people']}</td><td>{r + 1}</td><td>{m['frequency_hz']['median']:.3f} "
-                       f"[{m['frequency_hz']['interval_95'][0]:.3f}, {m['frequency_hz']['interval_95'][1]:.3f}]</td>"
-                       f"<td>{100 * m['damping_ratio']['median']:.2f} [{100 * m['damping_ratio']['interval_95'][0]:.2f}, "
-                       f"{100 * m['damping_ratio']['interval_95'][1]:.2f}]</td></tr>"
-                       for s in c["sizes"] for r, m in enumerate(s["modes"]))
-        out += ["<h3>The crowd</h3>",
+        rows = "".join(
+            f"<tr><td>{s['n_people']}</td><td>{r + 1}</td><td>{m['frequency_hz']['median']:.3f} "
+            f"[{m['frequency_hz']['interval_95'][0]:.3f}, {m['frequency_hz']['interval_95'][1]:.3f}]</td>"
+            f"<td>{100 * m['damping_ratio']['median']:.2f} [{100 * m['damping_ratio']['interval_95'][0]:.2f}, "
+            f"{100 * m['damping_ratio']['interval_95'][1]:.2f}]</td></tr>"
+            for s in c["sizes"]
+            for r, m in enumerate(s["modes"])
+        )
+        out += [
+            "<h3>The crowd</h3>",
+            (
                 f"<p>{_esc(c['who'])}; {c['n_draws']} draw(s). Each occupied mode is followed from its empty mode "
-                "(one-to-one); medians and 95 % intervals over the draws.</p>",
+                "(one-to-one); medians and 95 % intervals over the draws.</p>"
+            ),
+            (
                 "<table><caption>Occupied modes by crowd size</caption><thead><tr><th>people</th><th>mode</th>"
-                f"<th>frequency [Hz]</th><th>damping ratio [%]</th></tr></thead><tbody>{rows}</tbody></table>",
-                _figure(out_dir, f.get("crowd_modes"), "Occupied modes against crowd size"),
-                _figure(out_dir, f.get("crowd_frf"), "The crowd's FRF")]
+                f"<th>frequency [Hz]</th><th>damping ratio [%]</th></tr></thead><tbody>{rows}</tbody></table>"
+            ),
+            _figure(out_dir, f.get("crowd_modes"), "Occupied modes against crowd size"),
+            _figure(out_dir, f.get("crowd_frf"), "The crowd's FRF"),
+        ]
     out.append("<h3>Each model in detail</h3>")
     for model, m in summary["models"].items():
         if m["status"] != "ok":
             out.append(f"<h4>{_esc(model)}</h4><p>Calibration failed: {_esc(m['reason'])}</p>")
             continue
         d = m["diagnostics"]
-        out.append(f"<h4>{_esc(model)} ({_esc(m['occupant'])} on condition {_esc(m['condition'])})</h4>"
-                   f"<p>max |Geweke z| {d['max_abs_geweke_z']:.2f}, min ESS {d['min_ess']:.0f}, max R-hat {d['max_rhat']:.3f}: "
-                   f"{'converged' if d['converged'] else 'not converged'}; {100 * m['ppc_coverage']:.0f} % of the held-out "
-                   "points inside the 95 % predictive band.</p>")
+        out.append(
+            f"<h4>{_esc(model)} ({_esc(m['occupant'])} on condition {_esc(m['condition'])})</h4>"
+            f"<p>max |Geweke z| {d['max_abs_geweke_z']:.2f}, min ESS {d['min_ess']:.0f}, max R-hat {d['max_rhat']:.3f}: "
+            f"{'converged' if d['converged'] else 'not converged'}; {100 * m['ppc_coverage']:.0f} % of the held-out "
+            "points inside the 95 % predictive band.</p>"
+        )
         out.append(_table(t[f"posterior_{model}"]))
-        out += [_figure(out_dir, f.get(f"ppc_{model}"), f"{model}: predictive check on D3"),
-                _figure(out_dir, f.get(f"pair_{model}"), f"{model}: posterior samples"),
-                _figure(out_dir, f.get(f"geweke_{model}"), f"{model}: Geweke z-scores")]
+        out += [
+            _figure(out_dir, f.get(f"ppc_{model}"), f"{model}: predictive check on D3"),
+            _figure(out_dir, f.get(f"pair_{model}"), f"{model}: posterior samples"),
+            _figure(out_dir, f.get(f"geweke_{model}"), f"{model}: Geweke z-scores"),
+        ]
     out.append(_figure(out_dir, f.get("geweke_structure"), "Empty structure: Geweke z-scores"))
     return "\n".join(x for x in out if x)
 
@@ -164,13 +217,19 @@ def _study_section(out_dir: Path, name: str, summary: dict, files: StudyFiles) -
 def render_report(out_dir: Path, summary: dict, files: dict[str, StudyFiles]) -> str:
     """The HTML text of the report of every study in ``summary``."""
     versions = ", ".join(f"{k} {v}" for k, v in summary["software"].items())
-    body = [f"<h1>hsiloop report</h1><p>Standing people modelled as feedback controllers (PD, PI, PID) and as "
+    body = [
+        (
+            f"<h1>hsiloop report</h1><p>Standing people modelled as feedback controllers (PD, PI, PID) and as "
             f"mass–spring–damper bodies, updated from impact tests by Bayesian inference and ranked by their "
             f"evidence. Studies: {_esc(', '.join(summary['studies']))}. Numbers in <code>summary.json</code> "
-            f"(schema version {summary['schema_version']}).</p>"]
+            f"(schema version {summary['schema_version']}).</p>"
+        )
+    ]
     for name, s in summary["studies"].items():
         body.append(_study_section(out_dir, name, s, files[name]))
     body.append(f"<h2>Software</h2><p>{_esc(versions)}. Total run time {summary['total_run_time_s']:.0f} s.</p>")
-    return ("<!DOCTYPE html><html lang=\"en\"><head><meta charset=\"utf-8\"><title>hsiloop report</title>"
-            f"<meta name=\"viewport\" content=\"width=device-width,initial-scale=1\"><style>{_STYLE}</style></head>"
-            f"<body>{''.join(body)}</body></html>")
+    return (
+        '<!DOCTYPE html><html lang="en"><head><meta charset="utf-8"><title>hsiloop report</title>'
+        f'<meta name="viewport" content="width=device-width,initial-scale=1"><style>{_STYLE}</style></head>'
+        f"<body>{''.join(body)}</body></html>"
+    )

@@ -55,10 +55,14 @@ def _check_output_folder(out: Path, resume: bool) -> None:
     marker = out / MARKER
     for inside in (marker, marker / "checkpoints", *(marker / "checkpoints").glob("*"), marker / "lock"):
         if inside.is_symlink():
-            raise HsiloopError(f"--out {out}: {inside} is a symbolic link; hsiloop never follows links inside its output "
-                               "folder (it could delete or overwrite what they point to); remove it or choose another folder")
+            raise HsiloopError(
+                f"--out {out}: {inside} is a symbolic link; hsiloop never follows links inside its output "
+                "folder (it could delete or overwrite what they point to); remove it or choose another folder"
+            )
     if out.is_dir() and any(out.iterdir()) and not (out / MARKER).is_dir():
-        raise HsiloopError(f"--out {out}: the folder is not empty and holds no earlier hsiloop run; choose another folder")
+        raise HsiloopError(
+            f"--out {out}: the folder is not empty and holds no earlier hsiloop run; choose another folder"
+        )
     if resume and not (out / MARKER).is_dir():
         logger.info("--resume: no earlier run in %s; starting from the beginning", out)
 
@@ -66,8 +70,14 @@ def _check_output_folder(out: Path, resume: bool) -> None:
 def _progress(total: int, enabled: bool):
     from tqdm.auto import tqdm
 
-    return tqdm(total=total, desc="hsiloop", unit="stage", disable=not enabled, dynamic_ncols=True,
-                bar_format="{desc}: {n}/{total} stages |{bar}| {elapsed} elapsed, ~{remaining} left  {postfix}")
+    return tqdm(
+        total=total,
+        desc="hsiloop",
+        unit="stage",
+        disable=not enabled,
+        dynamic_ncols=True,
+        bar_format="{desc}: {n}/{total} stages |{bar}| {elapsed} elapsed, ~{remaining} left  {postfix}",
+    )
 
 
 def default_workers() -> int:
@@ -122,8 +132,16 @@ def run_studies(
             out.mkdir(parents=True, exist_ok=True)
             (out / MARKER).mkdir(exist_ok=True)
             with folder_lock(out / MARKER / "lock", label=f"--out {out}"):
-                return _run_locked(prepared, out, resume=resume, progress=progress, workers=workers, began=began,
-                                   phases=phases, executor=executor)
+                return _run_locked(
+                    prepared,
+                    out,
+                    resume=resume,
+                    progress=progress,
+                    workers=workers,
+                    began=began,
+                    phases=phases,
+                    executor=executor,
+                )
     except OSError as exc:  # unwritable, inside a file, disk full, over a size limit: one line, never a traceback
         where = f" ({exc.filename})" if getattr(exc, "filename", None) else ""
         raise HsiloopError(f"--out {out}: cannot write the results: {exc.strerror or exc}{where}") from None
@@ -138,7 +156,7 @@ def _executor(scheduler: str | None):
     try:
         from distributed import Client
     except ImportError:
-        raise HsiloopError("--scheduler: Dask is not installed; pip install \"hsiloop[dask]\"") from None
+        raise HsiloopError('--scheduler: Dask is not installed; pip install "hsiloop[dask]"') from None
     try:
         client = Client(scheduler, timeout="10s")
     except (OSError, TimeoutError, ValueError) as exc:
@@ -149,8 +167,17 @@ def _executor(scheduler: str | None):
         client.close()
 
 
-def _run_locked(prepared: list[PreparedStudy], out: Path, *, resume: bool, progress: bool, workers: int | None,
-                began: float, phases: dict, executor=None) -> dict:
+def _run_locked(
+    prepared: list[PreparedStudy],
+    out: Path,
+    *,
+    resume: bool,
+    progress: bool,
+    workers: int | None,
+    began: float,
+    phases: dict,
+    executor=None,
+) -> dict:
     """The stages and the outputs, with the output folder locked."""
     for stale in _temporaries(out):  # a run killed in the middle of a write leaves its temporary file
         stale.unlink(missing_ok=True)
@@ -160,8 +187,10 @@ def _run_locked(prepared: list[PreparedStudy], out: Path, *, resume: bool, progr
         folder = out / study_folder_name(p.study)
         for inside in (folder, *(folder / sub for sub in ("tables", "figures", "posteriors"))):
             if inside.is_symlink():
-                raise HsiloopError(f"--out {out}: {inside} is a symbolic link; hsiloop never writes through links inside "
-                                   "its output folder; remove it or choose another folder")
+                raise HsiloopError(
+                    f"--out {out}: {inside} is a symbolic link; hsiloop never writes through links inside "
+                    "its output folder; remove it or choose another folder"
+                )
     for folder in folders:
         if not resume and folder.exists():
             shutil.rmtree(folder)  # checked above: neither it nor the folders above it are links
@@ -174,8 +203,12 @@ def _run_locked(prepared: list[PreparedStudy], out: Path, *, resume: bool, progr
     try:
         workers = default_workers() if workers is None else workers
         results: list[StudyResult] = run_pipelines(
-            prepared, [Checkpoints(f, stage_fingerprints(p), resume) for f, p in zip(folders, prepared)],
-            workers=workers, progress=tick, executor=executor)
+            prepared,
+            [Checkpoints(f, stage_fingerprints(p), resume) for f, p in zip(folders, prepared)],
+            workers=workers,
+            progress=tick,
+            executor=executor,
+        )
     finally:
         bar.close()
     phases["stages"] = time.perf_counter() - started
@@ -188,8 +221,11 @@ def _run_locked(prepared: list[PreparedStudy], out: Path, *, resume: bool, progr
         name = r.prepared.study.name
         summary["studies"][name] = s
         files[name] = f
-        s["files"] = {"tables": sorted(x for x in f.written if "/tables/" in x), "figures": f.figures,
-                      "posteriors": f.posteriors}
+        s["files"] = {
+            "tables": sorted(x for x in f.written if "/tables/" in x),
+            "figures": f.figures,
+            "posteriors": f.posteriors,
+        }
     phases["outputs"] = time.perf_counter() - writing
     summary["phase_times_s"] = phases
     summary["workers"] = workers
@@ -219,9 +255,12 @@ def _write_outputs(results: list[StudyResult], summaries: list[dict], out: Path,
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
 
-    with ProcessPoolExecutor(max_workers=min(workers, len(results)), mp_context=multiprocessing.get_context("spawn"),
-                             initializer=worker_setup,
-                             initargs=(os.getpid(), logging.getLogger("hsiloop").getEffectiveLevel())) as pool:
+    with ProcessPoolExecutor(
+        max_workers=min(workers, len(results)),
+        mp_context=multiprocessing.get_context("spawn"),
+        initializer=worker_setup,
+        initargs=(os.getpid(), logging.getLogger("hsiloop").getEffectiveLevel()),
+    ) as pool:
         futures = [pool.submit(write_study_outputs, r, s, f, out) for r, s, f in zip(results, summaries, folders)]
         return [future.result() for future in futures]
 

@@ -49,7 +49,7 @@ class LineIndex:
         table: list = []
         counts: dict[tuple, int] = {}
         for number, line in enumerate(text.splitlines(), start=1):
-            stripped = line.split("#", 1)[0] if "\"" not in line and "'" not in line else line
+            stripped = line.split("#", 1)[0] if '"' not in line and "'" not in line else line
             header = _HEADER.match(stripped)
             if header:
                 path = _split_key(header.group(2))
@@ -63,7 +63,7 @@ class LineIndex:
                 continue
             key = _KEY.match(stripped)
             if key:
-                self.lines.setdefault(tuple([*table, *_split_key(key.group(1))]), number)
+                self.lines.setdefault((*table, *_split_key(key.group(1))), number)
 
     def line(self, path: Sequence) -> int | None:
         """The line of ``path`` or of its longest defined prefix."""
@@ -81,7 +81,7 @@ class Where:
     def __init__(self, file: str, index: LineIndex, path: tuple = ()) -> None:
         self.file, self.index, self.path = file, index, path
 
-    def __truediv__(self, key) -> "Where":
+    def __truediv__(self, key) -> Where:
         return Where(self.file, self.index, (*self.path, key))
 
     def __str__(self) -> str:
@@ -146,7 +146,9 @@ class Where:
     def strings(self, value: Any, choices: Sequence[str] | None = None, *, allow_empty: bool = False) -> list[str]:
         """A list of strings, each one of ``choices`` if given."""
         if not isinstance(value, list) or (not value and not allow_empty):
-            raise self.error(f"expected a {'' if allow_empty else 'non-empty '}list of strings, received {_show(value)}")
+            raise self.error(
+                f"expected a {'' if allow_empty else 'non-empty '}list of strings, received {_show(value)}"
+            )
         return [(self / i).string(v, choices) for i, v in enumerate(value)]
 
 
@@ -198,5 +200,7 @@ def check_distinct_file_names(where: Where, kind: str, names: Iterable[str], res
     for name in names:
         key = file_name(name).lower()  # case-insensitive file systems (macOS, Windows) would merge them too
         if key in seen:
-            raise where.error(f"{kind} '{name}' and {seen[key]} would share the file name '{file_name(name)}'; rename one")
+            raise where.error(
+                f"{kind} '{name}' and {seen[key]} would share the file name '{file_name(name)}'; rename one"
+            )
         seen[key] = f"'{name}'"

@@ -49,15 +49,34 @@ def update_summary(result: UpdateResult) -> dict:
     """Parameters (mean, sd, 95 % HPD), diagnostics and predictive coverage of one calibration."""
     c = result.convergence
     return {
-        "parameters": {s.name: {"mean": s.mean, "sd": s.sd, "hdi_95": list(s.hdi_95), "ess_bulk": s.ess_bulk,
-                                "rhat": s.rhat, "geweke_z": s.max_abs_geweke_z} for s in result.summaries},
-        "diagnostics": {"max_abs_geweke_z": c.max_abs_geweke_z, "min_ess": c.min_ess, "max_rhat": c.max_rhat,
-                        "converged": bool(c.converged), "reasons": list(c.reasons)},
+        "parameters": {
+            s.name: {
+                "mean": s.mean,
+                "sd": s.sd,
+                "hdi_95": list(s.hdi_95),
+                "ess_bulk": s.ess_bulk,
+                "rhat": s.rhat,
+                "geweke_z": s.max_abs_geweke_z,
+            }
+            for s in result.summaries
+        },
+        "diagnostics": {
+            "max_abs_geweke_z": c.max_abs_geweke_z,
+            "min_ess": c.min_ess,
+            "max_rhat": c.max_rhat,
+            "converged": bool(c.converged),
+            "reasons": list(c.reasons),
+        },
         "ppc_coverage": float(result.predictive.coverage),
-        "preliminary_fit": {"rmse": float(result.fit.rmse), "theta": dict(zip(result.fit.names, map(float, result.fit.theta)))},
+        "preliminary_fit": {
+            "rmse": float(result.fit.rmse),
+            "theta": dict(zip(result.fit.names, map(float, result.fit.theta))),
+        },
         "n_draws": int(result.samples().shape[0]),
-        "predictive_scores": {"heldout_d3": None if result.heldout is None else result.heldout.as_dict(),
-                              "loo": None if result.loo is None else result.loo.as_dict()},
+        "predictive_scores": {
+            "heldout_d3": None if result.heldout is None else result.heldout.as_dict(),
+            "loo": None if result.loo is None else result.loo.as_dict(),
+        },
     }
 
 
@@ -71,8 +90,9 @@ def prediction_ranking(results: dict[str, UpdateResult]) -> dict:
     return out
 
 
-def occupied_modes(model: TransferModel, samples: NDArray, seed: int = 0,
-                   n_draws: int = 2000) -> tuple[list[dict[str, NDArray]], list[dict[str, NDArray]]]:
+def occupied_modes(
+    model: TransferModel, samples: NDArray, seed: int = 0, n_draws: int = 2000
+) -> tuple[list[dict[str, NDArray]], list[dict[str, NDArray]]]:
     """Per structural mode, the natural frequency [Hz] and damping ratio of each draw; and the occupants' own modes.
 
     A closed loop's structural modes are followed from the empty structure's
@@ -105,8 +125,10 @@ def occupied_modes(model: TransferModel, samples: NDArray, seed: int = 0,
 
 def mode_summary(draws: list[dict[str, NDArray]]) -> list[dict]:
     """Mean and 95 % HPD of each mode's frequency and damping ratio."""
-    return [{key: {"mean": float(np.mean(v)), "sd": float(np.std(v, ddof=1)), "hdi_95": _hdi(v)} for key, v in mode.items()}
-            for mode in draws]
+    return [
+        {key: {"mean": float(np.mean(v)), "sd": float(np.std(v, ddof=1)), "hdi_95": _hdi(v)} for key, v in mode.items()}
+        for mode in draws
+    ]
 
 
 def _finite(x: float) -> float | None:
@@ -141,17 +163,23 @@ def model_label(study_summary: dict, model: str) -> str:
 def between_hits_note(mode: str) -> str:
     """The model of the variability between hits, as the report states it."""
     if mode == "gain_and_drift":
-        return ("each hit has a gain of its own, Normal(1, gain_scatter^2), its frequencies scaled by 1 + delta, "
-                "delta ~ Normal(0, frequency_drift^2), and its decay rates raised by Delta ~ Normal(0, decay_drift^2) "
-                "rad/s (both drifts to first order), independent between hits; the effects and their three scales "
-                "(half-normal priors) are integrated out; D1's and D2's hits calibrate together, so the posterior "
-                "describes the structure's typical (population) value and D3 is predicted as a new hit")
+        return (
+            "each hit has a gain of its own, Normal(1, gain_scatter^2), its frequencies scaled by 1 + delta, "
+            "delta ~ Normal(0, frequency_drift^2), and its decay rates raised by Delta ~ Normal(0, decay_drift^2) "
+            "rad/s (both drifts to first order), independent between hits; the effects and their three scales "
+            "(half-normal priors) are integrated out; D1's and D2's hits calibrate together, so the posterior "
+            "describes the structure's typical (population) value and D3 is predicted as a new hit"
+        )
     if mode == "gain":
-        return ("each hit has a gain of its own, Normal(1, gain_scatter^2), independent between hits; the gains and "
-                "gain_scatter (half-normal prior) are integrated out; D1's and D2's hits calibrate together, so the "
-                "posterior describes the structure's typical (population) value and D3 is predicted as a new hit")
-    return ("the thesis' reading: every hit is the same structure; calibrated on D2 alone (over-confident when hits "
-            "scatter)")
+        return (
+            "each hit has a gain of its own, Normal(1, gain_scatter^2), independent between hits; the gains and "
+            "gain_scatter (half-normal prior) are integrated out; D1's and D2's hits calibrate together, so the "
+            "posterior describes the structure's typical (population) value and D3 is predicted as a new hit"
+        )
+    return (
+        "the thesis' reading: every hit is the same structure; calibrated on D2 alone (over-confident when hits "
+        "scatter)"
+    )
 
 
 def _band(values: NDArray) -> dict:
@@ -161,19 +189,39 @@ def _band(values: NDArray) -> dict:
 
 def crowd_summary(crowd, spec) -> dict:
     """The crowd stage's predictions: per crowd size, each occupied mode's median and 95 % interval over draws."""
-    out = {"who": crowd.who, "n_draws": int(crowd.natural_frequency_hz.shape[1]),
-           "empty_modes": [{"frequency_hz": float(f), "damping_ratio": float(z)}
-                           for f, z in zip(spec.natural_frequency_hz, spec.damping_ratio)],
-           "sizes": [{"scale": float(k), "n_people": int(n),
-                      "modes": [{"frequency_hz": _band(crowd.natural_frequency_hz[j, :, r]),
-                                 "damping_ratio": _band(crowd.damping_ratio[j, :, r])}
-                                for r in range(crowd.natural_frequency_hz.shape[2])]}
-                     for j, (k, n) in enumerate(zip(crowd.scale, crowd.n_people))]}
+    out = {
+        "who": crowd.who,
+        "n_draws": int(crowd.natural_frequency_hz.shape[1]),
+        "empty_modes": [
+            {"frequency_hz": float(f), "damping_ratio": float(z)}
+            for f, z in zip(spec.natural_frequency_hz, spec.damping_ratio)
+        ],
+        "sizes": [
+            {
+                "scale": float(k),
+                "n_people": int(n),
+                "modes": [
+                    {
+                        "frequency_hz": _band(crowd.natural_frequency_hz[j, :, r]),
+                        "damping_ratio": _band(crowd.damping_ratio[j, :, r]),
+                    }
+                    for r in range(crowd.natural_frequency_hz.shape[2])
+                ],
+            }
+            for j, (k, n) in enumerate(zip(crowd.scale, crowd.n_people))
+        ],
+    }
     if crowd.frf is not None:
         q = np.percentile(np.abs(crowd.frf), [2.5, 50, 97.5], axis=0)
-        out["frf"] = {"output": spec.frf["output"], "input": spec.frf["input"], "frequency_hz": crowd.frequency_hz.tolist(),
-                      "abs_lower_95": q[0].tolist(), "abs_median": q[1].tolist(), "abs_upper_95": q[2].tolist(),
-                      "abs_empty": np.abs(crowd.empty_frf).tolist()}
+        out["frf"] = {
+            "output": spec.frf["output"],
+            "input": spec.frf["input"],
+            "frequency_hz": crowd.frequency_hz.tolist(),
+            "abs_lower_95": q[0].tolist(),
+            "abs_median": q[1].tolist(),
+            "abs_upper_95": q[2].tolist(),
+            "abs_empty": np.abs(crowd.empty_frf).tolist(),
+        }
     return out
 
 
@@ -195,8 +243,10 @@ def validate_summary(summary: dict) -> None:
     errors = sorted(jsonschema.Draft202012Validator(schema).iter_errors(document), key=lambda e: list(e.path))
     if errors:
         first = errors[0]
-        raise HsiloopError(f"summary.json: {'/'.join(map(str, first.path)) or '(top)'}: {first.message}"
-                           + (f" (and {len(errors) - 1} more)" if len(errors) > 1 else ""))
+        raise HsiloopError(
+            f"summary.json: {'/'.join(map(str, first.path)) or '(top)'}: {first.message}"
+            + (f" (and {len(errors) - 1} more)" if len(errors) > 1 else "")
+        )
 
 
 def _plain(value):
@@ -234,17 +284,32 @@ def study_summary(result: StudyResult) -> dict:
     structure["condition"] = study.structure.condition
     structure["modes"] = mode_summary(empty_draws)
     prior = result.prepared.structure_prior
-    structure["priors"] = {key.removeprefix("structure."): {"distribution": type(dist).__name__, **distribution_parameters(dist),
-                                                             "source": prior.sources.get(key, "")}
-                           for key, dist in prior.blocks.items()}
+    structure["priors"] = {
+        key.removeprefix("structure."): {
+            "distribution": type(dist).__name__,
+            **distribution_parameters(dist),
+            "source": prior.sources.get(key, ""),
+        }
+        for key, dist in prior.blocks.items()
+    }
     rp = result.prepared.record_priors
     if rp is not None:
         structure["priors_from_records"] = {
-            "hits": list(rp.hits), "notes": list(rp.notes),
-            "modes": [{"kind": m.kind, "omega_rad_s": m.omega_rad_s, "omega_hits_rad_s": list(m.omega_hits_rad_s),
-                       "half_power_damping_ratio": m.damping_ratio, "apparent_damping_ratio": m.apparent_damping_ratio,
-                       "window_damping_ratio": m.window_damping_ratio} for m in rp.modes],
-            "free_decay_damping_ratios": [[d.damping_ratio for d in decays] for decays in rp.decays]}
+            "hits": list(rp.hits),
+            "notes": list(rp.notes),
+            "modes": [
+                {
+                    "kind": m.kind,
+                    "omega_rad_s": m.omega_rad_s,
+                    "omega_hits_rad_s": list(m.omega_hits_rad_s),
+                    "half_power_damping_ratio": m.damping_ratio,
+                    "apparent_damping_ratio": m.apparent_damping_ratio,
+                    "window_damping_ratio": m.window_damping_ratio,
+                }
+                for m in rp.modes
+            ],
+            "free_decay_damping_ratios": [[d.damping_ratio for d in decays] for decays in rp.decays],
+        }
     models: dict = {}
     for spec in study.models:
         name = spec.name
@@ -269,8 +334,11 @@ def study_summary(result: StudyResult) -> dict:
     selection: dict = {}
     method = study.evidence.methods[0]
     for condition in conditions:
-        values = {m.name: result.evidence[m.name][method].log_evidence for m in study.models
-                  if m.condition == condition and m.name in result.evidence}
+        values = {
+            m.name: result.evidence[m.name][method].log_evidence
+            for m in study.models
+            if m.condition == condition and m.name in result.evidence
+        }
         if not values:
             continue
         if len(values) == 1:
@@ -286,36 +354,66 @@ def study_summary(result: StudyResult) -> dict:
         other_table = bayes_factor_table(other_values) if all(np.isfinite(v) for v in other_values.values()) else None
         for row in table.models:
             matrix[row] = dict(table.two_ln_k[row])
-        selection[condition].update({
-            "method": method,
-            "order": list(table.models),
-            "posterior_probability": table.posterior_probability,
-            "interpretation": [{"numerator": a, "denominator": b, "two_ln_k": v, "label": lab} for a, b, v, lab in table.upper_triangle()],
-            "best": table.models[0],
-            "best_over_next": {"two_ln_k": table.two_ln_k[table.models[0]][table.models[1]],
-                               "label": kass_raftery(table.two_ln_k[table.models[0]][table.models[1]])},
-            "other_normalisation": None if other_table is None else {
-                "normalisation": other_name,
-                "order": list(other_table.models),
-                "bayes_factors_2lnK": other_table.two_ln_k,
-                "best_over_next": {"two_ln_k": other_table.two_ln_k[other_table.models[0]][other_table.models[1]],
-                                   "label": kass_raftery(other_table.two_ln_k[other_table.models[0]][other_table.models[1]])},
-            },
-        })
+        selection[condition].update(
+            {
+                "method": method,
+                "order": list(table.models),
+                "posterior_probability": table.posterior_probability,
+                "interpretation": [
+                    {"numerator": a, "denominator": b, "two_ln_k": v, "label": lab}
+                    for a, b, v, lab in table.upper_triangle()
+                ],
+                "best": table.models[0],
+                "best_over_next": {
+                    "two_ln_k": table.two_ln_k[table.models[0]][table.models[1]],
+                    "label": kass_raftery(table.two_ln_k[table.models[0]][table.models[1]]),
+                },
+                "other_normalisation": None
+                if other_table is None
+                else {
+                    "normalisation": other_name,
+                    "order": list(other_table.models),
+                    "bayes_factors_2lnK": other_table.two_ln_k,
+                    "best_over_next": {
+                        "two_ln_k": other_table.two_ln_k[other_table.models[0]][other_table.models[1]],
+                        "label": kass_raftery(other_table.two_ln_k[other_table.models[0]][other_table.models[1]]),
+                    },
+                },
+            }
+        )
     for condition, value in result.sensitivity.items():
         if condition in selection:
             selection[condition]["prior_sensitivity"] = {
-                f"{factor:g}": {"change_2lnK": value[factor]["change"], "scaled_parameters": value[factor]["scaled"],
-                                "posterior_cut": value[factor]["cut"]}
-                for factor in value if factor != "base"}
-    groups = {name: {"members": list(g.members), "ppc_coverage": float(g.check.coverage), "n_points": int(g.check.inside.size),
-                     "n_draws": g.n_draws} for name, g in result.groups.items()}
-    observations = {c: {"n_points": int(cond.observations[0].values.size),
-                        "band_rad_s": [float(cond.observations[0].omega_rad_s.min()), float(cond.observations[0].omega_rad_s.max())],
-                        "exponential_tau_s": cond.settings.exponential_tau_s,
-                        "roles": list(cond.roles),
-                        "sources": [r.source for r in cond.records]}
-                    for c, cond in result.prepared.conditions.items()}
+                f"{factor:g}": {
+                    "change_2lnK": value[factor]["change"],
+                    "scaled_parameters": value[factor]["scaled"],
+                    "posterior_cut": value[factor]["cut"],
+                }
+                for factor in value
+                if factor != "base"
+            }
+    groups = {
+        name: {
+            "members": list(g.members),
+            "ppc_coverage": float(g.check.coverage),
+            "n_points": int(g.check.inside.size),
+            "n_draws": g.n_draws,
+        }
+        for name, g in result.groups.items()
+    }
+    observations = {
+        c: {
+            "n_points": int(cond.observations[0].values.size),
+            "band_rad_s": [
+                float(cond.observations[0].omega_rad_s.min()),
+                float(cond.observations[0].omega_rad_s.max()),
+            ],
+            "exponential_tau_s": cond.settings.exponential_tau_s,
+            "roles": list(cond.roles),
+            "sources": [r.source for r in cond.records],
+        }
+        for c, cond in result.prepared.conditions.items()
+    }
     out = {
         "description": study.description,
         "source": study.source,
@@ -325,7 +423,8 @@ def study_summary(result: StudyResult) -> dict:
         "evidence_normalisation_note": (
             "prior renormalised over the stable region (its mass estimated and reported as log_prior_mass)"
             if study.evidence.normalisation == "renormalised"
-            else "thesis reading: prior density zero where unstable, not renormalised"),
+            else "thesis reading: prior density zero where unstable, not renormalised"
+        ),
         "conditions": observations,
         "structure": structure,
         "models": models,
@@ -336,14 +435,21 @@ def study_summary(result: StudyResult) -> dict:
         **({"crowd": crowd_summary(result.crowd, study.crowd)} if result.crowd is not None else {}),
         "failures": dict(result.failures),
         "between_hits": between_hits_note(study.sampler.between_hits),
-        "warnings": [*result.prepared.warnings,
-                     *result_doubts(result.structure, result.models, result.groups, result.failures)],
+        "warnings": [
+            *result.prepared.warnings,
+            *result_doubts(result.structure, result.models, result.groups, result.failures),
+        ],
         "run_times_s": {k: float(v) for k, v in result.seconds.items()},
     }
     for condition, sel in selection.items():
         verdict = condition_verdict(out, condition)
         if verdict is not None:
-            sel["verdict"] = {"text": verdict.text(), "evidence_best": verdict.evidence_best,
-                              "prediction_best": verdict.prediction_best, "evidence_tied": verdict.evidence_tied,
-                              "prediction_tied": verdict.prediction_tied, "provisional": list(verdict.provisional)}
+            sel["verdict"] = {
+                "text": verdict.text(),
+                "evidence_best": verdict.evidence_best,
+                "prediction_best": verdict.prediction_best,
+                "evidence_tied": verdict.evidence_tied,
+                "prediction_tied": verdict.prediction_tied,
+                "provisional": list(verdict.provisional),
+            }
     return out

@@ -95,29 +95,43 @@ class Verdict:
     def sentences(self) -> list[str]:
         """The verdict as plain sentences: evidence, prediction, whether the data tell, and why it is provisional."""
         best, runner = self.evidence_order[0], self.evidence_order[1]
-        reading = "prior renormalised over the stable region" if self.normalisation == "renormalised" else "the thesis' normalisation"
+        reading = (
+            "prior renormalised over the stable region"
+            if self.normalisation == "renormalised"
+            else "the thesis' normalisation"
+        )
         out = []
         if self.evidence_tied:
-            out.append(f"By evidence ({reading}) {self._name(best)} and {self._name(runner)} cannot be told apart "
-                       f"(2 ln K = {self.two_ln_k:.1f}).")
+            out.append(
+                f"By evidence ({reading}) {self._name(best)} and {self._name(runner)} cannot be told apart "
+                f"(2 ln K = {self.two_ln_k:.1f})."
+            )
         else:
             firmness = f"{self.label}, provisional" if self.provisional else self.label
-            out.append(f"By evidence ({reading}) the best model is {self._name(best)}: 2 ln K = {self.two_ln_k:.1f} over "
-                       f"{self._name(runner)} ({firmness}).")
+            out.append(
+                f"By evidence ({reading}) the best model is {self._name(best)}: 2 ln K = {self.two_ln_k:.1f} over "
+                f"{self._name(runner)} ({firmness})."
+            )
         if self.prediction_order and len(self.prediction_order) > 1:
             p_best, p_runner = self.prediction_order[0], self.prediction_order[1]
             diff = f"{self.prediction_difference:.1f} ± {self.prediction_se:.1f} nats"
             if self.prediction_tied:
-                out.append(f"By prediction (log score of the held-out hits D3) {self._name(p_best)} and {self._name(p_runner)} "
-                           f"cannot be told apart ({p_best} ahead by {diff}, within {TIE_N_SE:g} standard errors).")
+                out.append(
+                    f"By prediction (log score of the held-out hits D3) {self._name(p_best)} and {self._name(p_runner)} "
+                    f"cannot be told apart ({p_best} ahead by {diff}, within {TIE_N_SE:g} standard errors)."
+                )
             else:
-                out.append(f"By prediction (log score of the held-out hits D3) the best model is {self._name(p_best)}, "
-                           f"{diff} ahead of {self._name(p_runner)}.")
+                out.append(
+                    f"By prediction (log score of the held-out hits D3) the best model is {self._name(p_best)}, "
+                    f"{diff} ahead of {self._name(p_runner)}."
+                )
             if self.loo_best is not None and self.loo_best != p_best:
                 out.append(f"PSIS-LOO on the calibration hits prefers {self._name(self.loo_best)}.")
             if p_best != best and not self.prediction_tied:
-                out.append(f"Evidence and prediction disagree: {best}'s advantage in evidence comes from its prior, "
-                           f"not from predicting a new hit better than {p_best}.")
+                out.append(
+                    f"Evidence and prediction disagree: {best}'s advantage in evidence comes from its prior, "
+                    f"not from predicting a new hit better than {p_best}."
+                )
         out.append(self._tell())
         if self.provisional:
             out.append("Provisional: " + "; ".join(self.provisional) + ".")
@@ -127,8 +141,10 @@ class Verdict:
         best, runner = self.evidence_order[0], self.evidence_order[1]
         if self.prediction_order and len(self.prediction_order) > 1 and self.prediction_tied:
             a, b = self.prediction_order[0], self.prediction_order[1]
-            return (f"The held-out data cannot tell {a} from {b}: their predicted FRFs agree within the noise over the "
-                    "measured band (see the apparent masses); a choice between them rests on the priors.")
+            return (
+                f"The held-out data cannot tell {a} from {b}: their predicted FRFs agree within the noise over the "
+                "measured band (see the apparent masses); a choice between them rests on the priors."
+            )
         if self.evidence_tied:
             return f"The data cannot tell {best} from {runner}."
         return "The data tell the leaders apart."
@@ -168,18 +184,33 @@ def condition_verdict(summary: dict, condition: str) -> Verdict | None:
         second = prediction["models"][p_order[1]]
         p_diff, p_se = float(second["difference_from_best"]), float(second["difference_se"])
     leaders = {best, runner, *p_order[:1]}
-    unconverged = tuple(sorted(m for m in leaders if models.get(m, {}).get("status") == "ok"
-                               and not models[m]["diagnostics"]["converged"]))
+    unconverged = tuple(
+        sorted(
+            m for m in leaders if models.get(m, {}).get("status") == "ok" and not models[m]["diagnostics"]["converged"]
+        )
+    )
     reasons = [f"{m}'s chains did not converge" for m in unconverged]
     other = selection.get("other_normalisation")
     if other and other["order"][0] != best:
         ob = other["best_over_next"]
         reading = "the thesis' reading" if other["normalisation"] == "thesis" else "the renormalised reading"
-        reasons.append(f"{reading} of the stability constraint picks {other['order'][0]} instead "
-                       f"(2 ln K = {ob['two_ln_k']:.1f} over {other['order'][1]})")
+        reasons.append(
+            f"{reading} of the stability constraint picks {other['order'][0]} instead "
+            f"(2 ln K = {ob['two_ln_k']:.1f} over {other['order'][1]})"
+        )
     reasons += _sensitivity_reasons(selection, best, summary["bayes_factors_2lnK"])
     for m in (best, runner):
         if models.get(m, {}).get("evidence_methods_agree") is False:
             reasons.append(f"the two evidence methods disagree on {m}'s ln Z")
-    return Verdict(condition, order, two_ln_k, summary["evidence_normalisation"], p_order, p_diff, p_se,
-                   loo["order"][0] if loo else None, tuple(reasons), unconverged)
+    return Verdict(
+        condition,
+        order,
+        two_ln_k,
+        summary["evidence_normalisation"],
+        p_order,
+        p_diff,
+        p_se,
+        loo["order"][0] if loo else None,
+        tuple(reasons),
+        unconverged,
+    )

@@ -1,0 +1,32 @@
+"""Quality gates (issue 13): the code passes ruff's checks (private members stay in their module: SLF001) and is
+formatted as ruff formats it. ruff is pinned in the test extra, so the gate means the same everywhere."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+PATHS = ["src", "tests", "benchmarks"]
+
+
+def _ruff(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "ruff", *args, *PATHS],
+        cwd=ROOT,
+        check=False,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+
+
+def test_ruff_check_passes():
+    proc = _ruff("check", "--output-format", "concise")
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+
+
+def test_the_code_is_formatted():
+    proc = _ruff("format", "--check")
+    assert proc.returncode == 0, proc.stdout + proc.stderr
