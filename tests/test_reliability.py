@@ -479,3 +479,13 @@ def test_a_record_shorter_than_one_period_of_its_band_is_refused(tmp_path):
     study.write_text(text)
     with pytest.raises(HsiloopError, match="shorter than one period of the lowest frequency"):
         prepare(load_study(study))
+
+
+def test_a_record_above_the_size_limit_is_refused_before_reading(tmp_path):
+    from hsiloop.io.files import MAX_RECORD_BYTES
+
+    big = tmp_path / "huge.csv"
+    with open(big, "wb") as handle:  # sparse: the size without the disk space
+        handle.truncate(MAX_RECORD_BYTES + 1)
+    with pytest.raises(HsiloopError, match="above the limit of 512 MiB"):
+        prepare(load_study(_records_study(tmp_path, "huge.csv")))
