@@ -489,3 +489,42 @@ def test_a_record_above_the_size_limit_is_refused_before_reading(tmp_path):
         handle.truncate(MAX_RECORD_BYTES + 1)
     with pytest.raises(HsiloopError, match="above the limit of 512 MiB"):
         prepare(load_study(_records_study(tmp_path, "huge.csv")))
+
+
+@pytest.mark.slow
+def test_ctrl_c_on_a_two_worker_run_is_one_line_keeps_completed_stages_and_leaves_no_worker(tmp_path):
+    """SIGINT to the whole process group, as a terminal's Ctrl-C sends it: the workers ignore it, the parent stops
+    them at once; one line on stderr, exit 130, completed checkpoints kept, and --resume finishes the run."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    study = _study(tmp_path)
+    slow = (
+        study.read_text()
+        .replace("n_iterations = 400", "n_iterations = 40000")
+        .replace("max_iterations = 400", "max_iterations = 40000")
+    )
+    study.write_text(slow.replace("n_tmcmc = 200", "n_tmcmc = 2000"))
+    out = tmp_path / "out"
+    command = [sys.executable, "-m", "hsiloop.cli", "run", str(study), "--out", str(out), "--quiet", "--workers", "2"]
+    proc = subprocess.Popen(command, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    checkpoints = out / CHECKPOINTS
+    deadline = time.monotonic() + 300
+    while not list(checkpoints.glob("model_*.npz")) and time.monotonic() < deadline and proc.poll() is None:
+        time.sleep(0.2)
+    assert proc.poll() is None, "the run ended before it could be interrupted"
+    done = {p.name for p in checkpoints.iterdir()}
+    from .test_study import _children_of, _command_line
+
+    workers = [p for p in _children_of(proc.pid) if "spawn_main" in _command_line(p)]
+    assert len(workers) == 2
+    os.killpg(proc.pid, signal.SIGINT)
+    signalled = time.monotonic()
+    _, err = proc.communicate(timeout=60)
+    assert time.monotonic() - signalled < 2.0
+    assert proc.returncode == 130 and len(err.strip().splitlines()) == 1 and "--resume" in err
+    assert done <= {p.name for p in checkpoints.iterdir()}
+    time.sleep(1.5)
+    assert [w for w in workers if "spawn_main" in _command_line(w)] == []  # no worker left behind
