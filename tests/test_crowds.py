@@ -325,3 +325,18 @@ def test_a_reference_crowd_needs_no_calibration(tmp_path):
     result = run_crowd(prepared, {}, seed=1)
     assert result.natural_frequency_hz.shape == (3, 1, 2)  # one draw: the reference is deterministic
     assert "istructe_passive" in result.who
+
+
+def test_continuation_from_another_crowd_finds_the_same_modes():
+    rng = np.random.default_rng(11)
+    floor = ModalStructure.from_mdof(*_chain(), {f"dof{i}": i for i in range(4)})
+    psi = floor.mass_normalised([f"dof{i % 4}" for i in range(60)])
+    theta_a = np.column_stack([rng.uniform(20, 130, 60), rng.uniform(0.05, 1.2, 60)])
+    theta_b = np.column_stack([rng.uniform(20, 130, 60), rng.uniform(0.05, 1.2, 60)])
+    a = Crowd(floor, [OccupantGroup(PI(), theta_a, psi)])
+    b = Crowd(floor, [OccupantGroup(PI(), theta_b, psi)])
+    cold = b.modes().pole
+    warm = b.modes(start=(a, a.modes().pole), initial_step=1.0).pole
+    np.testing.assert_allclose(warm, cold, rtol=1e-9)
+    with pytest.raises(HsiloopError, match="same structure"):
+        b.modes(start=(Crowd(ModalStructure.from_sdof(m=1.0, c=0.1, k=1.0), []), cold[:1]))

@@ -195,16 +195,23 @@ class Crowd:
         system[:, idx, idx] += self.structure.modal_stiffness(s) / s[:, None] ** 2
         return np.linalg.solve(system, np.broadcast_to(psi_i, (s.size, psi_i.size))[..., None])[..., 0] @ psi_o
 
-    def _newton(self, s: NDArray, scale: float, tolerance: float, max_iterations: int) -> tuple[NDArray, bool]:
-        """Newton's method on det(D(s)) from ``s`` (one start per mode), the crowd scaled by ``scale``."""
+    def _newton(
+        self, s: NDArray, scale: float, tolerance: float, max_iterations: int, reference: Crowd | None = None
+    ) -> tuple[NDArray, bool]:
+        """Newton's method on det(D(s)) from ``s`` (one start per mode) along the path at ``scale``: the crowd
+        scaled by it, or (with ``reference``) the reference crowd blended into this one."""
         idx = np.arange(self.structure.n_modes)
         w, z = self.structure.omega_rad_s, self.structure.damping_ratio
         for _ in range(max_iterations):
             c, dc = self.coupling(s, derivative=True)
+            c, dc = scale * c, scale * dc
+            if reference is not None:
+                c_ref, dc_ref = reference.coupling(s, derivative=True)
+                c, dc = c + (1 - scale) * c_ref, dc + (1 - scale) * dc_ref
             s2 = s[:, None, None] ** 2
-            d = scale * s2 * c
+            d = s2 * c
             d[:, idx, idx] += self.structure.modal_stiffness(s)
-            dd = scale * (2 * s[:, None, None] * c + s2 * dc)
+            dd = 2 * s[:, None, None] * c + s2 * dc
             dd[:, idx, idx] += 2 * s[:, None] + 2 * z * w
             try:
                 newton = 1.0 / np.trace(np.linalg.solve(d, dd), axis1=1, axis2=2)  # det / det'
@@ -224,9 +231,27 @@ class Crowd:
         return s, False
 
     def modes(
-        self, *, tolerance: float = 1e-11, max_iterations: int = 40, initial_step: float = 0.25
+        self,
+        *,
+        tolerance: float = 1e-11,
+        max_iterations: int = 40,
+        initial_step: float = 0.25,
+        start: tuple[Crowd, NDArray[np.complex128]] | None = None,
     ) -> ModalProperties:
         """The occupied structural modes, one per empty mode, by continuation from the empty poles.
+
+        Parameters
+        ----------
+        tolerance : float
+            Newton's relative step at convergence.
+        max_iterations : int
+            Newton steps per continuation step at most.
+        initial_step : float
+            The first continuation step (a share of the crowd).
+        start : (Crowd, ndarray), optional
+            A crowd at the same positions on the same structure and its modes' poles (``modes().pole``): the
+            continuation then runs from that crowd to this one, which for crowds of one population is a
+            step or two, not the whole way from the empty structure. The poles keep the empty modes' order.
 
         Returns
         -------
@@ -240,8 +265,14 @@ class Crowd:
             or two modes ended on one root.
         """
         w, z = self.structure.omega_rad_s, self.structure.damping_ratio
-        s = -z * w + 1j * w * np.sqrt(np.clip(1 - z**2, 0, None))
-        if self.n_occupants == 0:
+        reference = None
+        if start is not None:
+            reference, s = start[0], np.asarray(start[1], dtype=complex).copy()
+            if reference.structure is not self.structure or s.shape != w.shape:
+                raise HsiloopError("Crowd.modes: start needs a crowd on the same structure and one pole per mode")
+        else:
+            s = -z * w + 1j * w * np.sqrt(np.clip(1 - z**2, 0, None))
+        if self.n_occupants == 0 and reference is None:
             return _properties(s)
         scale, step, last = 0.0, initial_step, 0.0
         previous = s.copy()
@@ -249,7 +280,7 @@ class Crowd:
             target = min(1.0, scale + step)
             # A secant predictor along the path, then Newton's corrector.
             guess = s + (s - previous) * (target - scale) / last if last > 0 else s
-            found, ok = self._newton(guess, target, tolerance, max_iterations)
+            found, ok = self._newton(guess, target, tolerance, max_iterations, reference)
             # A step is taken only if every root is nearest its own prediction (no mode landed on another's root)
             # and none moved by more than a fifth of itself.
             nearest = np.argmin(np.abs(found[:, None] - guess[None, :]), axis=1)

@@ -73,10 +73,16 @@ def predict_crowd(
     if want_frf and (output is None or input is None):
         raise HsiloopError("predict_crowd: an FRF needs output and input points")
     points = None if s is None else np.asarray(s, dtype=complex).reshape(-1)
+    # Every draw's continuation starts from the population-median crowd at the same positions (a step or two),
+    # not from the empty structure (the whole way).
+    median = np.median(population.mean_draws, axis=0)
+    typical = np.where(np.array(population.log_scale), np.exp(median), median)
+    reference = Crowd(structure, [OccupantGroup(population.model, np.tile(typical, (psi.shape[0], 1)), psi)])
+    start = (reference, reference.modes().pole)
     freqs, damping, frfs = [], [], []
     for _ in range(n_draws):
         crowd = Crowd(structure, [OccupantGroup(population.model, population.draw_crowd(psi.shape[0], rng=rng), psi)])
-        modes = crowd.modes()
+        modes = crowd.modes(start=start, initial_step=1.0)
         freqs.append(modes.natural_frequency_hz)
         damping.append(modes.damping_ratio)
         if want_frf:
