@@ -528,3 +528,18 @@ def test_ctrl_c_on_a_two_worker_run_is_one_line_keeps_completed_stages_and_leave
     assert done <= {p.name for p in checkpoints.iterdir()}
     time.sleep(1.5)
     assert [w for w in workers if "spawn_main" in _command_line(w)] == []  # no worker left behind
+
+
+def test_a_changed_priors_file_changes_the_structures_fingerprint(tmp_path):
+    from hsiloop.cli import main as cli_main
+
+    study = _study(tmp_path)
+    assert cli_main(["priors", str(study), "--out", str(tmp_path / "p.toml")]) == 0
+    study.write_text(study.read_text().replace('priors = "table_3_1"', 'priors = { file = "p.toml" }'))
+    before = stage_fingerprints(prepare(load_study(study)))
+    text = (tmp_path / "p.toml").read_text()
+    (tmp_path / "p.toml").write_text(
+        text.replace('m = { distribution = "Normal", mu = ', 'm = { distribution = "Normal", mu = 1')
+    )
+    after = stage_fingerprints(prepare(load_study(study)))
+    assert before["structure"] != after["structure"] and before["model/PI"] != after["model/PI"]

@@ -46,6 +46,7 @@ from ..inference.fit import PreliminaryFit
 from ..inference.metropolis import MCMCResult
 from ..inference.prior import JointPrior
 from ..inference.scores import PredictiveScore
+from ..inference.tables import distribution_parameters
 from ..inference.tmcmc import TMCMCResult
 from ..inference.update import restore_update_result
 from ..io.checkpoint import read_checkpoint, write_checkpoint
@@ -192,13 +193,35 @@ def stage_fingerprints(prepared: PreparedStudy) -> dict[str, str]:
         c = prepared.conditions[name]
         return [name, list(c.roles), _records_hash(c.records), asdict(c.settings)]
 
+    def priors(spec) -> list:
+        # The priors as resolved (a priors file's or a shipped table's content, not only its name).
+        blocks = [[str(k), type(d).__name__, distribution_parameters(d)] for k, d in spec.blocks.items()]
+        derived = [
+            [d.label, type(d.distribution).__name__, distribution_parameters(d.distribution)] for d in spec.derived
+        ]
+        return [blocks, derived, [c.label for c in spec.constraints]]
+
     common = [__version__, study.seed, study.error, raw.get("sampler", {})]
     evidence = {k: v for k, v in raw.get("evidence", {}).items() if k != "prior_sensitivity"}
-    out = {"structure": _digest("structure", common, raw["structure"], condition(study.structure.condition))}
+    out = {
+        "structure": _digest(
+            "structure",
+            common,
+            raw["structure"],
+            priors(prepared.structure_prior),
+            condition(study.structure.condition),
+        )
+    }
     for name, pm in prepared.models.items():
         spec = pm.spec
         out[f"model/{name}"] = _digest(
-            "model", common, out["structure"], raw["models"][name], spec.occupant_mass_kg, condition(spec.condition)
+            "model",
+            common,
+            out["structure"],
+            raw["models"][name],
+            spec.occupant_mass_kg,
+            priors(pm.occupant_prior),
+            condition(spec.condition),
         )
         out[f"evidence/{name}"] = _digest("evidence", out[f"model/{name}"], evidence)
     for g in study.groups:
