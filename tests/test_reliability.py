@@ -408,15 +408,15 @@ def test_pretrigger_longer_than_the_record_is_refused(tmp_path):
 
 @pytest.mark.parametrize("setup", ["a file", "unwritable"])
 def test_an_output_folder_that_cannot_be_written_is_one_line(tmp_path, capsys, setup):
-    if setup == "unwritable" and os.geteuid() == 0:
-        pytest.skip("root writes into any folder")
     study = _study(tmp_path)
     if setup == "a file":
         (tmp_path / "afile").write_text("x")
         out = tmp_path / "afile" / "out"
-    else:
+    elif os.geteuid() != 0:
         (tmp_path / "ro").mkdir(mode=0o500)
         out = tmp_path / "ro" / "out"
+    else:  # root writes into any folder whatever its mode; /proc takes no new folder from anyone
+        out = Path("/proc") / f"hsiloop-test-{os.getpid()}" / "out"
     capsys.readouterr()
     assert main(["run", str(study), "--out", str(out), "--quiet", "--workers", "1"]) == 2
     err = capsys.readouterr().err

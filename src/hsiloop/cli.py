@@ -51,19 +51,36 @@ def _finish(summary: dict, out: str) -> None:
     click.echo(f"\nReport: {report.resolve()}\nNumbers: {(Path(out) / 'summary.json').resolve()}")
 
 
+def _run_options(what: str, *, workers_help: str = ".  [default: the number of cores, at most 4]"):
+    """--resume, --quiet and -j/--workers, shared by the commands that run stages."""
+
+    def decorate(command):
+        for option in reversed(
+            (
+                click.option(
+                    "--resume", is_flag=True, help=f"Continue an interrupted {what} from its last completed stage."
+                ),
+                click.option("--quiet", is_flag=True, help="No progress bar."),
+                click.option(
+                    "-j",
+                    "--workers",
+                    type=click.IntRange(min=1),
+                    default=None,
+                    help="Stages run at a time, each in its own process" + workers_help,
+                ),
+            )
+        ):
+            command = option(command)
+        return command
+
+    return decorate
+
+
 @cli.command(short_help="The thesis end to end on simulated records: configurations A and B.")
 @click.option(
     "--out", "out_dir", default="hsiloop-demo", show_default=True, type=click.Path(file_okay=False), help=_OUT_HELP
 )
-@click.option("--resume", is_flag=True, help="Continue an interrupted demo from its last completed stage.")
-@click.option("--quiet", is_flag=True, help="No progress bar.")
-@click.option(
-    "-j",
-    "--workers",
-    type=click.IntRange(min=1),
-    default=None,
-    help="Stages run at a time, each in its own process.  [default: the number of cores, at most 4]",
-)
+@_run_options("demo")
 def demo(out_dir: str, resume: bool, quiet: bool, workers: int | None) -> None:
     """Run the thesis end to end on the virtual laboratory: configurations A and B.
 
@@ -90,15 +107,10 @@ def demo(out_dir: str, resume: bool, quiet: bool, workers: int | None) -> None:
     type=click.Path(file_okay=False),
     help=_OUT_HELP + "  [default: results-<study file name>, or results for several]",
 )
-@click.option("--resume", is_flag=True, help="Continue an interrupted run from its last completed stage.")
-@click.option("--quiet", is_flag=True, help="No progress bar.")
-@click.option(
-    "-j",
-    "--workers",
-    type=click.IntRange(min=1),
-    default=None,
-    help="Stages run at a time, each in its own process; the numbers do not depend on it.  "
-    "[default: the number of cores, at most 4; with --scheduler, the cluster's threads]",
+@_run_options(
+    "run",
+    workers_help="; the numbers do not depend on it.  [default: the number of cores, at most 4; with "
+    "--scheduler, the cluster's threads]",
 )
 @click.option(
     "--scheduler",
@@ -132,15 +144,7 @@ def run(
     type=click.Path(file_okay=False),
     help=_OUT_HELP + "  [default: crowd-<study file name>]",
 )
-@click.option("--resume", is_flag=True, help="Continue an interrupted run from its last completed stage.")
-@click.option("--quiet", is_flag=True, help="No progress bar.")
-@click.option(
-    "-j",
-    "--workers",
-    type=click.IntRange(min=1),
-    default=None,
-    help="Stages run at a time, each in its own process.  [default: the number of cores, at most 4]",
-)
+@_run_options("run")
 def crowd(study: str, out_dir: str | None, resume: bool, quiet: bool, workers: int | None) -> None:
     """Run STUDY with its [crowd] section: the calibrations the crowd needs, then the crowd's occupied modes and
     FRF over draws, for each crowd size; the same checks, checkpoints and outputs as `run`.

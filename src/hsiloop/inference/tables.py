@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import difflib
+import functools
 import re
 import tomllib
 from collections.abc import Mapping, Sequence
@@ -174,7 +175,9 @@ def _literature_tables() -> dict:
     return out
 
 
+@functools.cache
 def _tables() -> dict:
+    """Every shipped table, read once (callers copy before changing an entry)."""
     out: dict = {}
     for name in _TABLE_FILES:
         out.update(tomllib.loads(resources.files("hsiloop.data").joinpath(name).read_text(encoding="utf-8")))

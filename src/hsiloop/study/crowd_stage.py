@@ -70,17 +70,16 @@ def run_crowd(prepared: PreparedStudy, inputs: dict, seed: int) -> CrowdResult:
         person = (istructe_passive if spec.reference == "istructe_passive" else istructe_active)(spec.mass_kg)
         kind, who = person, f"{spec.reference} spectators of {spec.mass_kg:g} kg (IStructE 2008)"
 
-        def people(n: int) -> NDArray:
+        def people(n: int, draw: int) -> NDArray:
             return np.tile(person.values, (n, 1))
     elif spec.model is not None:
         kind = build_occupant(prepared.models[spec.model].spec.occupant)
         draws = _occupant_draws(prepared, spec.model, inputs[f"model/{spec.model}"])
         who = f"copies of the calibrated {spec.model}, one posterior draw per crowd"
         picks = rng.integers(0, draws.shape[0], spec.n_draws)
-        state = {"i": -1}
 
-        def people(n: int) -> NDArray:
-            return np.tile(draws[picks[state["i"]]], (n, 1))
+        def people(n: int, draw: int) -> NDArray:
+            return np.tile(draws[picks[draw]], (n, 1))
     else:
         kind = build_occupant(prepared.models[spec.population[0]].spec.occupant)
         population = fit_population(
@@ -88,7 +87,7 @@ def run_crowd(prepared: PreparedStudy, inputs: dict, seed: int) -> CrowdResult:
         )
         who = f"people of the population fitted to {', '.join(spec.population)}, one population draw per crowd"
 
-        def people(n: int) -> NDArray:
+        def people(n: int, draw: int) -> NDArray:
             return population.draw_crowd(n, rng=rng)
 
     points = list(spec.positions)
@@ -105,11 +104,9 @@ def run_crowd(prepared: PreparedStudy, inputs: dict, seed: int) -> CrowdResult:
     frfs = []
     largest = int(np.argmax(sizes))
     for d in range(spec.n_draws):
-        if spec.model is not None:
-            state["i"] = d
         for j, count in enumerate(counts):
             shapes = np.repeat(psi, count, axis=0)
-            crowd = Crowd(structure, [OccupantGroup(kind, people(shapes.shape[0]), shapes)])
+            crowd = Crowd(structure, [OccupantGroup(kind, people(shapes.shape[0], d), shapes)])
             modes = crowd.modes()
             freqs[j, d], damping[j, d] = modes.natural_frequency_hz, modes.damping_ratio
             if s is not None and j == largest:

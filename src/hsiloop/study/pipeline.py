@@ -52,6 +52,7 @@ from ..inference.update import restore_update_result
 from ..io.checkpoint import read_checkpoint, write_checkpoint
 from ..models import ClosedLoop, TransferModel
 from .config import GroupSpec
+from .crowd_stage import CrowdResult, run_crowd
 from .prepare import PreparedStudy, build_occupant
 from .schema import file_name
 
@@ -275,14 +276,7 @@ class GroupPrediction:
 
 _REGISTRY[GroupPrediction.__name__] = GroupPrediction
 
-
-def _register_crowd() -> None:
-    from .crowd_stage import CrowdResult
-
-    _REGISTRY[CrowdResult.__name__] = CrowdResult
-
-
-_register_crowd()
+_REGISTRY[CrowdResult.__name__] = CrowdResult
 
 
 @dataclass
@@ -453,8 +447,6 @@ def _run_stage(prepared: PreparedStudy, stage: str, inputs: dict[str, Any]) -> t
             logger.warning("prior sensitivity on %s failed: %s", name, exc)
             value = str(exc)
     elif kind == "crowd":
-        from .crowd_stage import run_crowd
-
         try:
             value = run_crowd(prepared, inputs, stage_seed(prepared.study.seed, stage))
         except HsiloopError as exc:
