@@ -3,8 +3,11 @@
 Generating occupants on configuration A's structure, each physically distinct: PI with the thesis'
 means (kp 33.7 kg, ti 0.036 s); a PID whose derivative action matters (kp 250 kg, td 0.07 s, ti 0.02
 s: the best PI fit, structure within 1 % of its values, misses its FRF by 6.1 noise standard deviations
-rms over the band, where the thesis' kp and ti with any stable td miss by less than one); an SDOF body at 5 Hz, damping ratio 0.4, 75 kg; a 2DOF body (m1 55 kg, c1 1.5 kN s/m, k1 55 kN/m,
-m2 20 kg, c2 0.4 kN s/m, k2 60 kN/m: modes at 4.2 and 10.4 Hz); a 75 kg mass. Per replicate:
+rms over the band, where the thesis' kp and ti with any stable td miss by less than one); an SDOF body at 5 Hz, damping ratio 0.4, 75 kg; a 2DOF body whose second stage matters (m1 62 kg, c1 2.3 kN s/m,
+k1 110 kN/m, m2 19 kg, c2 145 N s/m, k2 14.3 kN/m: an upper body at 4.4 Hz, damping ratio 0.14 on its
+own; the best SDOF-body fit, structure within 1 % of its values, misses its exact FRF by 8.0 times the
+within-hit noise (0.6 % of the FRF on measured-like records) rms over the band, where the earlier choice, m1 55, c1 1500, k1 55e3, m2 20, c2 400, k2 60e3
+with its second mode at 10.4 Hz, is matched to within 0.1 by an SDOF body); a 75 kg mass. Per replicate:
 measured-like records (8 % gain scatter, frequency and damping drift, 3 ms delay, 0.5 N force noise,
 cleaned zeros; D1 one hit, D2 three, D3 one, exponential window of 1 s), the empty structure
 calibrated once (Table 3.1), then every candidate (PD, PI, PID: Table 4.3's boxes; SDOF and 2DOF
@@ -52,7 +55,7 @@ GENERATORS = {
     "PI": PI(kp=33.7, ti=0.036),
     "PID": PID(kp=250.0, td=0.07, ti=0.02),
     "body": SDOFBody.from_modal(75.0, 5.0, 0.4),
-    "body2": TwoDOFBody(m1=55.0, c1=1500.0, k1=5.5e4, m2=20.0, c2=400.0, k2=6.0e4),
+    "body2": TwoDOFBody(m1=62.0, c1=2300.0, k1=1.1e5, m2=19.0, c2=145.0, k2=1.43e4),
     "mass": Mass(m=75.0),
 }
 CANDIDATES = {

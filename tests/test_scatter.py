@@ -273,3 +273,38 @@ def test_the_peak_drift_doubt_separates_drifting_hits_from_noise():
     )  # a gain moves no peak
     assert spread(measured_like()) > 2 * PEAK_DRIFT_LIMIT  # 0.2 % drift
     assert peak_drift([]) is None
+
+
+@pytest.mark.parametrize("error", ["magnitude", "log_magnitude", "complex"])
+def test_a_free_gain_profiles_each_hit_s_gain_out_of_the_residuals(two_hits, error):
+    # Exact model FRFs at two hits' points, scaled by gains of their own: with each hit's gain free
+    # the residuals vanish, while the plain residuals show the gains.
+    from dataclasses import replace
+
+    model = configuration_a(None)
+    theta = np.array([[350.8, 28.9, 383000.0]])
+    exact = [replace(o, values=model.evaluate(o.s, theta)[0], noise_covariance=None) for o in two_hits]
+    scaled = [replace(o, values=g * o.values) for o, g in zip(exact, (0.74, 1.13))]
+    free = FRFLikelihood(model, scaled, error, free_gain=True)
+    plain = FRFLikelihood(model, scaled, error)
+    size = np.max(np.abs(plain.observed))
+    assert np.max(np.abs(free.residuals(theta))) < 1e-9 * size
+    assert np.max(np.abs(plain.residuals(theta))) > 0.05 * size
+    # For a wrong model, no gain (offset) per hit does better than the profiled one.
+    wrong = theta * np.array([[1.0, 1.3, 1.02]])
+    best = np.sum(free.residuals(wrong) ** 2)
+    y, p = plain.observed, plain.predict(wrong)[0]
+    n1, n2 = (o.values.size for o in scaled)
+    if error == "complex":  # residuals [re of both hits, im of both hits]
+        columns = [np.r_[0:n1, n1 + n2 : 2 * n1 + n2], np.r_[n1 : n1 + n2, 2 * n1 + n2 : 2 * (n1 + n2)]]
+    else:
+        columns = [np.arange(n1), np.arange(n1, n1 + n2)]
+    for g in np.linspace(0.5, 1.5, 41):
+        moved = p.copy()
+        for c in columns[:1]:  # the first hit's gain moved, the second's at its best
+            moved[c] = p[c] + np.log(g) if error == "log_magnitude" else g * p[c]
+        for c in columns[1:]:
+            moved[c] = y[c] - free.residuals(wrong)[0][c]
+        assert np.sum((y - moved) ** 2) >= best * (1 - 1e-12)
+    with pytest.raises(HsiloopError, match="free_gain"):
+        free(np.column_stack([theta, [[1e-3]]]))

@@ -305,6 +305,7 @@ def occupant_start(
     candidates: NDArray,
     *,
     max_evaluations: int = 4000,
+    admissible=None,
 ) -> NDArray:
     """A start for the occupants' parameters that reproduces the measured apparent mass.
 
@@ -327,6 +328,11 @@ def occupant_start(
         Occupant parameter vectors to rank.
     max_evaluations : int
         Nelder–Mead evaluations per polished candidate.
+    admissible : callable, optional
+        ``admissible(theta) -> bool array`` for a batch of full parameter
+        vectors (structure then occupants): where the prior has density.
+        Without it the polish may leave the prior's support, and a start
+        there is no start at all (the caller drops it).
 
     Returns
     -------
@@ -343,6 +349,8 @@ def occupant_start(
         occ = np.atleast_2d(occ)
         theta = np.column_stack([np.broadcast_to(structure_theta, (occ.shape[0], n_struct)), occ])
         ok = loop.in_domain(theta)
+        if admissible is not None and np.any(ok):
+            ok[ok] = admissible(theta[ok])
         if np.any(ok):  # an unstable loop is no start, however well it matches
             ok[ok] = loop.stability(theta[ok], check=False) == 0
         out = np.full(occ.shape[0], np.inf)

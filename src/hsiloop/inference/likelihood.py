@@ -83,6 +83,15 @@ class FRFLikelihood:
         with more damping, far less.
     decay_drift : Univariate, optional
         Also model a drift of every hit's decay rates (damping), as ``frequency_drift`` does for frequencies [rad/s].
+    free_gain : bool
+        Residuals with each hit's gain profiled out (least squares: the gain
+        that brings the model closest to the hit, an offset for log-magnitude
+        errors): the misfit of the FRF's shape alone. For the preliminary fit
+        when hits scatter in gain (``gain_scatter``): one hit's gain is then
+        not the structure's, and a fit that had to match it would take the
+        gain's error for noise, and sigma's prior with it. Only
+        :meth:`residuals` (and what uses it) changes; a likelihood with a free
+        gain cannot be evaluated (``__call__``), being no model of the data.
 
     Notes
     -----
@@ -108,6 +117,8 @@ class FRFLikelihood:
         n_scatter_nodes: int | None = None,
         frequency_drift: Univariate | None = None,
         decay_drift: Univariate | None = None,
+        *,
+        free_gain: bool = False,
     ) -> None:
         obs = [observations] if isinstance(observations, Observation) else list(observations)
         if not obs:
@@ -128,6 +139,7 @@ class FRFLikelihood:
         self.model = model
         self.observations = obs
         self.error = error
+        self.free_gain = bool(free_gain)
         self.require_stable = require_stable
         self.gain_scatter = gain_scatter
         self.frequency_drift = frequency_drift
@@ -184,6 +196,13 @@ class FRFLikelihood:
         edges = np.cumsum([0] + [width * o.values.size for o in obs])
         #: Each hit's residual columns in the whitened layout (complex: per-hit [re, im] blocks).
         self._hits = [slice(int(a), int(b)) for a, b in itertools.pairwise(edges)]
+        #: Each hit's residual columns in the residuals' own layout (complex: [re..., im...]).
+        sizes = np.cumsum([0] + [o.values.size for o in obs])
+        half = int(sizes[-1])
+        self._hit_columns = [
+            np.r_[a:b, half + a : half + b] if error == "complex" else np.arange(a, b)
+            for a, b in itertools.pairwise(sizes.tolist())
+        ]
 
     def _whitening_blocks(self) -> list[tuple[slice, NDArray, NDArray]]:
         """Cholesky factors of each record's error correlation, in the error form's residuals."""
@@ -385,7 +404,52 @@ class FRFLikelihood:
         valid = self.valid(theta_model)
         out = np.full((theta_model.shape[0], self.n_points), np.nan)
         if np.any(valid):
-            out[valid] = self._observed - self.predict(theta_model[valid])
+            predicted = self.predict(theta_model[valid])
+            if self.free_gain:
+                predicted = self._gain_matched(predicted)
+            out[valid] = self._observed - predicted
+        return out
+
+    def _gains(self, predicted: NDArray) -> NDArray:
+        """Each hit's least-squares gain for a batch of predictions, (n, n_hits)."""
+        out = np.empty((predicted.shape[0], len(self._hit_columns)))
+        for h, columns in enumerate(self._hit_columns):
+            p, y = predicted[:, columns], self._observed[columns]
+            with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+                if self.error == "log_magnitude":  # a gain is an offset of log|H|
+                    out[:, h] = np.exp(np.mean(y - p, axis=1))
+                else:
+                    out[:, h] = (p @ y) / np.einsum("ij,ij->i", p, p)
+        return out
+
+    def _gain_matched(self, predicted: NDArray) -> NDArray:
+        """The predictions with each hit's least-squares gain (log-magnitude: offset) applied."""
+        out = predicted.copy()
+        for gain, columns in zip(self._gains(predicted).T, self._hit_columns):
+            if self.error == "log_magnitude":
+                out[:, columns] = predicted[:, columns] + np.log(gain)[:, None]
+            else:
+                out[:, columns] = gain[:, None] * predicted[:, columns]
+        return out
+
+    def hit_gains(self, theta_model: NDArray) -> NDArray:
+        """The gain per hit that brings the model closest to it (what ``free_gain`` profiles out).
+
+        Parameters
+        ----------
+        theta_model : ndarray, shape (n, n_params) or (n_params,)
+            Model parameters (sigma excluded).
+
+        Returns
+        -------
+        ndarray, shape (n, n_hits)
+            1 where the model's level is the hit's; nan for invalid draws.
+        """
+        theta_model = np.atleast_2d(np.asarray(theta_model, dtype=float))
+        valid = self.valid(theta_model)
+        out = np.full((theta_model.shape[0], len(self._hit_columns)), np.nan)
+        if np.any(valid):
+            out[valid] = self._gains(self.predict(theta_model[valid]))
         return out
 
     def valid(self, theta_model: NDArray) -> NDArray[np.bool_]:
@@ -408,6 +472,11 @@ class FRFLikelihood:
 
     def _whitened(self, theta: NDArray) -> tuple[NDArray, list[NDArray], float, NDArray]:
         """Whitened residuals w, whitened columns of each between-hit effect, log|L| and sigma."""
+        if self.free_gain:
+            raise HsiloopError(
+                "FRFLikelihood: a likelihood with free_gain=True gives the preliminary fit's residuals only; "
+                "it is no model of the data to evaluate"
+            )
         theta_model, sigma = self._split(theta)
         residuals = self.residuals(theta_model)
         w, logdet = self.whiten(residuals)

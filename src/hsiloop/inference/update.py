@@ -72,7 +72,10 @@ class UpdateSettings:
     ``gain_scatter_scale`` a priori; the gains are integrated out (see
     :class:`FRFLikelihood`), and since scatter can only be learnt from
     several hits, D1's hits join D2's in the calibration (D1 alone still
-    gives the preliminary fit and sigma's prior). ``"none"``: the thesis'
+    gives the preliminary fit and sigma's prior; that fit matches the shape
+    of D1's FRF with each hit's gain its own, so that one hit's gain error
+    is not taken for noise, see ``free_gain`` of :class:`FRFLikelihood`).
+    ``"none"``: the thesis'
     reading, the posterior on D2 alone with every hit the same structure
     (over-confident when hits scatter; for reproducing the thesis).
     ``"gain_and_drift"``: as ``"gain"``, and every hit's frequencies scaled
@@ -329,10 +332,17 @@ def _prior_scales(spec: PriorSpec, names: Sequence[str]) -> NDArray:
 #: A preliminary fit whose RMS error exceeds this fraction of the measured FRF's RMS, with its peak
 #: away from the measured one (or twice this fraction wherever its peak), is a failed fit.
 MAX_FIT_MISFIT = 0.5
+#: With each hit's gain free (a between-hit model), a fit that matches D1's shape only at a level
+#: this many times off (or its inverse) matches no hammer's scatter: it is judged at D1's own level.
+MAX_HIT_GAIN = 1.5
 
 
 def fit_misfit(likelihood: FRFLikelihood, fit: PreliminaryFit) -> float:
     """The fit's RMS error relative to the measured values' RMS (in log units for log-magnitude errors).
+
+    With each hit's gain free (``likelihood.free_gain``) the error is that of
+    D1's shape, unless the gain that matches it lies beyond
+    :data:`MAX_HIT_GAIN`: then it is the error at D1's own level.
 
     Parameters
     ----------
@@ -345,9 +355,15 @@ def fit_misfit(likelihood: FRFLikelihood, fit: PreliminaryFit) -> float:
     -------
     float
     """
+    rmse = fit.rmse
+    if likelihood.free_gain:
+        gains = likelihood.hit_gains(fit.theta)[0]
+        if not np.all(np.abs(np.log(gains)) <= np.log(MAX_HIT_GAIN)):
+            r = likelihood.observed - likelihood.predict(fit.theta[None, :])[0]
+            rmse = float(np.sqrt(np.mean(r * r)))
     if likelihood.error == "log_magnitude":
-        return float(fit.rmse)
-    return float(fit.rmse / np.sqrt(np.mean(likelihood.observed**2)))
+        return float(rmse)
+    return float(rmse / np.sqrt(np.mean(likelihood.observed**2)))
 
 
 def fit_failure(likelihood: FRFLikelihood, fit: PreliminaryFit) -> str | None:
@@ -568,7 +584,13 @@ def _start_candidates(
         lo = np.array([_support(prior, n)[0] for n in names[n_struct:]])
         hi = np.array([_support(prior, n)[1] for n in names[n_struct:]])
         spread = spread[np.all((spread >= lo) & (spread <= hi), axis=1)]
-        occ = occupant_start(model, l1.observations[0], means[:n_struct], spread)
+        occ = occupant_start(
+            model,
+            l1.observations[0],
+            means[:n_struct],
+            spread,
+            admissible=lambda theta: np.isfinite(base.log_density(theta)),
+        )
         candidates = np.vstack([np.concatenate([means[:n_struct], occ]), candidates])
     return candidates
 
@@ -688,8 +710,9 @@ def _likelihoods(
     if settings.between_hits == "gain_and_drift":
         frequency_drift = TruncatedNormal(0.0, settings.frequency_drift_scale, 0.0, 10 * settings.frequency_drift_scale)
         decay_drift = TruncatedNormal(0.0, settings.decay_drift_scale_rad_s, 0.0, 10 * settings.decay_drift_scale_rad_s)
-    # With the stability constraint in the prior the likelihood need not test it again.
-    l1 = FRFLikelihood(model, d1, error, require_stable=True)
+    # With the stability constraint in the prior the likelihood need not test it again. With a
+    # between-hit model D1's gain is its own, not the structure's: the fit matches D1's shape.
+    l1 = FRFLikelihood(model, d1, error, require_stable=True, free_gain=scatter is not None)
     l2 = FRFLikelihood(
         model,
         d1 + d2 if scatter is not None else d2,
