@@ -178,8 +178,14 @@ DRIFT = TruncatedNormal(0.0, 0.005, 0.0, 0.05)
 @pytest.mark.parametrize("error", ["magnitude", "complex"])
 @pytest.mark.parametrize("correlated", [False, True])
 def test_gain_and_drift_likelihood_is_the_dense_gaussian(two_hits, error, correlated):
-    likelihood = FRFLikelihood(
-        configuration_a(None), two_hits, error, correlated=correlated, gain_scatter=PRIOR, frequency_drift=DRIFT
+    likelihood = FRFLikelihood(  # the linear-Gaussian algebra, at the first-order expansion it is exact for
+        configuration_a(None),
+        two_hits,
+        error,
+        correlated=correlated,
+        gain_scatter=PRIOR,
+        frequency_drift=DRIFT,
+        drift_expansion="first_order",
     )
     assert likelihood.effects == ("gain_scatter", "frequency_drift")
     theta = np.array([350.8 * 1.01, 28.9, 383e3 * 1.01, 2e-4])
@@ -246,6 +252,7 @@ def test_gain_frequency_and_decay_drift_likelihood_is_the_dense_gaussian(two_hit
         gain_scatter=PRIOR,
         frequency_drift=DRIFT,
         decay_drift=DECAY,
+        drift_expansion="first_order",
     )
     assert likelihood.effects == ("gain_scatter", "frequency_drift", "decay_drift")
     theta = np.array([350.8 * 1.01, 28.9, 383e3 * 1.01, 2e-4])
@@ -308,3 +315,80 @@ def test_a_free_gain_profiles_each_hit_s_gain_out_of_the_residuals(two_hits, err
         assert np.sum((y - moved) ** 2) >= best * (1 - 1e-12)
     with pytest.raises(HsiloopError, match="free_gain"):
         free(np.column_stack([theta, [[1e-3]]]))
+
+
+def _exact_drift_marginal(model, observation, theta, sigma, tau, kappa, nu):
+    """log p(y | theta) of one hit with its drifts integrated on an adaptive grid, its gain exactly.
+
+    The exact model (1 + g) H(s / (1 + delta) + Delta) with g ~ N(0, tau), delta ~ N(0, kappa),
+    Delta ~ N(0, nu): given the drifts the gain is linear, so y ~ N(t, sigma^2 I + tau^2 t t^T);
+    the drifts by a 61 x 61 grid of +-7 local standard deviations about their mode.
+    """
+    from scipy.optimize import minimize
+
+    y = np.abs(observation.values)
+
+    def log_joint(z):
+        t = np.abs(model.evaluate(observation.s / (1 + z[0] * kappa) + z[1] * nu, theta))
+        cov = sigma**2 * np.eye(t.size) + tau**2 * np.outer(t, t)
+        return multivariate_normal(t, cov).logpdf(y) - 0.5 * z @ z - np.log(2 * np.pi)
+
+    best = min(
+        (
+            minimize(lambda z: -log_joint(z), z0, method="Nelder-Mead", options={"xatol": 1e-9, "fatol": 1e-9})
+            for z0 in ([0.0, 0.0], [1.0, 1.0], [-1.0, 1.0])
+        ),
+        key=lambda r: r.fun,
+    )
+    h = 1e-4
+    hess = np.array(
+        [
+            [
+                -(
+                    log_joint(best.x + h * (np.eye(2)[i] + np.eye(2)[j]))
+                    - log_joint(best.x + h * (np.eye(2)[i] - np.eye(2)[j]))
+                    - log_joint(best.x - h * (np.eye(2)[i] - np.eye(2)[j]))
+                    + log_joint(best.x - h * (np.eye(2)[i] + np.eye(2)[j]))
+                )
+                / (4 * h * h)
+                for j in range(2)
+            ]
+            for i in range(2)
+        ]
+    )
+    sd = np.sqrt(np.diag(np.linalg.inv(hess)))
+    grid = np.linspace(-7.0, 7.0, 61)
+    values = np.array([[log_joint(best.x + sd * np.array([a, b])) for b in grid] for a in grid])
+    top = values.max()
+    return top + np.log(np.exp(values - top).sum() * (grid[1] - grid[0]) ** 2 * sd[0] * sd[1])
+
+
+@pytest.mark.parametrize("damping", [12.7, 28.0])
+def test_recentred_drifts_match_the_exact_integral_where_first_order_misses(damping):
+    # A measured-like hit on configuration A's lightly damped structure, with a 1 s window: at 4e-6
+    # noise, a 0.1 % frequency and 0.01 rad/s decay drift are far from linear. The exact integral
+    # above is what the likelihood approximates; first order misses it by 1.3-2 nats, the
+    # recentred second-order form must come within 0.25.
+    hit = simulate_hits(configuration_a(None), 100, n_hits=2, test=measured_like())[1]  # drifted by -0.17 %
+    observation = estimate_frf([hit], exponential_tau_s=1.0, force_window_s=0.2).select_peak(25)
+    model = configuration_a(None)
+    theta = np.array([355.0, damping, 355.0 * (2 * np.pi * 5.2487) ** 2])
+    priors = {
+        "gain_scatter": PRIOR,
+        "frequency_drift": TruncatedNormal(0.0, 0.005, 0.0, 0.05),
+        "decay_drift": TruncatedNormal(0.0, 0.05, 0.0, 0.5),
+    }
+    scales = np.array([[0.05, 0.001, 0.01]])
+    sigma = 4e-6
+    exact = _exact_drift_marginal(model, observation, theta, sigma, *scales[0])
+    errors = {}
+    for expansion in ("first_order", "recentred"):
+        likelihood = FRFLikelihood(
+            model, [observation], "magnitude", correlated=False, drift_expansion=expansion, **priors
+        )
+        row = np.r_[theta, sigma][None, :]
+        errors[expansion] = float(likelihood.conditional(row, scales)[0]) - exact
+        # The recentred form is the same linear-Gaussian algebra: its points' terms sum to the total.
+        np.testing.assert_allclose(likelihood.pointwise(row, scales).sum(axis=1), likelihood.conditional(row, scales))
+    assert abs(errors["recentred"]) < 0.25, errors
+    assert abs(errors["first_order"]) > 1.0, errors  # the check can tell the two apart

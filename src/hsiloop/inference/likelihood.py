@@ -16,11 +16,21 @@ from ..measurements.frf import Observation
 from ..models import TransferModel
 from .distributions import Univariate
 
-__all__ = ["ErrorForm", "FRFLikelihood"]
+__all__ = ["DriftExpansion", "ErrorForm", "FRFLikelihood"]
 
 ErrorForm = Literal["magnitude", "log_magnitude", "complex"]
+#: How a hit's drifts enter (see :class:`FRFLikelihood`, ``drift_expansion``).
+DriftExpansion = Literal["recentred", "first_order"]
 
 _LOG_2PI = np.log(2.0 * np.pi)
+
+#: Independent error added to a record's error correlation R (normalised to a unit mean diagonal) before
+#: it is inverted. The windows make R nearly singular (eigenvalues down to ~4e-8 for 25 lines of a 1 s
+#: exponential window), and whitening by it then amplifies, up to 5000-fold, what its noise model leaves
+#: out: a record cut while still ringing, cleaned zeros, the first-order H1 noise. 1e-3 caps that at
+#: about 32-fold; on measured-like records it brings the whitened misfit of a cut record to that of an
+#: uncut one (8.0e-5 to 7.2e-6, as against 6.8e-6), where 1e-10 left it 8 times higher.
+NOISE_FLOOR = 1e-3
 
 
 class FRFLikelihood:
@@ -70,19 +80,29 @@ class FRFLikelihood:
         Also model a drift of every hit's frequencies: hit h's FRF is
         H(s / (1 + delta_h)) with delta_h ~ Normal(0, kappa**2), independent
         between hits, and kappa drawn from this prior (e.g. half-normal,
-        ``TruncatedNormal(0, 0.005, 0, 0.05)``). The drift enters to first
-        order, delta_h d_h with d_h the derivative of the transformed FRF in
-        delta (a central difference), so each hit's errors become
+        ``TruncatedNormal(0, 0.005, 0, 0.05)``). Linearised in the drift,
+        delta_h d_h with d_h the derivative of the transformed FRF in delta
+        (a central difference), each hit's errors become
         N(0, sigma**2 R_h + tau**2 c_h c_h^T + kappa**2 d_h d_h^T) and are
-        integrated out the same way (rank-two Woodbury), with (tau, kappa)
-        on a product grid of prior quantiles. The first-order form holds
-        while the drift is small against the peak's half-power width (the
-        exponential window's added damping included): on configuration A's
-        empty structure with a 1 s window, a 0.2 % drift leaves an error of
-        0.19 sigma rms at 0.5 N force noise (0.75 sigma at 0.4 %); occupied,
-        with more damping, far less.
+        integrated out the same way (Woodbury), with the scales on
+        quasi-random points of their priors' quantiles. Where that
+        linearisation is made is ``drift_expansion``.
     decay_drift : Univariate, optional
         Also model a drift of every hit's decay rates (damping), as ``frequency_drift`` does for frequencies [rad/s].
+    drift_expansion : {"recentred", "first_order"}
+        ``"first_order"``: the drifts linearised at zero. That holds while a
+        drift is small against the peak's half-power width; on records as
+        precise as a virtual laboratory's (a lightly damped mode, 1 s window,
+        4e-6 noise) a 0.17 % drift leaves 1.3-2 nats per hit against the
+        exact integral, which biased the structure's damping posterior to
+        half its value. ``"recentred"`` (default): the FRF is expanded to
+        second order in the drifts (with the gain exact), each hit's likely
+        effects found by Gauss-Newton on that expansion (four steps, no new
+        model evaluations), and the linearisation made there; within 0.13
+        nats of the exact integral on the same hit (``tests/test_scatter.py``).
+        It costs two more model evaluations per draw when both drifts are
+        modelled. Held-out hits are then predicted with the second-order
+        form too.
     free_gain : bool
         Residuals with each hit's gain profiled out (least squares: the gain
         that brings the model closest to the hit, an offset for log-magnitude
@@ -119,6 +139,7 @@ class FRFLikelihood:
         decay_drift: Univariate | None = None,
         *,
         free_gain: bool = False,
+        drift_expansion: DriftExpansion = "recentred",
     ) -> None:
         obs = [observations] if isinstance(observations, Observation) else list(observations)
         if not obs:
@@ -140,6 +161,11 @@ class FRFLikelihood:
         self.observations = obs
         self.error = error
         self.free_gain = bool(free_gain)
+        if drift_expansion not in ("recentred", "first_order"):
+            raise HsiloopError(
+                f"FRFLikelihood: drift_expansion must be 'recentred' or 'first_order', received {drift_expansion!r}"
+            )
+        self.drift_expansion = drift_expansion
         self.require_stable = require_stable
         self.gain_scatter = gain_scatter
         self.frequency_drift = frequency_drift
@@ -180,6 +206,9 @@ class FRFLikelihood:
             self._nodes = np.column_stack(
                 [np.asarray(d.ppf(u[:, e]), dtype=np.float64) for e, d in enumerate(self._priors)]
             )
+            #: The scales at which each hit's likely effects are found (recentred drifts): their prior rms.
+            self._expansion_scales = np.sqrt(np.mean(self._nodes**2, axis=0))
+        self._drifts = any(e in ("frequency_drift", "decay_drift") for e in self.effects)
         self._s = np.concatenate([o.s for o in obs])
         values = np.concatenate([o.values for o in obs])
         if error == "log_magnitude" and np.any(values == 0):
@@ -226,7 +255,7 @@ class FRFLikelihood:
         for r in raw:
             m = r.shape[0]
             r = 0.5 * (r + r.T) / scale
-            chol = np.linalg.cholesky(r + 1e-10 * np.eye(m))
+            chol = np.linalg.cholesky(r + NOISE_FLOOR * np.eye(m))
             # The inverse factor once, so that whitening a batch is one matmul
             # (a triangular solve per call costs ~100x more for these sizes).
             inverse = solve_triangular(chol, np.eye(m), lower=True)
@@ -321,6 +350,73 @@ class FRFLikelihood:
         down = self._transform(self.model.evaluate(self._s - step, theta_model, check=False))
         return (up - down) / (2.0 * step)
 
+    def _drift_terms(self, theta_model: NDArray, predicted: NDArray) -> dict[str, NDArray]:
+        """The transformed model's first and second derivatives in the drifts modelled, (n, n_points) each.
+
+        Keys ``"f"`` and ``"ff"`` for the frequency drift delta (H(s / (1 + delta))),
+        ``"d"`` and ``"dd"`` for the decay drift Delta (H(s + Delta)), ``"fd"`` the
+        cross derivative when both are modelled. Central differences of the
+        steps of :meth:`_drift_columns` and :meth:`_decay_columns`; the cross term
+        from the diagonal points (+a, +b) and (-a, -b), two evaluations.
+        """
+        out: dict[str, NDArray] = {}
+        evaluate = self.model.evaluate
+        a, b = 1e-5, 1e-5 * float(np.min(np.abs(self._s)))
+        if "frequency_drift" in self.effects:
+            up = self._transform(evaluate(self._s / (1.0 + a), theta_model, check=False))
+            down = self._transform(evaluate(self._s / (1.0 - a), theta_model, check=False))
+            out["f"], out["ff"] = (up - down) / (2 * a), (up + down - 2 * predicted) / a**2
+        if "decay_drift" in self.effects:
+            up = self._transform(evaluate(self._s + b, theta_model, check=False))
+            down = self._transform(evaluate(self._s - b, theta_model, check=False))
+            out["d"], out["dd"] = (up - down) / (2 * b), (up + down - 2 * predicted) / b**2
+        if "f" in out and "d" in out:
+            both = self._transform(evaluate(self._s / (1.0 + a) + b, theta_model, check=False))
+            both += self._transform(evaluate(self._s / (1.0 - a) - b, theta_model, check=False))
+            out["fd"] = ((both - 2 * predicted) - a**2 * out["ff"] - b**2 * out["dd"]) / (2 * a * b)
+        return out
+
+    def _expanded(
+        self, predicted: NDArray, terms: dict[str, NDArray], effects: list[NDArray]
+    ) -> tuple[NDArray, list[NDArray]]:
+        """The transformed model with every hit's effects applied, and its derivatives in them, at ``effects``.
+
+        ``effects`` holds each modelled effect's value per point, (n, n_points)
+        (a gain as g - 1). The drifts enter to second order, the gain exactly:
+        (1 + gamma) t(delta, Delta) for magnitude and complex errors,
+        gamma + t(delta, Delta) for log-magnitude errors (a gain is an offset).
+        """
+        value = dict(zip(self.effects, effects))
+        delta, big = value.get("frequency_drift"), value.get("decay_drift")
+        t = predicted.copy()
+        columns: dict[str, NDArray] = {}
+        if delta is not None:
+            t += delta * terms["f"] + 0.5 * delta**2 * terms["ff"]
+            columns["frequency_drift"] = terms["f"] + delta * terms["ff"]
+        if big is not None:
+            t += big * terms["d"] + 0.5 * big**2 * terms["dd"]
+            columns["decay_drift"] = terms["d"] + big * terms["dd"]
+        if delta is not None and big is not None:
+            t += delta * big * terms["fd"]
+            columns["frequency_drift"] = columns["frequency_drift"] + big * terms["fd"]
+            columns["decay_drift"] = columns["decay_drift"] + delta * terms["fd"]
+        gamma = value.get("gain_scatter")
+        if gamma is None:
+            return t, [columns[name] for name in self.effects]
+        if self.error == "log_magnitude":  # a gain is an offset of log|H|
+            columns["gain_scatter"] = np.ones_like(t)
+            return t + gamma, [columns[name] for name in self.effects]
+        columns = {name: (1.0 + gamma) * c for name, c in columns.items()}
+        columns["gain_scatter"] = t
+        return (1.0 + gamma) * t, [columns[name] for name in self.effects]
+
+    def _per_point(self, per_hit: NDArray) -> NDArray:
+        """Values per draw and hit, (n, n_hits), spread over each hit's residual columns, (n, n_points)."""
+        out = np.empty((per_hit.shape[0], self.n_points))
+        for h, columns in enumerate(self._hit_columns):
+            out[:, columns] = per_hit[:, h : h + 1]
+        return out
+
     def _effect_columns(self, name: str, theta_model: NDArray, predicted: NDArray) -> NDArray:
         """The residuals' direction of one between-hit effect, (n, n_points)."""
         if name == "gain_scatter":
@@ -367,8 +463,8 @@ class FRFLikelihood:
         ``scales`` (n, n_effects) gives each draw's between-hit scales (e.g.
         from :meth:`scatter_draws` of the calibration's likelihood); without
         them, they are drawn from their priors. A hit's effects enter as the
-        likelihood has them: g H exactly, and the drift to first order,
-        delta d_h.
+        likelihood has them: g H exactly, and the drifts to first order
+        (``drift_expansion="first_order"``) or to second order.
         """
         theta_model, sigma = self._split(theta)
         predicted = self.predict(theta_model)
@@ -376,9 +472,13 @@ class FRFLikelihood:
             if scales is None:
                 scales = np.column_stack([d.sample(rng, sigma.size)[:, 0] for d in self._priors])
             draws = self.effect_draws(rng, self._scales(scales, sigma.size, "predictive_draws"))
-            predicted = predicted + sum(
-                effect * self._effect_columns(name, theta_model, predicted) for name, effect in zip(self.effects, draws)
-            )
+            if self._drifts and self.drift_expansion == "recentred":
+                predicted, _ = self._expanded(predicted, self._drift_terms(theta_model, predicted), draws)
+            else:
+                predicted = predicted + sum(
+                    effect * self._effect_columns(name, theta_model, predicted)
+                    for name, effect in zip(self.effects, draws)
+                )
         return predicted + self.correlated_noise(rng, sigma)
 
     @property
@@ -483,15 +583,63 @@ class FRFLikelihood:
         columns_of = []
         if self.scatter:
             ok = np.isfinite(residuals).all(axis=1)
+            predicted = self._observed - residuals
+            raw = []
             for name in self.effects:
                 columns = np.full_like(residuals, np.nan)
                 if np.any(ok):
-                    columns[ok] = self._effect_columns(name, theta_model[ok], self._observed - residuals[ok])
-                v, _ = self.whiten(columns)
-                columns_of.append(v if self.correlated else self._layout(v))
+                    columns[ok] = self._effect_columns(name, theta_model[ok], predicted[ok])
+                raw.append(columns)
+            columns_of = [self._whitened_layout(c) for c in raw]
             if not self.correlated:  # hits as contiguous blocks, as the whitened layout has them
                 w = self._layout(w)
+            if self._drifts and self.drift_expansion == "recentred" and np.any(ok):
+                w, columns_of = self._recentred(theta_model, sigma, ok, residuals, predicted, w, columns_of)
         return w, columns_of, logdet, sigma
+
+    def _whitened_layout(self, r: NDArray) -> NDArray:
+        v, _ = self.whiten(r)
+        return v if self.correlated else self._layout(v)
+
+    def _recentred(
+        self,
+        theta_model: NDArray,
+        sigma: NDArray,
+        ok: NDArray,
+        residuals: NDArray,
+        predicted: NDArray,
+        w: NDArray,
+        columns_of: list[NDArray],
+    ) -> tuple[NDArray, list[NDArray]]:
+        """Residuals and columns of the model linearised at each hit's likely effects, not at zero.
+
+        x0, the effects' conditional mean under the first-order model at the
+        scales' prior root mean square, is where the second-order expansion
+        f(x) of :meth:`_expanded` is linearised: with J its derivatives there,
+        y - f(x0) + J x0 = J x + noise, the same linear-Gaussian form with
+        the error of the drift's curvature moved from O(x^2) to O((x - x0)^2).
+        """
+        k = len(self.effects)
+        ridge = np.eye(k) / self._expansion_scales**2
+        terms = self._drift_terms(theta_model[ok], predicted[ok])
+        w_ok, v_ok, s_ok = w[ok], [v[ok] for v in columns_of], sigma[ok]
+        for _ in range(self._RECENTRING_STEPS):
+            # Gauss-Newton on the second-order model (no new model evaluations): x0 from the model linearised at the last x0.
+            a, b = self._hit_sums(w_ok, v_ok, s_ok)
+            x0 = np.linalg.solve(a + ridge, b[..., None])[..., 0]  # (n_ok, n_hits, k)
+            effects = [self._per_point(x0[:, :, e]) for e in range(k)]
+            value, jacobian = self._expanded(predicted[ok], terms, effects)
+            shifted = self._observed - value + sum(j * x for j, x in zip(jacobian, effects))
+            w_ok = self._whitened_layout(shifted)
+            v_ok = [self._whitened_layout(j) for j in jacobian]
+        w = w.copy()
+        w[ok] = w_ok
+        out_columns = []
+        for new, old in zip(v_ok, columns_of):
+            full = old.copy()
+            full[ok] = new
+            out_columns.append(full)
+        return w, out_columns
 
     def _hit_sums(self, w: NDArray, vs: list[NDArray], sigma: NDArray) -> tuple[NDArray, NDArray]:
         """Per draw and hit, A = V^T V / sigma^2 (n, n_hits, k, k) and B = V^T w / sigma^2 (n, n_hits, k)."""
@@ -547,6 +695,9 @@ class FRFLikelihood:
             quad = sum(adj[i][i] * c[i] ** 2 for i in range(k))
             quad = quad + sum(2.0 * adj[i][j] * c[i] * c[j] for i in range(k) for j in range(i + 1, k))
             return np.sum(0.5 * quad / det - 0.5 * np.log(det), axis=2)
+
+    #: Gauss-Newton steps that find each hit's likely effects when drifts are recentred (see :meth:`_recentred`).
+    _RECENTRING_STEPS = 4
 
     #: Draws per block when the quadrature nodes are evaluated (bounds the (n, G, H) temporaries).
     _NODE_BLOCK = 1024
