@@ -7,6 +7,10 @@ held-out D3 points inside the 95 % predictive band, the coverage of each paramet
 the share of converged runs and the time.
 
     python benchmarks/scatter_calibration.py [--replicates 30] [--scatter 0.08]
+    python benchmarks/scatter_calibration.py --measured-like --readings gain_and_drift gain none
+
+``--measured-like`` simulates the measured-like preset instead (8 % gain scatter, 0.2 % frequency
+and 5 % damping drift, 3 ms delay, 0.5 N force noise, cleaned zeros, cut at 16 s).
 """
 
 from __future__ import annotations
@@ -20,17 +24,24 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 from test_updating import scatter_replicates  # the slow test's own replicate loop
 
+from hsiloop.measurements import measured_like
+
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--replicates", type=int, default=30)
     parser.add_argument("--scatter", type=float, default=0.08)
+    parser.add_argument("--measured-like", action="store_true", help="the measured-like preset's records")
+    parser.add_argument("--readings", nargs="+", default=["none", "gain"], choices=["none", "gain", "gain_and_drift"])
     args = parser.parse_args()
+    test = measured_like() if args.measured_like else None
     print("| reading | mean D3 coverage | HPD coverage m, c, k | time [s] |")
     print("|---|---|---|---|")
-    for reading in ("none", "gain"):
+    for reading in args.readings:
         start = time.perf_counter()
-        coverage, parameters = scatter_replicates(args.replicates, between_hits=reading, gain_scatter=args.scatter)
+        coverage, parameters = scatter_replicates(
+            args.replicates, between_hits=reading, gain_scatter=args.scatter, test=test
+        )
         print(
             f"| between_hits = {reading} | {coverage:.3f} | {', '.join(f'{p:.2f}' for p in parameters)} | "
             f"{time.perf_counter() - start:.0f} |",

@@ -91,6 +91,7 @@ def scatter_replicates(
     n_d2: int = 3,
     n_d3: int = 3,
     first_seed: int = 0,
+    test: ImpactTest | None = None,
 ):
     """Held-out coverage and parameter coverage over replicate datasets whose hits scatter in gain.
 
@@ -98,7 +99,8 @@ def scatter_replicates(
     k ~ U(300, 500) kN/m): with 8 % scatter between hits, four calibration hits fix the structure's typical
     gain to about 4 %, no better than that informative prior, so a fixed truth would test the prior's
     centre (Table 3.1's 377 kg is 1.6 of its sds from the thesis' own posterior, 350.8 kg), not the
-    calibration. Returns (mean D3 coverage, per-parameter coverage).
+    calibration. ``test`` replaces the virtual lab's settings (default: ``ImpactTest(gain_scatter=...)``,
+    e.g. :func:`measured_like`). Returns (mean D3 coverage, per-parameter coverage).
     """
     prior = thesis_priors("table_3_1", "structure")
     settings = UpdateSettings(n_tmcmc=1000, n_chains=16, n_iterations=3000, burn_in=1500, between_hits=between_hits)
@@ -110,7 +112,7 @@ def scatter_replicates(
             ClosedLoop(SDOF(*truth)),
             seed=7000 + replicate,
             n_hits=1 + n_d2 + n_d3,
-            test=ImpactTest(gain_scatter=gain_scatter),
+            test=test or ImpactTest(gain_scatter=gain_scatter),
         )
         obs = [
             estimate_frf([h], exponential_tau_s=TAU_EMPTY_S, force_window_s=FORCE_WINDOW_S).select_peak(25)
