@@ -1,4 +1,4 @@
-"""The ``hsiloop`` command line: ``demo``, ``run``, ``crowd``, ``check``, ``priors``, ``simulate``, ``frf``.
+"""The ``hsiloop`` command line: ``demo``, ``run``, ``crowd``, ``serviceability``, ``check``, ``priors``, ``simulate``, ``frf``.
 
 Bad input of any kind ends with one line on stderr and exit status 2, and
 leaves the output folder untouched: every input is checked before the first
@@ -168,6 +168,41 @@ def crowd(study: str, out_dir: str | None, resume: bool, quiet: bool, workers: i
                 f"{m['frequency_hz']['median']:.3f} Hz / {100 * m['damping_ratio']['median']:.2f} %" for m in s["modes"]
             )
             click.echo(f"  {s['n_people']} people: {modes}")
+
+
+@cli.command(short_help="Check a study's [[serviceability]] load cases on its calibrated occupied structures.")
+@click.argument("study", type=click.Path(dir_okay=False))
+@click.option(
+    "--out",
+    "out_dir",
+    default=None,
+    type=click.Path(file_okay=False),
+    help=_OUT_HELP + "  [default: serviceability-<study file name>]",
+)
+@_run_options("run")
+def serviceability(study: str, out_dir: str | None, resume: bool, quiet: bool, workers: int | None) -> None:
+    """Run STUDY with its [[serviceability]] load cases.
+
+    The calibrations the load cases need, then each case's response on every
+    model's occupied structure over its posterior draws, beside the occupant
+    as mass only: the measure's median and 95 % interval, the probability of
+    exceeding the limit and the verdict; the same checks, checkpoints and
+    outputs as `run`.
+    """
+    from .study import load_study, run_studies
+
+    parsed = load_study(study)
+    if not parsed.serviceability:
+        raise HsiloopError(f"{study}: no [[serviceability]] load case; see examples/README.md for one")
+    out = out_dir or f"serviceability-{Path(study).stem}"
+    summary = run_studies([parsed], out, resume=resume, progress=not quiet, workers=workers)
+    _finish(summary, out)
+    for name, case in summary["studies"][parsed.name].get("serviceability", {}).items():
+        click.echo(f"\nServiceability, {name} (limit {case['limit']:g}):")
+        for model, m in case["models"].items():
+            click.echo(f"  {model}: {m['text']}")
+        for model, reason in case["failures"].items():
+            click.echo(f"  {model}: not checked: {reason}")
 
 
 @cli.command(short_help="Validate a study file and its records; run nothing.")

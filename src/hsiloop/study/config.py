@@ -15,11 +15,12 @@ import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Annotated, Any, cast, get_args
+from typing import Annotated, Any, Literal, cast, get_args
 
+import numpy as np
 from pydantic import Field
 
-from ..errors import HsiloopError
+from ..errors import HsiloopError, shown
 from ..evidence.estimate import EVIDENCE_METHODS, EvidenceMethod, Normalisation
 from ..identification import Inventory
 from ..inference.likelihood import ErrorForm
@@ -32,6 +33,7 @@ from ..settings import check_settings, settings_model, validate_settings
 from .schema import LineIndex, Where, check_distinct_file_names
 
 __all__ = [
+    "LOAD_KINDS",
     "OCCUPANT_KINDS",
     "SAMPLER_KEYS",
     "STRUCTURE_KINDS",
@@ -45,6 +47,7 @@ __all__ = [
     "PersonSpec",
     "PriorSource",
     "RecordSpec",
+    "ServiceabilitySpec",
     "StructureSpec",
     "Study",
     "load_study",
@@ -334,6 +337,127 @@ class CrowdSpec:
     frf: dict | None = None
 
 
+LoadKind = Literal["harmonic", "transient"]
+#: The load kinds of ``[[serviceability]]``.
+LOAD_KINDS: tuple[str, ...] = get_args(LoadKind)
+_Positive = Annotated[float, Field(gt=0)]
+
+
+@dataclass(frozen=True)
+class ServiceabilitySpec:
+    """One load case of ``[[serviceability]]``: a load on the calibrated occupied structures, against a limit.
+
+    Parameters
+    ----------
+    name : str
+        The load case ("walking at resonance").
+    models : tuple of str
+        The calibrated candidates whose occupied structure is checked.
+    limit_m_s2 : float
+        The limit of ``measure`` [m/s^2; m/s^1.75 for the VDV]: the applicable guide's, which the
+        user states (hsiloop ships no guide's limits it cannot verify).
+    load : {"harmonic", "transient"}
+        A periodic force (``weight_n``, ``factors``, ``pacing_hz``) or a force time history
+        (``force_file``).
+    weight_n : float, optional
+        A harmonic load's person weight G [N]: harmonic k's amplitude is ``factors[k] * G``.
+    factors : tuple of float
+        A harmonic load's dynamic load factors, one per harmonic (the guide's; cite it in ``source``).
+    phases_rad : tuple of float
+        Their phases [rad] (empty: all zero).
+    pacing_hz : tuple of float
+        A harmonic load's pacing frequency [Hz], or [low, high]: each draw's worst pacing in that range.
+    n_pacing : int
+        Pacing frequencies searched over [low, high].
+    force_file : str, optional
+        A transient load's force [N]: a CSV file of one column (force, at ``sampling_rate_hz``) or two
+        (time [s], force [N], evenly spaced); a header line and ``#`` comments are skipped.
+    sampling_rate_hz : float, optional
+        The force file's rate (a one-column file needs it).
+    measure : {"peak", "rms", "weighted_rms", "mtvv", "vdv"}
+        What is checked: a harmonic load's peak, r.m.s. or weighted r.m.s. acceleration; a transient
+        load's weighted peak, MTVV or VDV.
+    weighting : {"Wb", "Wk", "Wd"}, optional
+        ISO 2631-1 / BS 6841 weighting of a weighted measure (none: unweighted transient measures).
+    risk : float
+        The probability of exceeding the limit that still meets it.
+    mass_kg : float, optional
+        The occupant's mass for the mass-only comparison (default: the person's measured mass; with
+        neither, the comparison is left out).
+    n_draws : int
+        Posterior draws used per model.
+    source : str
+        Where the load and the limit come from (a guide and its table), printed with the check.
+    force_n : tuple of float
+        A transient load's force samples [N], read from ``force_file`` (not a study-file key).
+    """
+
+    name: str
+    models: Annotated[tuple[str, ...], Field(min_length=1)]
+    limit_m_s2: _Positive
+    load: LoadKind = "harmonic"
+    weight_n: _Positive | None = None
+    factors: tuple[Annotated[float, Field(ge=0)], ...] = ()
+    phases_rad: tuple[float, ...] = ()
+    pacing_hz: Annotated[tuple[_Positive, ...], Field(max_length=2)] = ()
+    n_pacing: Annotated[int, Field(ge=2, le=2001)] = 41
+    force_file: str | None = None
+    sampling_rate_hz: _Positive | None = None
+    measure: Literal["peak", "rms", "weighted_rms", "mtvv", "vdv"] = "weighted_rms"
+    weighting: Literal["Wb", "Wk", "Wd"] | None = "Wb"
+    risk: Annotated[float, Field(gt=0, lt=1)] = 0.05
+    mass_kg: _Positive | None = None
+    n_draws: Annotated[int, Field(ge=1, le=100_000)] = 1000
+    source: str = ""
+    force_n: tuple[float, ...] = field(default=(), repr=False)
+
+    def __post_init__(self) -> None:
+        check_settings(self)
+        problem = self.relation_error(self.__dict__)
+        if problem:
+            raise HsiloopError(f"ServiceabilitySpec: {problem[0]} {problem[1]}")
+
+    @classmethod
+    def relation_error(cls, values: Mapping[str, Any]) -> tuple[str, str] | None:
+        """The first relation between a load case's settings that ``values`` break, or None.
+
+        Parameters
+        ----------
+        values : mapping
+            The load case's settings by name (each valid on its own).
+
+        Returns
+        -------
+        (str, str) or None
+            The setting to change and what is wrong with it.
+        """
+        load = values.get("load", "harmonic")
+        measure = values.get("measure", "weighted_rms")
+        if load == "harmonic":
+            for key in ("weight_n", "factors", "pacing_hz"):
+                if not values.get(key):
+                    return key, "is needed by a harmonic load (weight_n, factors, pacing_hz), received none"
+            pacing = values["pacing_hz"]
+            if len(pacing) == 2 and not pacing[0] < pacing[1]:
+                return "pacing_hz", f"expected one frequency or [low, high] with low < high, received {list(pacing)}"
+            phases = values.get("phases_rad", ())
+            if phases and len(phases) != len(values["factors"]):
+                return "phases_rad", f"expected one phase per factor ({len(values['factors'])}), received {len(phases)}"
+            if measure not in ("peak", "rms", "weighted_rms"):
+                return (
+                    "measure",
+                    f"expected one of 'peak', 'rms', 'weighted_rms' for a harmonic load, received {measure!r}",
+                )
+            if measure == "weighted_rms" and values.get("weighting", "Wb") is None:
+                return "weighting", "is needed by a weighted r.m.s., received none"
+        else:
+            if not values.get("force_file"):
+                return "force_file", "is needed by a transient load, received none"
+            if measure not in ("peak", "mtvv", "vdv"):
+                return "measure", f"expected one of 'peak', 'mtvv', 'vdv' for a transient load, received {measure!r}"
+        return None
+
+
 @dataclass(frozen=True)
 class GroupSpec:
     """A group of people predicted from their individual models (eq. 4.2).
@@ -420,6 +544,8 @@ class Study:
         ``[outputs]``: ``posterior_draws``.
     crowd : CrowdSpec, optional
         ``[crowd]``.
+    serviceability : tuple of ServiceabilitySpec
+        ``[[serviceability]]``: the load cases.
     """
 
     name: str
@@ -438,6 +564,7 @@ class Study:
     people: dict = field(default_factory=dict)
     outputs: dict = field(default_factory=dict)
     crowd: CrowdSpec | None = None
+    serviceability: tuple[ServiceabilitySpec, ...] = ()
 
     @property
     def fingerprint(self) -> str:
@@ -509,7 +636,20 @@ def parse_study(text: str, source: str = "<study>", *, base: str | os.PathLike =
     top = Where(source, LineIndex(text))
     top.table(
         raw,
-        ("study", "data", "frf", "structure", "models", "groups", "sampler", "evidence", "people", "outputs", "crowd"),
+        (
+            "study",
+            "data",
+            "frf",
+            "structure",
+            "models",
+            "groups",
+            "sampler",
+            "evidence",
+            "people",
+            "outputs",
+            "crowd",
+            "serviceability",
+        ),
         ("study", "data", "structure", "models"),
     )
     w = top / "study"
@@ -575,6 +715,7 @@ def parse_study(text: str, source: str = "<study>", *, base: str | os.PathLike =
                 )
     outputs = _outputs(top / "outputs", raw.get("outputs", {}))
     crowd = _crowd(top / "crowd", raw["crowd"], models) if "crowd" in raw else None
+    serviceability = _serviceability(top / "serviceability", raw.get("serviceability", []), models, Path(base))
     return Study(
         name,
         description,
@@ -592,6 +733,7 @@ def parse_study(text: str, source: str = "<study>", *, base: str | os.PathLike =
         people,
         outputs,
         crowd,
+        serviceability,
     )
 
 
@@ -693,6 +835,71 @@ def _crowd(w: Where, value: Any, models: tuple[ModelSpec, ...]) -> CrowdSpec:
     return CrowdSpec(
         f, z, m, shapes, positions, model, population or (), reference, mass, scale, 1 if reference else n_draws, frf
     )
+
+
+#: Largest force file of a transient load case.
+MAX_FORCE_FILE_BYTES = 50_000_000
+
+
+def _serviceability(w: Where, value: Any, models: tuple[ModelSpec, ...], base: Path) -> tuple[ServiceabilitySpec, ...]:
+    if not isinstance(value, list) or not all(isinstance(v, Mapping) for v in value):
+        raise w.error(f"expected an array of tables ([[serviceability]]), received {shown(value)}")
+    keys = tuple(k for k in settings_model(ServiceabilitySpec).model_fields if k != "force_n")
+    names = tuple(m.name for m in models)
+    out = []
+    for i, entry in enumerate(value):
+        e = w / i
+        entry = e.table(entry, keys, ("name", "models", "limit_m_s2"))
+        values = validate_settings(ServiceabilitySpec, entry, error=lambda path, message: e.at(path).error(message))  # noqa: B023
+        for j, m in enumerate(values["models"]):
+            (e / "models" / j).string(m, names)
+        problem = ServiceabilitySpec.relation_error(values)
+        if problem:
+            raise (e / problem[0]).error(problem[1])
+        if values.get("load") == "transient":
+            force, rate = _force_file(e, base / values["force_file"], values.get("sampling_rate_hz"))
+            values["force_file"], values["sampling_rate_hz"], values["force_n"] = (
+                str(base / values["force_file"]),
+                rate,
+                force,
+            )
+        out.append(ServiceabilitySpec(**values))
+    check_distinct_file_names(w, "load case", [s.name for s in out])
+    return tuple(out)
+
+
+def _force_file(w: Where, path: Path, rate: float | None) -> tuple[tuple[float, ...], float]:
+    """A transient load's force samples and rate from a CSV file of one column (force) or two (time, force)."""
+    regular_file(path, "force file", max_bytes=MAX_FORCE_FILE_BYTES)
+    lines = [
+        ln for ln in path.read_text(encoding="utf-8-sig").splitlines() if ln.strip() and not ln.lstrip().startswith("#")
+    ]
+    try:
+        float(lines[0].split(",")[0])
+    except (ValueError, IndexError):
+        lines = lines[1:]  # a header
+    try:
+        table = np.array([[float(x) for x in ln.split(",")] for ln in lines], dtype=float)
+    except ValueError:
+        raise (w / "force_file").error(f"{path.name}: expected numbers in one or two comma-separated columns") from None
+    if table.ndim != 2 or table.shape[0] < 4 or table.shape[1] not in (1, 2) or not np.all(np.isfinite(table)):
+        raise (w / "force_file").error(
+            f"{path.name}: expected four or more rows of finite numbers in one or two columns, received "
+            f"{table.shape[0]} rows of {table.shape[1] if table.ndim == 2 else 0}"
+        )
+    if table.shape[1] == 1:
+        if rate is None:
+            raise (w / "sampling_rate_hz").error(f"is needed by a one-column force file ({path.name}), received none")
+        return tuple(table[:, 0].tolist()), float(rate)
+    step = np.diff(table[:, 0])
+    if not (np.all(step > 0) and np.ptp(step) <= 1e-6 * np.mean(step)):
+        raise (w / "force_file").error(
+            f"{path.name}: the times of the first column must be evenly spaced and increasing"
+        )
+    derived = 1.0 / float(np.mean(step))
+    if rate is not None and abs(rate - derived) > 1e-6 * derived:
+        raise (w / "sampling_rate_hz").error(f"the force file's times give {derived:g} Hz, received {rate:g}")
+    return tuple(table[:, 1].tolist()), derived
 
 
 #: Kept draws a posterior file holds by default (evenly thinned; the summaries use every draw).

@@ -440,6 +440,34 @@ def _crowd_modes_figure(crowd: dict) -> bytes:
     return png(fig)
 
 
+def _serviceability_figure(name: str, case: dict) -> bytes | None:
+    """Each model's measure (median and 95 % interval), occupied and as mass only, against the limit."""
+    rows = [(m, c) for m, c in case["models"].items()]
+    if not rows:
+        return None
+    fig, ax = subplots(figsize=(7.0, 0.6 * len(rows) + 1.6), dpi=100)
+    for i, (model, c) in enumerate(rows[::-1]):
+        for offset, key, color, label in (
+            (0.12, "occupied", "C0", "occupied"),
+            (-0.12, "mass_only", "C3", "mass only"),
+        ):
+            e = c[key]
+            if e is None:
+                continue
+            lo, hi = e["interval_95"]
+            ax.plot([lo, hi], [i + offset, i + offset], color=color, lw=3, label=label if i == 0 else None)
+            ax.plot([e["median"]], [i + offset], "o", color=color, ms=5)
+    ax.axvline(case["limit"], color="k", ls="--", lw=1, label="limit")
+    ax.set_yticks(range(len(rows)), [plain(m) for m, _ in rows[::-1]])
+    unit = "m/s^1.75" if case["measure"] == "vdv" else "m/s^2"
+    ax.set_xlabel(plain(f"{case['weighting'] or ''} {case['measure']} [{unit}]".strip()))
+    ax.set_title(plain(f"{name}: median and 95 % interval over posterior draws"), fontsize=9)
+    ax.grid(alpha=0.3, axis="x")
+    ax.legend(fontsize=8, loc="best")
+    fig.tight_layout()
+    return png(fig)
+
+
 def _crowd_frf_figure(crowd: dict) -> bytes | None:
     frf = crowd.get("frf")
     if frf is None:
@@ -540,6 +568,8 @@ def write_study_outputs(result: StudyResult, summary: dict, folder: Path, relati
     if "crowd" in summary:
         figures["crowd_modes"] = _crowd_modes_figure(summary["crowd"])
         figures["crowd_frf"] = _crowd_frf_figure(summary["crowd"])
+    for name, case in summary.get("serviceability", {}).items():
+        figures[f"serviceability_{name}"] = _serviceability_figure(name, case)
     for key, data in figures.items():
         if data is None:
             continue

@@ -51,10 +51,12 @@ from ..inference.tmcmc import TMCMCResult
 from ..inference.update import restore_update_result
 from ..io.checkpoint import read_checkpoint, write_checkpoint
 from ..models import ClosedLoop, TransferModel
+from ..serviceability import Exceedance, HarmonicLoad, ServiceabilityCheck, TransientLoad
 from .config import GroupSpec
 from .crowd_stage import CrowdResult, run_crowd
 from .prepare import PreparedStudy, build_occupant
 from .schema import file_name
+from .serviceability_stage import ServiceabilityResult, run_serviceability
 
 __all__ = [
     "Checkpoints",
@@ -74,7 +76,7 @@ logger = logging.getLogger(__name__)
 
 
 #: Scheduling order of stage kinds (longest work first).
-_KIND_ORDER = {"structure": 0, "model": 1, "crowd": 2, "sensitivity": 3, "evidence": 4, "group": 5}
+_KIND_ORDER = {"structure": 0, "model": 1, "crowd": 2, "serviceability": 2, "sensitivity": 3, "evidence": 4, "group": 5}
 
 
 def stage_seed(seed: int, stage: str) -> int:
@@ -262,6 +264,11 @@ def stage_fingerprints(prepared: PreparedStudy) -> dict[str, str]:
     for stage, needs in stage_graph(prepared).items():
         if stage == "crowd":
             out[stage] = _digest("crowd", __version__, study.seed, raw["crowd"], [out[n] for n in needs])
+        if stage.startswith("serviceability/"):
+            case = next(s for s in study.serviceability if s.name == stage.partition("/")[2])
+            force = hashlib.sha256(np.array(case.force_n, dtype=np.float64).tobytes()).hexdigest()
+            settings = {k: v for k, v in vars(case).items() if k not in ("force_n", "force_file")}
+            out[stage] = _digest("serviceability", __version__, study.seed, settings, force, [out[n] for n in needs])
         if stage.startswith("sensitivity/"):
             out[stage] = _digest(
                 "sensitivity", evidence, raw.get("evidence", {}).get("prior_sensitivity"), [out[n] for n in needs]
@@ -314,6 +321,8 @@ class GroupPrediction:
 _REGISTRY[GroupPrediction.__name__] = GroupPrediction
 
 _REGISTRY[CrowdResult.__name__] = CrowdResult
+for _cls in (ServiceabilityResult, ServiceabilityCheck, Exceedance, HarmonicLoad, TransientLoad):
+    _REGISTRY[_cls.__name__] = _cls
 
 
 @dataclass
@@ -340,6 +349,8 @@ class StudyResult:
         Each stage's run time.
     crowd : CrowdResult, optional
         The ``[crowd]`` predictions.
+    serviceability : dict of str to ServiceabilityResult
+        Each ``[[serviceability]]`` load case checked.
     """
 
     prepared: PreparedStudy
@@ -351,6 +362,7 @@ class StudyResult:
     sensitivity: dict[str, dict] = field(default_factory=dict)
     seconds: dict[str, float] = field(default_factory=dict)
     crowd: Any = None
+    serviceability: dict[str, ServiceabilityResult] = field(default_factory=dict)
 
 
 def _calibrate_structure(prepared: PreparedStudy) -> UpdateResult:
@@ -532,6 +544,13 @@ def _run_stage(prepared: PreparedStudy, stage: str, inputs: dict[str, Any]) -> t
         except HsiloopError as exc:
             logger.warning("crowd failed: %s", exc)
             value = str(exc)
+    elif kind == "serviceability":
+        spec = next(s for s in prepared.study.serviceability if s.name == name)
+        try:
+            value = run_serviceability(prepared, spec, inputs, stage_seed(prepared.study.seed, stage))
+        except HsiloopError as exc:
+            logger.warning("serviceability %s failed: %s", name, exc)
+            value = str(exc)
     else:
         group = next(g for g in prepared.study.groups if g.name == name)
         members = {m: inputs[f"model/{m}"] for m in group.members}
@@ -568,6 +587,8 @@ def stage_graph(prepared: PreparedStudy) -> dict[str, tuple[str, ...]]:
     crowd = prepared.study.crowd
     if crowd is not None:
         out["crowd"] = tuple(f"model/{m}" for m in ([crowd.model] if crowd.model else list(crowd.population)))
+    for case in prepared.study.serviceability:
+        out[f"serviceability/{case.name}"] = tuple(f"model/{m}" for m in case.models)
     if prepared.study.evidence.prior_sensitivity:
         for condition in dict.fromkeys(m.condition for m in prepared.study.models):
             if len(_candidates(prepared, condition)) > 1:
@@ -595,6 +616,8 @@ def _collect(prepared: PreparedStudy, values: dict[str, Any], seconds: dict[str,
             result.sensitivity[name] = value
         elif kind == "crowd":
             result.crowd = value
+        elif kind == "serviceability":
+            result.serviceability[name] = value
         else:
             result.groups[name] = value
     order = list(stage_graph(prepared))
@@ -685,7 +708,7 @@ def run_pipelines(
     def start(i: int, stage: str, submit) -> None:
         pending.discard((i, stage))
         failed = [n for n in graphs[i][stage] if isinstance(values[i][n], str)]
-        if failed and not stage.startswith("sensitivity/"):
+        if failed and not stage.startswith(("sensitivity/", "serviceability/")):  # these use what succeeded
             finish(i, stage, f"needs {', '.join(failed)}, which failed", 0.0)
             return
         inputs = {n: values[i][n] for n in graphs[i][stage]}

@@ -42,6 +42,53 @@ def _table(t: Table) -> str:
     return f"<table><caption>{_esc(t.title)}</caption><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
 
 
+def _serviceability_section(cases: dict, out_dir: Path, figures: dict) -> list[str]:
+    """The load cases' table: each model's measure (median, 95 % interval), P(exceed) and verdict, beside mass only."""
+    if not cases:
+        return []
+
+    def cells(e: dict | None) -> str:
+        if e is None:
+            return "<td colspan='3'>no mass known</td>"
+        lo, hi = e["interval_95"]
+        return (
+            f"<td>{e['median']:.3g} [{lo:.3g}, {hi:.3g}]</td>"
+            f"<td>{100 * e['probability']:.1f} ± {100 * e['standard_error']:.1f} %</td><td>{_esc(e['verdict'])}</td>"
+        )
+
+    out = [
+        "<h3>Serviceability</h3>",
+        (
+            "<p>Each load case on each model's occupied structure over its posterior draws, and on the same "
+            "structure draws with the occupant as its mass only (the usual design assumption). P is the share of "
+            "draws above the limit, with its Monte Carlo error; a case meets its limit when P is below the risk "
+            "allowed by more than two errors, exceeds it when P is above one minus the risk by as much, and "
+            "otherwise the verdict is 'cannot tell'. Limits and load factors are the study's, as cited.</p>"
+        ),
+    ]
+    for name, case in cases.items():
+        unit = "m/s^1.75" if case["measure"] == "vdv" else "m/s^2"
+        what = f"{case['weighting'] or ''} {case['measure'] or ''}".strip()
+        rows = "".join(
+            f"<tr><td>{_esc(model)}</td>{cells(m['occupied'])}{cells(m['mass_only'])}</tr>"
+            for model, m in case["models"].items()
+        )
+        rows += "".join(
+            f"<tr><td>{_esc(model)}</td><td colspan='6'>{_esc(reason)}</td></tr>"
+            for model, reason in case["failures"].items()
+        )
+        out += [
+            (
+                f"<table><caption>{_esc(name)}: {_esc(what)} [{unit}] against {case['limit']:.3g}"
+                f"{' (' + _esc(case['source']) + ')' if case['source'] else ''}</caption><thead><tr><th>model</th>"
+                "<th>occupied</th><th>P(exceed)</th><th>verdict</th><th>mass only</th><th>P(exceed)</th>"
+                f"<th>verdict</th></tr></thead><tbody>{rows}</tbody></table>"
+            ),
+            _figure(out_dir, figures.get(f"serviceability_{name}"), f"{name}: the measure against its limit"),
+        ]
+    return out
+
+
 def _figure(out_dir: Path, path: str | None, caption: str) -> str:
     # The figure files are shared, not embedded twice: the report links them relative to its folder (a
     # standalone copy needs the folder with it).
@@ -193,6 +240,7 @@ def _study_section(out_dir: Path, name: str, summary: dict, files: StudyFiles) -
             _figure(out_dir, f.get("crowd_modes"), "Occupied modes against crowd size"),
             _figure(out_dir, f.get("crowd_frf"), "The crowd's FRF"),
         ]
+    out += _serviceability_section(summary.get("serviceability", {}), out_dir, f)
     out.append("<h3>Each model in detail</h3>")
     for model, m in summary["models"].items():
         if m["status"] != "ok":

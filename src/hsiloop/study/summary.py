@@ -27,6 +27,7 @@ __all__ = [
     "model_label",
     "occupied_modes",
     "prediction_ranking",
+    "serviceability_summary",
     "software_versions",
     "study_summary",
     "update_summary",
@@ -35,7 +36,8 @@ __all__ = [
 
 #: Version of the layout of summary.json; bumped when a key changes meaning, goes away or joins.
 #: 2: per model ``predictive_scores`` (held-out D3 log score, PSIS-LOO), per condition ``prediction`` and ``verdict``.
-SCHEMA_VERSION = 3
+#: 4: per study ``serviceability`` (the ``[[serviceability]]`` load cases), when the study has any.
+SCHEMA_VERSION = 4
 
 
 def _hdi(x: NDArray, prob: float = 0.95) -> list[float]:
@@ -309,6 +311,46 @@ def crowd_summary(crowd, spec) -> dict:
     return out
 
 
+def _exceedance_entry(e) -> dict:
+    return {
+        "median": e.median,
+        "interval_95": [e.lower, e.upper],
+        "probability": e.probability,
+        "standard_error": e.standard_error,
+        "verdict": e.verdict,
+    }
+
+
+def serviceability_summary(result) -> dict:
+    """One load case as ``summary.json`` holds it: per model, the occupied and mass-only checks.
+
+    Parameters
+    ----------
+    result : ServiceabilityResult
+        The load case checked.
+
+    Returns
+    -------
+    dict
+    """
+    first = next(iter(result.checks.values()), None)
+    return {
+        "limit": result.limit_m_s2,
+        "source": result.source,
+        "measure": None if first is None else first.measure,
+        "weighting": None if first is None else first.weighting,
+        "models": {
+            name: {
+                "occupied": _exceedance_entry(c.occupied),
+                "mass_only": None if c.mass_only is None else _exceedance_entry(c.mass_only),
+                "text": c.text(),
+            }
+            for name, c in result.checks.items()
+        },
+        "failures": dict(result.failures),
+    }
+
+
 def validate_summary(summary: dict) -> None:
     """Check a summary (as ``summary.json`` holds it) against the JSON Schema shipped with hsiloop.
 
@@ -538,6 +580,11 @@ def study_summary(result: StudyResult) -> dict:
         "groups": groups,
         "people": {p.name: {"mass_kg": dict(p.mass_kg), "height_m": p.height_m} for p in study.people.values()},
         **({"crowd": crowd_summary(result.crowd, study.crowd)} if result.crowd is not None else {}),
+        **(
+            {"serviceability": {n: serviceability_summary(s) for n, s in result.serviceability.items()}}
+            if result.serviceability
+            else {}
+        ),
         "failures": dict(result.failures),
         "between_hits": between_hits_note(study.sampler.between_hits),
         "warnings": [
