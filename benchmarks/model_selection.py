@@ -68,7 +68,10 @@ CANDIDATES = {
 }
 #: Simpler models nested in a generating one (PI and PD: a PID with td = 0 or 1/ti = 0; a mass: a rigid body).
 NESTED = {"PID": ("PI", "PD"), "body2": ("body", "mass"), "body": ("mass",)}
-SETTINGS = UpdateSettings(n_tmcmc=1000, n_chains=16, n_iterations=3000, burn_in=1500, max_iterations=12_000)
+# noise_floor: the records are cut while ringing (measured-like), see UpdateSettings and FRFLikelihood.
+SETTINGS = UpdateSettings(
+    n_tmcmc=1000, n_chains=16, n_iterations=3000, burn_in=1500, max_iterations=12_000, noise_floor=1e-3
+)
 CRITERIA = ("evidence (renormalised)", "evidence (thesis)", "held-out D3 log score", "PSIS-LOO")
 
 

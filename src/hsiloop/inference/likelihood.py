@@ -24,13 +24,8 @@ DriftExpansion = Literal["recentred", "first_order"]
 
 _LOG_2PI = np.log(2.0 * np.pi)
 
-#: Independent error added to a record's error correlation R (normalised to a unit mean diagonal) before
-#: it is inverted. The windows make R nearly singular (eigenvalues down to ~4e-8 for 25 lines of a 1 s
-#: exponential window), and whitening by it then amplifies, up to 5000-fold, what its noise model leaves
-#: out: a record cut while still ringing, cleaned zeros, the first-order H1 noise. 1e-3 caps that at
-#: about 32-fold; on measured-like records it brings the whitened misfit of a cut record to that of an
-#: uncut one (8.0e-5 to 7.2e-6, as against 6.8e-6), where 1e-10 left it 8 times higher.
-NOISE_FLOOR = 1e-3
+#: Default independent error added to a record's error correlation (see ``noise_floor``).
+NOISE_FLOOR = 1e-10
 
 
 class FRFLikelihood:
@@ -103,6 +98,23 @@ class FRFLikelihood:
         It costs two more model evaluations per draw when both drifts are
         modelled. Held-out hits are then predicted with the second-order
         form too.
+    noise_floor : float
+        Independent error added to each record's error correlation R
+        (normalised to a unit mean diagonal) before it is inverted. The
+        windows make R nearly singular (eigenvalues down to ~4e-8 for 25
+        lines of a 1 s exponential window), and whitening by it amplifies,
+        up to 5000-fold, whatever its noise model leaves out: on measured-like
+        records cut while still ringing the whitened misfit of the true
+        structure is 8 times that of an uncut record, sigma comes out 10-20
+        times the noise and a lightly damped structure's damping posterior
+        half its value (c 16 +- 3.5 N s/m for 28.9 on one replicate). 1e-4
+        to 1e-3 cap the amplification at 100- to 32-fold and remove that
+        (c 29.1 +- 1.4). The default stays 1e-10, the windows' correlation
+        as derived: with 1e-4 the thesis' one-hit path on clean records
+        covers the truth in only 80-86 % of 50 replicates (at least 88 % at
+        1e-10), since the derived R does not describe even clean records'
+        errors exactly (their whitened misfit is about 4 times their plain
+        one). Correlated errors only.
     free_gain : bool
         Residuals with each hit's gain profiled out (least squares: the gain
         that brings the model closest to the hit, an offset for log-magnitude
@@ -140,6 +152,7 @@ class FRFLikelihood:
         *,
         free_gain: bool = False,
         drift_expansion: DriftExpansion = "recentred",
+        noise_floor: float = NOISE_FLOOR,
     ) -> None:
         obs = [observations] if isinstance(observations, Observation) else list(observations)
         if not obs:
@@ -166,6 +179,9 @@ class FRFLikelihood:
                 f"FRFLikelihood: drift_expansion must be 'recentred' or 'first_order', received {drift_expansion!r}"
             )
         self.drift_expansion = drift_expansion
+        if not (np.isfinite(noise_floor) and 0 <= noise_floor <= 0.1):
+            raise HsiloopError(f"FRFLikelihood: noise_floor must be a number in [0, 0.1], received {noise_floor!r}")
+        self.noise_floor = float(noise_floor)
         self.require_stable = require_stable
         self.gain_scatter = gain_scatter
         self.frequency_drift = frequency_drift
@@ -255,7 +271,7 @@ class FRFLikelihood:
         for r in raw:
             m = r.shape[0]
             r = 0.5 * (r + r.T) / scale
-            chol = np.linalg.cholesky(r + NOISE_FLOOR * np.eye(m))
+            chol = np.linalg.cholesky(r + self.noise_floor * np.eye(m))
             # The inverse factor once, so that whitening a batch is one matmul
             # (a triangular solve per call costs ~100x more for these sizes).
             inverse = solve_triangular(chol, np.eye(m), lower=True)

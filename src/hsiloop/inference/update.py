@@ -112,6 +112,9 @@ class UpdateSettings:
         Scales of the half-normal priors of tau and kappa (fractions).
     decay_drift_scale_rad_s : float
         Scale of the half-normal prior of nu [rad/s].
+    noise_floor : float
+        Independent error added to the records' error correlation (:class:`FRFLikelihood`): 1e-4 to
+        1e-3 for records cut while still ringing.
     max_iterations : int, optional
         Cap on the iterations per chain (above).
     max_kept : int
@@ -133,6 +136,7 @@ class UpdateSettings:
     gain_scatter_scale: Annotated[float, Field(gt=0, le=0.5)] = 0.1
     frequency_drift_scale: Annotated[float, Field(gt=0, le=0.05)] = 0.005
     decay_drift_scale_rad_s: Annotated[float, Field(gt=0, le=1.0)] = 0.05
+    noise_floor: Annotated[float, Field(ge=0, le=0.1)] = 1e-10
     max_iterations: Annotated[int | None, Field(ge=1)] = None
     max_kept: Annotated[int, Field(ge=200)] = 2000  # the diagnostics need 200 draws per chain
 
@@ -712,7 +716,8 @@ def _likelihoods(
         decay_drift = TruncatedNormal(0.0, settings.decay_drift_scale_rad_s, 0.0, 10 * settings.decay_drift_scale_rad_s)
     # With the stability constraint in the prior the likelihood need not test it again. With a
     # between-hit model D1's gain is its own, not the structure's: the fit matches D1's shape.
-    l1 = FRFLikelihood(model, d1, error, require_stable=True, free_gain=scatter is not None)
+    floor = settings.noise_floor
+    l1 = FRFLikelihood(model, d1, error, require_stable=True, free_gain=scatter is not None, noise_floor=floor)
     l2 = FRFLikelihood(
         model,
         d1 + d2 if scatter is not None else d2,
@@ -721,6 +726,7 @@ def _likelihoods(
         gain_scatter=scatter,
         frequency_drift=frequency_drift,
         decay_drift=decay_drift,
+        noise_floor=floor,
     )
     l3 = FRFLikelihood(
         model,
@@ -730,6 +736,7 @@ def _likelihoods(
         gain_scatter=scatter,
         frequency_drift=frequency_drift,
         decay_drift=decay_drift,
+        noise_floor=floor,
     )
     return l1, l2, l3
 
