@@ -89,8 +89,10 @@ class FRFLikelihood:
         drift is small against the peak's half-power width; on records as
         precise as a virtual laboratory's (a lightly damped mode, 1 s window,
         4e-6 noise) a 0.17 % drift leaves 1.3-2 nats per hit against the
-        exact integral, which biased the structure's damping posterior to
-        half its value. ``"recentred"`` (default): the FRF is expanded to
+        exact integral (on one measured-like replicate the empty structure's
+        damping posterior was c 12.7 N s/m for 28.9 first order, 16.7
+        recentred; the rest of that bias is the cut records', see
+        ``noise_floor``). ``"recentred"`` (default): the FRF is expanded to
         second order in the drifts (with the gain exact), each hit's likely
         effects found by Gauss-Newton on that expansion (four steps, no new
         model evaluations), and the linearisation made there; within 0.13
