@@ -392,3 +392,17 @@ def test_recentred_drifts_match_the_exact_integral_where_first_order_misses(damp
         np.testing.assert_allclose(likelihood.pointwise(row, scales).sum(axis=1), likelihood.conditional(row, scales))
     assert abs(errors["recentred"]) < 0.25, errors
     assert abs(errors["first_order"]) > 1.0, errors  # the check can tell the two apart
+
+
+def test_a_free_gain_stays_within_its_bound(two_hits):
+    from dataclasses import replace
+
+    from hsiloop.inference.likelihood import MAX_FREE_GAIN
+
+    model = configuration_a(None)
+    theta = np.array([[350.8, 28.9, 383000.0]])
+    exact = replace(two_hits[0], values=3.0 * model.evaluate(two_hits[0].s, theta)[0], noise_covariance=None)
+    free = FRFLikelihood(model, [exact], "magnitude", free_gain=True)
+    assert free.hit_gains(theta)[0, 0] == pytest.approx(MAX_FREE_GAIN)
+    # The residual keeps what the bound leaves of the level's error: 3 / 1.5 = 2 times the model.
+    np.testing.assert_allclose(free.residuals(theta)[0], (3.0 - MAX_FREE_GAIN) * np.abs(exact.values) / 3.0)

@@ -26,6 +26,9 @@ _LOG_2PI = np.log(2.0 * np.pi)
 
 #: Default independent error added to a record's error correlation (see ``noise_floor``).
 NOISE_FLOOR = 1e-10
+#: The furthest a hit's free gain goes from 1 (this factor or its inverse): a shape matched only at a
+#: level further off matches no hammer's scatter, and the residual then holds the rest of the level's error.
+MAX_FREE_GAIN = 1.5
 
 
 class FRFLikelihood:
@@ -120,7 +123,8 @@ class FRFLikelihood:
     free_gain : bool
         Residuals with each hit's gain profiled out (least squares: the gain
         that brings the model closest to the hit, an offset for log-magnitude
-        errors): the misfit of the FRF's shape alone. For the preliminary fit
+        errors), kept within :data:`MAX_FREE_GAIN` of 1: the misfit of the
+        FRF's shape, at a level a hammer's scatter allows. For the preliminary fit
         when hits scatter in gain (``gain_scatter``): one hit's gain is then
         not the structure's, and a fit that had to match it would take the
         gain's error for noise, and sigma's prior with it. Only
@@ -538,7 +542,8 @@ class FRFLikelihood:
                     out[:, h] = np.exp(np.mean(y - p, axis=1))
                 else:
                     out[:, h] = (p @ y) / np.einsum("ij,ij->i", p, p)
-        return out
+        # The sum of squares is quadratic in the gain (the offset): the best gain within the bounds is the clipped one.
+        return np.clip(out, 1.0 / MAX_FREE_GAIN, MAX_FREE_GAIN)
 
     def _gain_matched(self, predicted: NDArray) -> NDArray:
         """The predictions with each hit's least-squares gain (log-magnitude: offset) applied."""
@@ -561,7 +566,8 @@ class FRFLikelihood:
         Returns
         -------
         ndarray, shape (n, n_hits)
-            1 where the model's level is the hit's; nan for invalid draws.
+            1 where the model's level is the hit's, at most :data:`MAX_FREE_GAIN` from 1 (or its
+            inverse); nan for invalid draws.
         """
         theta_model = np.atleast_2d(np.asarray(theta_model, dtype=float))
         valid = self.valid(theta_model)

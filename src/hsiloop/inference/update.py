@@ -336,17 +336,13 @@ def _prior_scales(spec: PriorSpec, names: Sequence[str]) -> NDArray:
 #: A preliminary fit whose RMS error exceeds this fraction of the measured FRF's RMS, with its peak
 #: away from the measured one (or twice this fraction wherever its peak), is a failed fit.
 MAX_FIT_MISFIT = 0.5
-#: With each hit's gain free (a between-hit model), a fit that matches D1's shape only at a level
-#: this many times off (or its inverse) matches no hammer's scatter: it is judged at D1's own level.
-MAX_HIT_GAIN = 1.5
 
 
 def fit_misfit(likelihood: FRFLikelihood, fit: PreliminaryFit) -> float:
     """The fit's RMS error relative to the measured values' RMS (in log units for log-magnitude errors).
 
     With each hit's gain free (``likelihood.free_gain``) the error is that of
-    D1's shape, unless the gain that matches it lies beyond
-    :data:`MAX_HIT_GAIN`: then it is the error at D1's own level.
+    D1's shape at the nearest level within ``MAX_FREE_GAIN`` of D1's.
 
     Parameters
     ----------
@@ -359,15 +355,9 @@ def fit_misfit(likelihood: FRFLikelihood, fit: PreliminaryFit) -> float:
     -------
     float
     """
-    rmse = fit.rmse
-    if likelihood.free_gain:
-        gains = likelihood.hit_gains(fit.theta)[0]
-        if not np.all(np.abs(np.log(gains)) <= np.log(MAX_HIT_GAIN)):
-            r = likelihood.observed - likelihood.predict(fit.theta[None, :])[0]
-            rmse = float(np.sqrt(np.mean(r * r)))
     if likelihood.error == "log_magnitude":
-        return float(rmse)
-    return float(rmse / np.sqrt(np.mean(likelihood.observed**2)))
+        return float(fit.rmse)
+    return float(fit.rmse / np.sqrt(np.mean(likelihood.observed**2)))
 
 
 def fit_failure(likelihood: FRFLikelihood, fit: PreliminaryFit) -> str | None:
