@@ -102,7 +102,14 @@ class FRFLikelihood:
         nats of the exact integral on the same hit (``tests/test_scatter.py``).
         It costs two more model evaluations per draw when both drifts are
         modelled. Held-out hits are then predicted with the second-order
-        form too.
+        form too. Known limit: at a virtual laboratory's precision the
+        expansion's third-order error still pins the structure's typical
+        frequency. On four near noise-free hits drifting by +-0.2 %, moving
+        it by 0.002 Hz costs 9-26 nats (first order: about 900), where the
+        hits' own drifts should absorb it for about 0.2. On measured-like
+        records its 95 % interval missed the truth in 3 of 3 replicates
+        (z -5.3, +4.0, -3.9). The fix, evaluating the model exactly at each
+        hit's recentred point, is not built.
     noise_floor : float
         Independent error added to each record's error correlation R
         (normalised to a unit mean diagonal) before it is inverted. The
