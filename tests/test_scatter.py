@@ -368,7 +368,7 @@ def test_recentred_drifts_match_the_exact_integral_where_first_order_misses(damp
     # A measured-like hit on configuration A's lightly damped structure, with a 1 s window: at 4e-6
     # noise, a 0.1 % frequency and 0.01 rad/s decay drift are far from linear. The exact integral
     # above is what the likelihood approximates; first order misses it by 1.3-2 nats, the
-    # recentred second-order form must come within 0.25.
+    # recentred form (exact at each hit's likely drifts) must come within 0.01.
     hit = simulate_hits(configuration_a(None), 100, n_hits=2, test=measured_like())[1]  # drifted by -0.17 %
     observation = estimate_frf([hit], exponential_tau_s=1.0, force_window_s=0.2).select_peak(25)
     model = configuration_a(None)
@@ -390,7 +390,7 @@ def test_recentred_drifts_match_the_exact_integral_where_first_order_misses(damp
         errors[expansion] = float(likelihood.conditional(row, scales)[0]) - exact
         # The recentred form is the same linear-Gaussian algebra: its points' terms sum to the total.
         np.testing.assert_allclose(likelihood.pointwise(row, scales).sum(axis=1), likelihood.conditional(row, scales))
-    assert abs(errors["recentred"]) < 0.25, errors
+    assert abs(errors["recentred"]) < 0.01, errors
     assert abs(errors["first_order"]) > 1.0, errors  # the check can tell the two apart
 
 

@@ -95,21 +95,18 @@ class FRFLikelihood:
         exact integral (on one measured-like replicate the empty structure's
         damping posterior was c 12.7 N s/m for 28.9 first order, 16.7
         recentred; the rest of that bias is the cut records', see
-        ``noise_floor``). ``"recentred"`` (default): the FRF is expanded to
-        second order in the drifts (with the gain exact), each hit's likely
-        effects found by Gauss-Newton on that expansion (four steps, no new
-        model evaluations), and the linearisation made there; within 0.13
-        nats of the exact integral on the same hit (``tests/test_scatter.py``).
-        It costs two more model evaluations per draw when both drifts are
-        modelled. Held-out hits are then predicted with the second-order
-        form too. Known limit: at a virtual laboratory's precision the
-        expansion's third-order error still pins the structure's typical
-        frequency. On four near noise-free hits drifting by +-0.2 %, moving
-        it by 0.002 Hz costs 9-26 nats (first order: about 900), where the
-        hits' own drifts should absorb it for about 0.2. On measured-like
-        records its 95 % interval missed the truth in 3 of 3 replicates
-        (z -5.3, +4.0, -3.9). The fix, evaluating the model exactly at each
-        hit's recentred point, is not built.
+        ``noise_floor``). ``"recentred"`` (default): each hit's likely
+        effects are found by Gauss-Newton on the FRF's second-order expansion
+        in the drifts (four steps, no new model evaluations), and the model
+        is then evaluated exactly there (each draw and hit at its own points,
+        :meth:`~hsiloop.models.TransferModel.evaluate_rows`) and linearised;
+        the gain enters exactly. Within 3e-5 nats of the exact integral on the
+        same hit (``tests/test_scatter.py``). The second-order expansion alone
+        was not enough at this precision: on four near noise-free hits
+        drifting by +-0.2 %, moving the structure's typical frequency by
+        0.002 Hz cost it 9-26 nats (first order: about 900), where the hits'
+        own drifts absorb it for about 0.1 evaluated exactly. Held-out hits
+        are predicted with the second-order form.
     noise_floor : float
         Independent error added to each record's error correlation R
         (normalised to a unit mean diagonal) before it is inverted. The
@@ -439,6 +436,45 @@ class FRFLikelihood:
         columns["gain_scatter"] = t
         return (1.0 + gamma) * t, [columns[name] for name in self.effects]
 
+    def _exact_at(self, theta_model: NDArray, effects: list[NDArray]) -> tuple[NDArray, list[NDArray]]:
+        """The transformed model with each hit's effects applied exactly, and its derivatives in them (as :meth:`_expanded`).
+
+        Each draw and hit is evaluated at its own points s / (1 + delta) + Delta; the drift derivatives
+        are central differences there (the steps of :meth:`_drift_terms`); the gain enters exactly.
+        """
+        value = dict(zip(self.effects, effects))
+        delta = value.get("frequency_drift", np.zeros_like(effects[0]))
+        big = value.get("decay_drift", np.zeros_like(effects[0]))
+        s = self._s_per_residual()
+
+        def t(d: NDArray, b: NDArray) -> NDArray:
+            points = s[None, :] / (1.0 + d) + b
+            if self.error == "complex":  # [re..., im...]: the first half's points give both
+                half = points.shape[1] // 2
+                return self._transform(self.model.evaluate_rows(points[:, :half], theta_model))
+            return self._transform(self.model.evaluate_rows(points, theta_model))
+
+        base = t(delta, big)
+        columns: dict[str, NDArray] = {}
+        a, step = 1e-5, 1e-5 * float(np.min(np.abs(self._s)))
+        if "frequency_drift" in value:
+            columns["frequency_drift"] = (t(delta + a, big) - t(delta - a, big)) / (2 * a)
+        if "decay_drift" in value:
+            columns["decay_drift"] = (t(delta, big + step) - t(delta, big - step)) / (2 * step)
+        gamma = value.get("gain_scatter")
+        if gamma is None:
+            return base, [columns[name] for name in self.effects]
+        if self.error == "log_magnitude":
+            columns["gain_scatter"] = np.ones_like(base)
+            return base + gamma, [columns[name] for name in self.effects]
+        columns = {name: (1.0 + gamma) * c for name, c in columns.items()}
+        columns["gain_scatter"] = base
+        return (1.0 + gamma) * base, [columns[name] for name in self.effects]
+
+    def _s_per_residual(self) -> NDArray:
+        """Each residual's Laplace point (complex errors: the points twice, [re..., im...])."""
+        return np.concatenate([self._s, self._s]) if self.error == "complex" else self._s
+
     def _per_point(self, per_hit: NDArray) -> NDArray:
         """Values per draw and hit, (n, n_hits), spread over each hit's residual columns, (n, n_points)."""
         out = np.empty((per_hit.shape[0], self.n_points))
@@ -663,6 +699,12 @@ class FRFLikelihood:
             shifted = self._observed - value + sum(j * x for j, x in zip(jacobian, effects))
             w_ok = self._whitened_layout(shifted)
             v_ok = [self._whitened_layout(j) for j in jacobian]
+        # Then the model itself at that point, not its expansion (whose third-order error still shows at a
+        # virtual laboratory's precision): the linearisation's error is that of the effects' posterior spread.
+        value, jacobian = self._exact_at(theta_model[ok], effects)
+        shifted = self._observed - value + sum(j * x for j, x in zip(jacobian, effects))
+        w_ok = self._whitened_layout(shifted)
+        v_ok = [self._whitened_layout(j) for j in jacobian]
         w = w.copy()
         w[ok] = w_ok
         out_columns = []

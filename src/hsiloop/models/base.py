@@ -242,6 +242,28 @@ class TransferModel(abc.ABC):
             self._rational(batch[block]).evaluate(s_arr, out=out2d[block])
         return out2d[0] if single else out2d
 
+    def evaluate_rows(self, s: ArrayLike, theta: ArrayLike) -> NDArray[np.complex128]:
+        """The transfer function of each draw at points of its own.
+
+        Parameters
+        ----------
+        s : array_like, shape (n_draws, n_points)
+            Complex Laplace points, one row per draw.
+        theta : array_like, shape (n_draws, n_params)
+            The draws (not checked: for the likelihood's inner loop).
+
+        Returns
+        -------
+        ndarray, complex, shape (n_draws, n_points)
+        """
+        batch = np.atleast_2d(np.asarray(theta, dtype=float))
+        points = np.asarray(s, dtype=complex)
+        out = np.empty(points.shape, dtype=complex)
+        for start in range(0, batch.shape[0], EVALUATION_BLOCK):
+            block = slice(start, start + EVALUATION_BLOCK)
+            out[block] = self._rational(batch[block]).evaluate_rows(points[block])
+        return out
+
     def frequency_response(
         self,
         omega: ArrayLike,

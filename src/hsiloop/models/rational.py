@@ -92,6 +92,32 @@ class RationalBatch:
                 out[block] /= den[block] @ v_den
         return out
 
+    def evaluate_rows(self, s: NDArray) -> NDArray[np.complex128]:
+        """Values at points of each draw's own, ``s`` of shape (n_draws, n_points) (Horner's rule).
+
+        For a hit whose frequencies or damping drift: every draw is evaluated
+        where its own drift puts the hit's lines.
+        """
+        s = np.asarray(s, dtype=complex)
+        reduced = self.cancel_common_s()
+        n = self.n_draws
+        if s.ndim != 2 or s.shape[0] != n:
+            raise HsiloopError(f"evaluate_rows: expected s of shape ({n}, n_points), received {s.shape}")
+
+        def horner(coefficients: NDArray) -> NDArray:
+            c = np.broadcast_to(coefficients, (n, coefficients.shape[1]))
+            out = np.broadcast_to(c[:, :1], s.shape).astype(complex)
+            for k in range(1, c.shape[1]):
+                out = out * s + c[:, k : k + 1]
+            return out
+
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return (
+                s**reduced.numerator_s_power
+                * horner(reduced.numerator)
+                / (s**reduced.denominator_s_power * horner(reduced.denominator))
+            )
+
     def __mul__(self, other: RationalBatch) -> RationalBatch:
         return RationalBatch(
             poly_mul(self.numerator, other.numerator),
