@@ -135,16 +135,38 @@ def run(
     _finish(summary, out)
 
 
+def _section_command(prefix: str):
+    """The arguments of a command that runs one study for one of its sections (STUDY, --out, run's options)."""
+
+    def wrap(f):
+        f = _run_options("run")(f)
+        f = click.option(
+            "--out",
+            "out_dir",
+            default=None,
+            type=click.Path(file_okay=False),
+            help=_OUT_HELP + f"  [default: {prefix}-<study file name>]",
+        )(f)
+        return click.argument("study", type=click.Path(dir_okay=False))(f)
+
+    return wrap
+
+
+def _run_section(study: str, out_dir: str | None, prefix: str, options: dict, *, present, missing: str) -> dict:
+    """Run STUDY as `run` does, refusing it first (one line) when the section the command is for is absent."""
+    from .study import load_study, run_studies
+
+    parsed = load_study(study)
+    if not present(parsed):
+        raise HsiloopError(f"{study}: {missing}; see examples/README.md for one")
+    out = out_dir or f"{prefix}-{Path(study).stem}"
+    summary = run_studies([parsed], out, **options)
+    _finish(summary, out)
+    return summary["studies"][parsed.name]
+
+
 @cli.command(short_help="Predict a study's [crowd]: its people on a modal structure, by crowd size.")
-@click.argument("study", type=click.Path(dir_okay=False))
-@click.option(
-    "--out",
-    "out_dir",
-    default=None,
-    type=click.Path(file_okay=False),
-    help=_OUT_HELP + "  [default: crowd-<study file name>]",
-)
-@_run_options("run")
+@_section_command("crowd")
 def crowd(study: str, out_dir: str | None, resume: bool, quiet: bool, workers: int | None) -> None:
     """Run STUDY with its [crowd] section.
 
@@ -152,15 +174,11 @@ def crowd(study: str, out_dir: str | None, resume: bool, quiet: bool, workers: i
     over draws, for each crowd size; the same checks, checkpoints and outputs
     as `run`.
     """
-    from .study import load_study, run_studies
-
-    parsed = load_study(study)
-    if parsed.crowd is None:
-        raise HsiloopError(f"{study}: no [crowd] section; see examples/README.md for one")
-    out = out_dir or f"crowd-{Path(study).stem}"
-    summary = run_studies([parsed], out, resume=resume, progress=not quiet, workers=workers)
-    _finish(summary, out)
-    c = summary["studies"][parsed.name].get("crowd")
+    options = {"resume": resume, "progress": not quiet, "workers": workers}
+    result = _run_section(
+        study, out_dir, "crowd", options, present=lambda s: s.crowd is not None, missing="no [crowd] section"
+    )
+    c = result.get("crowd")
     if c is not None:
         click.echo(f"\nCrowd: {c['who']}")
         for s in c["sizes"]:
@@ -171,15 +189,7 @@ def crowd(study: str, out_dir: str | None, resume: bool, quiet: bool, workers: i
 
 
 @cli.command(short_help="Check a study's [[serviceability]] load cases on its calibrated occupied structures.")
-@click.argument("study", type=click.Path(dir_okay=False))
-@click.option(
-    "--out",
-    "out_dir",
-    default=None,
-    type=click.Path(file_okay=False),
-    help=_OUT_HELP + "  [default: serviceability-<study file name>]",
-)
-@_run_options("run")
+@_section_command("serviceability")
 def serviceability(study: str, out_dir: str | None, resume: bool, quiet: bool, workers: int | None) -> None:
     """Run STUDY with its [[serviceability]] load cases.
 
@@ -189,15 +199,16 @@ def serviceability(study: str, out_dir: str | None, resume: bool, quiet: bool, w
     exceeding the limit and the verdict; the same checks, checkpoints and
     outputs as `run`.
     """
-    from .study import load_study, run_studies
-
-    parsed = load_study(study)
-    if not parsed.serviceability:
-        raise HsiloopError(f"{study}: no [[serviceability]] load case; see examples/README.md for one")
-    out = out_dir or f"serviceability-{Path(study).stem}"
-    summary = run_studies([parsed], out, resume=resume, progress=not quiet, workers=workers)
-    _finish(summary, out)
-    for name, case in summary["studies"][parsed.name].get("serviceability", {}).items():
+    options = {"resume": resume, "progress": not quiet, "workers": workers}
+    result = _run_section(
+        study,
+        out_dir,
+        "serviceability",
+        options,
+        present=lambda s: bool(s.serviceability),
+        missing="no [[serviceability]] load case",
+    )
+    for name, case in result.get("serviceability", {}).items():
         click.echo(f"\nServiceability, {name} (limit {case['limit']:g}):")
         for model, m in case["models"].items():
             click.echo(f"  {model}: {m['text']}")

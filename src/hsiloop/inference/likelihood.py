@@ -690,15 +690,18 @@ class FRFLikelihood:
         ridge = np.eye(k) / self._expansion_scales**2
         terms = self._drift_terms(theta_model[ok], predicted[ok])
         w_ok, v_ok, s_ok = w[ok], [v[ok] for v in columns_of], sigma[ok]
-        for _ in range(self._RECENTRING_STEPS):
-            # Gauss-Newton on the second-order model (no new model evaluations): x0 from the model linearised at the last x0.
+        effects: list[NDArray] = []
+        for step in range(self._RECENTRING_STEPS):
+            # Gauss-Newton on the second-order model (no new model evaluations): x0 from the model linearised at
+            # the last x0 (at zero first).
+            if step:
+                value, jacobian = self._expanded(predicted[ok], terms, effects)
+                shifted = self._observed - value + sum(j * x for j, x in zip(jacobian, effects))
+                w_ok = self._whitened_layout(shifted)
+                v_ok = [self._whitened_layout(j) for j in jacobian]
             a, b = self._hit_sums(w_ok, v_ok, s_ok)
             x0 = np.linalg.solve(a + ridge, b[..., None])[..., 0]  # (n_ok, n_hits, k)
             effects = [self._per_point(x0[:, :, e]) for e in range(k)]
-            value, jacobian = self._expanded(predicted[ok], terms, effects)
-            shifted = self._observed - value + sum(j * x for j, x in zip(jacobian, effects))
-            w_ok = self._whitened_layout(shifted)
-            v_ok = [self._whitened_layout(j) for j in jacobian]
         # Then the model itself at that point, not its expansion (whose third-order error still shows at a
         # virtual laboratory's precision): the linearisation's error is that of the effects' posterior spread.
         value, jacobian = self._exact_at(theta_model[ok], effects)
