@@ -23,14 +23,14 @@ def main() -> None:
     stage_total = 0.0
     print("| study | stage | wall time [s] |")
     print("|---|---|---|")
-    for name, study in summary["studies"].items():
-        for stage, seconds in study["run_times_s"].items():
+    for name, study in summary.studies.items():
+        for stage, seconds in study.run_times_s.items():
             stage_total += seconds
             print(f"| {name} | {stage} | {seconds:.1f} |")
-    phases = summary["phase_times_s"]
+    phases = summary.phase_times_s
     print(
         f"\nsum of stage times: {stage_total:.1f} s, run in {phases['stages']:.1f} s of wall time by "
-        f"{summary['workers']} worker processes; simulating the records, FRFs and input checks: "
+        f"{summary.workers} worker processes; simulating the records, FRFs and input checks: "
         f"{phases['prepare']:.1f} s; tables, figures, netCDF and report: {phases['outputs']:.1f} s; "
         f"total: {total:.1f} s (target: 180 s)"
     )

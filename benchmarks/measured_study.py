@@ -76,18 +76,18 @@ def main() -> None:
         start = time.perf_counter()
         summary = run_studies([study], f"{folder}/out", progress=False)
         total = time.perf_counter() - start
-    s = summary["studies"]["measured-like B"]
-    ok = [m for m, e in s["models"].items() if e["status"] == "ok"]
-    converged = [m for m in ok if s["models"][m]["diagnostics"]["converged"]]
-    print(f"phases: {summary['phase_times_s']}; workers {summary['workers']}; total {total:.0f} s")
+    s = summary.studies["measured-like B"]
+    ok = s.calibrated()
+    converged = [m for m, e in ok.items() if e.diagnostics.converged]
+    print(f"phases: {summary.phase_times_s}; workers {summary.workers}; total {total:.0f} s")
     print(
-        f"calibrated {len(ok)} of {len(s['models'])}, converged {len(converged)}; failed: "
-        f"{', '.join(m for m in s['models'] if m not in ok) or 'none'}"
+        f"calibrated {len(ok)} of {len(s.models)}, converged {len(converged)}; failed: "
+        f"{', '.join(m for m in s.models if m not in ok) or 'none'}"
     )
-    for stage, seconds in s["run_times_s"].items():
+    for stage, seconds in s.run_times_s.items():
         print(f"  {stage}: {seconds:.1f} s")
-    for condition, sel in s["model_selection"].items():
-        print(f"  {condition}: order {' > '.join(sel['order'])}")
+    for condition, sel in s.model_selection.items():
+        print(f"  {condition}: order {' > '.join(sel.order)}")
 
 
 if __name__ == "__main__":

@@ -15,8 +15,8 @@ from .test_reliability import _study
 distributed = pytest.importorskip("distributed")
 
 
-def _comparable(summary: dict) -> dict:
-    summary = json.loads(json.dumps(summary, default=str))
+def _comparable(summary) -> dict:
+    summary = summary.to_json()
     for key in ("total_run_time_s", "phase_times_s", "workers"):
         summary.pop(key)
     for s in summary["studies"].values():
@@ -29,7 +29,7 @@ def test_a_dask_cluster_gives_the_local_summary_bit_for_bit_and_resumes_locally(
     local = run_studies([study], tmp_path / "local", progress=False, workers=2)
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
         on_dask = run_studies([study], tmp_path / "dask", progress=False, scheduler=cluster.scheduler_address)
-    assert on_dask["workers"] == 2  # the cluster's threads
+    assert on_dask.workers == 2  # the cluster's threads
     assert _comparable(on_dask) == _comparable(local)
     # The Dask run's checkpoints resume here, every stage from its file.
     monkeypatch.setattr(pipeline_module, "_run_stage", lambda *a: pytest.fail("a stage ran again"))

@@ -66,3 +66,15 @@ def test_the_api_reference_builds_without_warnings(tmp_path):
     # The study-file settings table, generated from the declarations (hsiloop.settings).
     settings = (tmp_path / "html" / "settings.html").read_text(encoding="utf-8")
     assert "gain_scatter_scale" in settings and "&lt;= 0.5" in settings and "tmcmc_samples" in settings
+
+
+def test_every_module_is_in_the_api_reference():
+    # A module left out of docs/api.rst is left out of the reference without a warning: list them all.
+    import pkgutil
+    import re
+
+    import hsiloop
+
+    listed = set(re.findall(r"automodule:: (\S+)", (ROOT / "docs" / "api.rst").read_text(encoding="utf-8")))
+    modules = {m.name for m in pkgutil.walk_packages(hsiloop.__path__, "hsiloop.") if not m.ispkg}
+    assert not modules - listed, sorted(modules - listed)

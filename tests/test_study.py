@@ -18,6 +18,7 @@ from hsiloop.errors import HsiloopError
 from hsiloop.study import load_study, parse_study, prepare
 from hsiloop.study import pipeline as pipeline_module
 from hsiloop.study.config import POSTERIOR_FILE_DRAWS
+from hsiloop.study.summary_types import RunSummary, StudySummary
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
@@ -151,7 +152,7 @@ def test_unknown_key_names_file_key_line_and_suggestion(tmp_path):
 
 def test_summary_has_the_documented_shape(small_run):
     _, a, b = small_run
-    assert a["schema_version"] == 4 and set(a["software"]) >= {"python", "hsiloop", "numpy"}
+    assert a["schema_version"] == 5 and set(a["software"]) >= {"python", "hsiloop", "numpy"}
     from hsiloop.study import validate_summary
 
     validate_summary(a)  # the shipped JSON Schema
@@ -214,6 +215,28 @@ def test_summary_has_the_documented_shape(small_run):
     k_b = structure_b["parameters"]["structure.K"]
     assert k_b["hdi_95"][0] * 0.97 <= 1 / 600 <= k_b["hdi_95"][1] * 1.03
     assert study["structure"]["priors"]["m"]["source"].startswith("table_3_1")
+
+
+def test_the_typed_summary_reads_back_what_it_wrote(small_run):
+    # summary.json is RunSummary.to_json(); reading it back gives the same objects, and the same file.
+    _, a, b = small_run
+    for document in (a, b):
+        summary = RunSummary.from_json(document)
+        assert summary.to_json() == document
+        assert isinstance(summary.studies[next(iter(summary.studies))], StudySummary)
+    study = RunSummary.from_json(a).studies["small A"]
+    assert set(study.calibrated()) == {"PI", "SDOF body"}
+    assert study.model_selection["occupied"].verdict.evidence_best == "PI"
+    assert (
+        study.structure.modes[0].frequency_hz.mean
+        == a["studies"]["small A"]["structure"]["modes"][0]["frequency_hz"]["mean"]
+    )
+    broken = json.loads(json.dumps(a))
+    broken["studies"]["small A"]["models"]["PI"]["n_draws"] = "many"
+    with pytest.raises(HsiloopError, match=r"summary.json: studies.small A.models.PI.n_draws: .*received 'many'"):
+        RunSummary.from_json(broken)
+    with pytest.raises(HsiloopError, match=r"schema_version: expected \d+, received 1"):
+        RunSummary.from_json({**a, "schema_version": 1})
 
 
 def test_outputs_tables_figures_posteriors(small_run):

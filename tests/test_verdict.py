@@ -2,14 +2,35 @@
 
 from __future__ import annotations
 
-import copy
-
 import pytest
 
+from hsiloop.study.report import _verdict
+from hsiloop.study.summary_types import StudySummary
 from hsiloop.study.verdict import condition_verdict
 
 
-def _summary(
+def _moment(mean: float) -> dict:
+    return {"mean": mean, "sd": 0.01, "hdi_95": [mean - 0.02, mean + 0.02]}
+
+
+def _calibration(converged: bool = True) -> dict:
+    return {
+        "parameters": {"x": {**_moment(1.0), "ess_bulk": 800.0, "rhat": 1.0, "geweke_z": 0.5}},
+        "diagnostics": {
+            "max_abs_geweke_z": 0.5,
+            "min_ess": 800.0 if converged else 40.0,
+            "max_rhat": 1.0 if converged else 1.2,
+            "converged": converged,
+            "reasons": [] if converged else ["max R-hat 1.2 > 1.01"],
+        },
+        "ppc_coverage": 0.95,
+        "preliminary_fit": {"rmse": 1e-3, "theta": {"x": 1.0}},
+        "n_draws": 4000,
+        "predictive_scores": {"heldout_d3": None, "loo": None},
+    }
+
+
+def _document(
     *,
     two_ln_k: float = 8.0,
     converged: bool = True,
@@ -20,12 +41,21 @@ def _summary(
     agree: bool = True,
     normalisation: str = "renormalised",
 ) -> dict:
+    """A complete study summary (summary.json's layout) with three candidates on condition A."""
     models = {
-        m: {"status": "ok", "diagnostics": {"converged": True}, "evidence_methods_agree": True}
+        m: {
+            **_calibration(converged or m != "PI"),
+            "occupant": m,
+            "occupant_name": "P1",
+            "condition": "A",
+            "status": "ok",
+            "log_evidence": {},
+            "evidence_methods_agree": agree or m != "PI",
+            "occupied_modes": [{"frequency_hz": _moment(5.0), "damping_ratio": _moment(0.04)}],
+            "occupant_modes": [],
+        }
         for m in ("PI", "PID", "PD")
     }
-    models["PI"]["diagnostics"]["converged"] = converged
-    models["PI"]["evidence_methods_agree"] = agree
     other_order = ["PI", "PID", "PD"] if other_best == "PI" else [other_best, "PI", "PD"]
     matrix = {
         "PI": {"PI": 0.0, "PID": two_ln_k, "PD": 40.0},
@@ -41,10 +71,12 @@ def _summary(
         "other_normalisation": {
             "normalisation": "renormalised" if normalisation == "thesis" else "thesis",
             "order": other_order,
+            "bayes_factors_2lnK": {},
             "best_over_next": {"two_ln_k": 12.0, "label": "very strong"},
         },
         "prediction": {
             "heldout_d3": {
+                "kind": "heldout_d3",
                 "order": ["PI", "PID", "PD"],
                 "models": {
                     "PI": {"elpd": 100.0, "se": 3.0, "difference_from_best": 0.0, "difference_se": 0.0},
@@ -57,19 +89,46 @@ def _summary(
                     "PD": {"elpd": 50.0, "se": 3.0, "difference_from_best": 50.0, "difference_se": 4.0},
                 },
             },
-            "loo": {"order": ["PI", "PID", "PD"], "models": {}},
+            "loo": {"kind": "loo", "order": ["PI", "PID", "PD"], "models": {}},
         },
         "prior_sensitivity": {
-            "0.1": {"change_2lnK": {"PI": {"PI": 0.0, "PID": sensitivity_change, "PD": 0.5}}},
-            "10": {"change_2lnK": {"PI": {"PI": 0.0, "PID": -sensitivity_change, "PD": None}}},
+            factor: {
+                "change_2lnK": {"PI": {"PI": 0.0, "PID": sign * sensitivity_change, "PD": change_pd}},
+                "scaled_parameters": {"PI": ["occupant1.kp"]},
+                "posterior_cut": [],
+            }
+            for factor, sign, change_pd in (("0.1", 1.0, 0.5), ("10", -1.0, None))
         },
     }
     return {
-        "model_selection": {"A": selection},
+        "description": "",
+        "source": "test.toml",
+        "seed": 1,
+        "error_form": "magnitude",
+        "evidence_normalisation": normalisation,
+        "evidence_normalisation_note": normalisation,
+        "conditions": {},
+        "structure": {
+            **_calibration(),
+            "model": "SDOF",
+            "condition": "empty",
+            "modes": [{"frequency_hz": _moment(5.3), "damping_ratio": _moment(0.01)}],
+            "priors": {},
+        },
         "models": models,
         "bayes_factors_2lnK": matrix,
-        "evidence_normalisation": normalisation,
+        "model_selection": {"A": selection},
+        "groups": {},
+        "people": {},
+        "failures": {},
+        "between_hits": "",
+        "warnings": [],
+        "run_times_s": {},
     }
+
+
+def _summary(**options) -> StudySummary:
+    return StudySummary.model_validate(_document(**options))
 
 
 def test_a_clear_verdict_names_both_criteria_and_is_not_provisional():
@@ -126,11 +185,11 @@ def test_tied_evidence_is_not_called_strong():
 
 
 def test_evidence_and_prediction_that_pick_different_models_are_both_named():
-    s = _summary()
+    s = _document()
     heldout = s["model_selection"]["A"]["prediction"]["heldout_d3"]
     heldout["order"] = ["PID", "PI", "PD"]
     heldout["models"]["PI"] = {"elpd": 95.0, "se": 3.0, "difference_from_best": 5.0, "difference_se": 1.0}
-    text = condition_verdict(s, "A").text()
+    text = condition_verdict(StudySummary.model_validate(s), "A").text()
     assert (
         "By prediction (log score of the held-out hits D3) the best model is PID, 5.0 ± 1.0 nats ahead of PI." in text
     )
@@ -146,11 +205,33 @@ def test_the_thesis_normalisation_still_names_the_winner():
 
 
 def test_one_model_gives_no_verdict():
-    s = copy.deepcopy(_summary())
-    s["model_selection"]["A"]["order"] = ["PI"]
-    assert condition_verdict(s, "A") is None
+    s = _document()
+    s["model_selection"]["A"] = {"order": ["PI"], "posterior_probability": {"PI": 1.0}, "method": "vegas"}
+    assert condition_verdict(StudySummary.model_validate(s), "A") is None
 
 
 @pytest.mark.parametrize("gap, se, tied", [(3.9, 2.0, True), (4.1, 2.0, False)])
 def test_the_prediction_tie_is_two_standard_errors(gap, se, tied):
     assert condition_verdict(_summary(heldout_gap=gap, heldout_se=se), "A").prediction_tied is tied
+
+
+@pytest.mark.parametrize("normalisation", ["thesis", "renormalised"])
+def test_the_reports_verdict_names_the_winner_under_both_normalisations(normalisation):
+    # issue 13: the report's verdict paragraph, from the typed summary, under either reading.
+    html = _verdict(_summary(normalisation=normalisation))
+    reading = (
+        "the thesis&#x27; normalisation" if normalisation == "thesis" else "prior renormalised over the stable region"
+    )
+    assert f"By evidence ({reading}) the best model is PI: 2 ln K = 8.0 over PID (strong)." in html
+    assert "Posterior probability of PI 0.980" in html
+    other = "the renormalised reading" if normalisation == "thesis" else "the thesis' reading"
+    assert f"Under {other}" in html and "PI by 2 ln K = 12.0" in html
+
+
+def test_a_summary_with_a_wrong_type_fails_where_it_is_built():
+    s = _document()
+    s["models"]["PI"]["ppc_coverage"] = "most"
+    with pytest.raises(ValueError, match="ppc_coverage"):
+        StudySummary.model_validate(s)
+    with pytest.raises(ValueError, match="frozen"):
+        _summary().seed = 2

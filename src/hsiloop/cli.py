@@ -10,11 +10,15 @@ from __future__ import annotations
 import logging
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
 
 from . import __version__
 from .errors import HsiloopError
+
+if TYPE_CHECKING:  # the commands import the study layer when they run, to keep `hsiloop --help` fast
+    from .study.summary_types import RunSummary, StudySummary
 
 __all__ = ["cli", "main"]
 
@@ -43,7 +47,7 @@ def cli(verbose: bool) -> None:
     logging.getLogger("hsiloop").setLevel(logging.INFO if verbose else logging.ERROR)
 
 
-def _finish(summary: dict, out: str) -> None:
+def _finish(summary: RunSummary, out: str) -> None:
     from .demo import demo_text
 
     click.echo(demo_text(summary))
@@ -152,7 +156,7 @@ def _section_command(prefix: str):
     return wrap
 
 
-def _run_section(study: str, out_dir: str | None, prefix: str, options: dict, *, present, missing: str) -> dict:
+def _run_section(study: str, out_dir: str | None, prefix: str, options: dict, *, present, missing: str) -> StudySummary:
     """Run STUDY as `run` does, refusing it first (one line) when the section the command is for is absent."""
     from .study import load_study, run_studies
 
@@ -162,7 +166,7 @@ def _run_section(study: str, out_dir: str | None, prefix: str, options: dict, *,
     out = out_dir or f"{prefix}-{Path(study).stem}"
     summary = run_studies([parsed], out, **options)
     _finish(summary, out)
-    return summary["studies"][parsed.name]
+    return summary.studies[parsed.name]
 
 
 @cli.command(short_help="Predict a study's [crowd]: its people on a modal structure, by crowd size.")
@@ -178,14 +182,12 @@ def crowd(study: str, out_dir: str | None, resume: bool, quiet: bool, workers: i
     result = _run_section(
         study, out_dir, "crowd", options, present=lambda s: s.crowd is not None, missing="no [crowd] section"
     )
-    c = result.get("crowd")
+    c = result.crowd
     if c is not None:
-        click.echo(f"\nCrowd: {c['who']}")
-        for s in c["sizes"]:
-            modes = "; ".join(
-                f"{m['frequency_hz']['median']:.3f} Hz / {100 * m['damping_ratio']['median']:.2f} %" for m in s["modes"]
-            )
-            click.echo(f"  {s['n_people']} people: {modes}")
+        click.echo(f"\nCrowd: {c.who}")
+        for s in c.sizes:
+            modes = "; ".join(f"{m.frequency_hz.median:.3f} Hz / {100 * m.damping_ratio.median:.2f} %" for m in s.modes)
+            click.echo(f"  {s.n_people} people: {modes}")
 
 
 @cli.command(short_help="Check a study's [[serviceability]] load cases on its calibrated occupied structures.")
@@ -208,11 +210,11 @@ def serviceability(study: str, out_dir: str | None, resume: bool, quiet: bool, w
         present=lambda s: bool(s.serviceability),
         missing="no [[serviceability]] load case",
     )
-    for name, case in result.get("serviceability", {}).items():
-        click.echo(f"\nServiceability, {name} (limit {case['limit']:g}):")
-        for model, m in case["models"].items():
-            click.echo(f"  {model}: {m['text']}")
-        for model, reason in case["failures"].items():
+    for name, case in (result.serviceability or {}).items():
+        click.echo(f"\nServiceability, {name} (limit {case.limit:g}):")
+        for model, m in case.models.items():
+            click.echo(f"  {model}: {m.text}")
+        for model, reason in case.failures.items():
             click.echo(f"  {model}: not checked: {reason}")
 
 

@@ -8,6 +8,7 @@ import textwrap
 from importlib import resources
 
 from .study import Study, parse_study, run_studies
+from .study.summary_types import ModelSummary, RunSummary
 from .study.verdict import condition_verdict
 
 __all__ = ["EXAMPLES", "demo_text", "example_study", "run_demo"]
@@ -36,8 +37,8 @@ def example_study(name: str) -> Study:
 
 def run_demo(
     out_dir: str | os.PathLike, *, resume: bool = False, progress: bool = True, workers: int | None = None
-) -> dict:
-    """Run both example studies into ``out_dir``; returns the summary (as in ``summary.json``).
+) -> RunSummary:
+    """Run both example studies into ``out_dir``; returns the summary (``summary.json`` is its ``to_json()``).
 
     Parameters
     ----------
@@ -52,33 +53,32 @@ def run_demo(
 
     Returns
     -------
-    dict
-        ``{study name: summary}``.
+    RunSummary
+        The typed summary of both studies.
     """
     return run_studies([example_study(n) for n in EXAMPLES], out_dir, resume=resume, progress=progress, workers=workers)
 
 
-def demo_text(summary: dict) -> str:
+def demo_text(summary: RunSummary) -> str:
     """A few lines per study: the winner and how strongly, the occupied modes, the groups, what to doubt.
 
     Parameters
     ----------
-    summary : dict
-        The demo's summary (as :func:`run_demo` returns it).
+    summary : RunSummary
+        A run's summary (as :func:`run_demo` returns it).
 
     Returns
     -------
     str
     """
     lines = []
-    for name, s in summary["studies"].items():
+    for name, s in summary.studies.items():
         lines.append(f"{name}:")
-        empty = s["structure"]["modes"]
         lines.append(
             "  empty structure: "
-            + ", ".join(f"{m['frequency_hz']['mean']:.3f} Hz / {100 * m['damping_ratio']['mean']:.2f} %" for m in empty)
+            + ", ".join(f"{m.frequency_hz.mean:.3f} Hz / {100 * m.damping_ratio.mean:.2f} %" for m in s.structure.modes)
         )
-        for condition in s["model_selection"]:
+        for condition in s.model_selection:
             verdict = condition_verdict(s, condition)
             if verdict is not None:
                 lines.append("  " + textwrap.fill(verdict.text(), width=110, subsequent_indent="    "))
@@ -86,26 +86,23 @@ def demo_text(summary: dict) -> str:
                     f"    order by evidence {' > '.join(verdict.evidence_order)}"
                     + (f"; by prediction {' > '.join(verdict.prediction_order)}" if verdict.prediction_order else "")
                 )
-        for model, m in s["models"].items():
-            if m["status"] != "ok":
-                lines.append(f"  {model}: failed ({m['reason']})")
+        for model, m in s.models.items():
+            if not isinstance(m, ModelSummary):
+                lines.append(f"  {model}: failed ({m.reason})")
                 continue
             modes = ", ".join(
-                f"{x['frequency_hz']['mean']:.3f} Hz / {100 * x['damping_ratio']['mean']:.2f} %"
-                for x in m["occupied_modes"]
+                f"{x.frequency_hz.mean:.3f} Hz / {100 * x.damping_ratio.mean:.2f} %" for x in m.occupied_modes
             )
-            note = "" if m["diagnostics"]["converged"] else "  [NOT CONVERGED]"
-            score = m["predictive_scores"]["heldout_d3"]
-            scored = f"; D3 log score {score['elpd']:.1f} ± {score['se']:.1f}" if score else ""
+            note = "" if m.diagnostics.converged else "  [NOT CONVERGED]"
+            score = m.predictive_scores.heldout_d3
+            scored = f"; D3 log score {score.elpd:.1f} ± {score.se:.1f}" if score else ""
             lines.append(
-                f"  {model:<10} occupied: {modes}; {100 * m['ppc_coverage']:.0f} % of D3 inside the 95 % band"
+                f"  {model:<10} occupied: {modes}; {100 * m.ppc_coverage:.0f} % of D3 inside the 95 % band"
                 f"{scored}{note}"
             )
-        for group, g in s["groups"].items():
-            lines.append(
-                f"  group {group}: {100 * g['ppc_coverage']:.0f} % of its records inside the predicted 95 % band"
-            )
-        for warning in s.get("warnings", []):
+        for group, g in s.groups.items():
+            lines.append(f"  group {group}: {100 * g.ppc_coverage:.0f} % of its records inside the predicted 95 % band")
+        for warning in s.warnings:
             lines.append(f"  warning: {warning}")
-    lines.append(f"total {summary['total_run_time_s']:.0f} s")
+    lines.append(f"total {summary.total_run_time_s:.0f} s")
     return "\n".join(lines)

@@ -5,14 +5,18 @@ from .pipeline import Checkpoints, GroupPrediction, StudyResult, run_pipeline, r
 from .prepare import PreparedStudy, prepare
 from .runner import run_studies
 from .summary import SCHEMA_VERSION, study_summary, validate_summary
+from .summary_types import ModelSummary, RunSummary, StudySummary
 
 __all__ = [
     "SCHEMA_VERSION",
     "Checkpoints",
     "GroupPrediction",
+    "ModelSummary",
     "PreparedStudy",
+    "RunSummary",
     "Study",
     "StudyResult",
+    "StudySummary",
     "load_study",
     "parse_study",
     "prepare",

@@ -18,6 +18,15 @@ from ..models import ClosedLoop
 from .config import POSTERIOR_FILE_DRAWS
 from .pipeline import StudyResult
 from .schema import file_name
+from .summary_types import (
+    CrowdSummary,
+    ModelSummary,
+    ModeSummary,
+    ParameterSummary,
+    ServiceabilityCase,
+    StudySummary,
+    ValueWithError,
+)
 
 __all__ = ["StudyFiles", "Table", "write_study_outputs"]
 
@@ -87,20 +96,35 @@ class StudyFiles:
     written: list[str] = field(default_factory=list)
 
 
-def _parameter_table(title: str, parameters: dict) -> Table:
-    rows = [
-        [name, p["mean"], p["sd"], p["hdi_95"], p["ess_bulk"], p["rhat"], p["geweke_z"]]
-        for name, p in parameters.items()
-    ]
+def _parameter_table(title: str, parameters: dict[str, ParameterSummary]) -> Table:
+    rows = [[name, p.mean, p.sd, list(p.hdi_95), p.ess_bulk, p.rhat, p.geweke_z] for name, p in parameters.items()]
     return Table(title, ["parameter", "mean", "sd", "95 % HPD", "ESS (bulk)", "R-hat", "|Geweke z|"], rows)
 
 
-def _part(parts: dict, key: str) -> float | str:
+def _blank(value: float | None) -> float | str:
+    return "" if value is None else value
+
+
+def _part(parts: dict[str, ValueWithError], key: str) -> float | str:
     entry = parts.get(key)
-    return "–" if entry is None or entry["value"] is None else entry["value"]
+    return "–" if entry is None or entry.value is None else entry.value
 
 
-def _tables(summary: dict, result: StudyResult) -> dict[str, Table]:
+def _mode_rows(model: str, modes: Sequence[ModeSummary], label: str = "") -> list[list]:
+    return [
+        [
+            model,
+            f"{label}{i + 1}" if label else i + 1,
+            mode.frequency_hz.mean,
+            list(mode.frequency_hz.hdi_95),
+            100 * mode.damping_ratio.mean,
+            [100 * x for x in mode.damping_ratio.hdi_95],
+        ]
+        for i, mode in enumerate(modes)
+    ]
+
+
+def _tables(summary: StudySummary, result: StudyResult) -> dict[str, Table]:
     study = result.prepared.study
     tables: dict[str, Table] = {}
     prior_rows = []
@@ -146,37 +170,35 @@ def _tables(summary: dict, result: StudyResult) -> dict[str, Table]:
         ["model", "parameter", "distribution", "values", "source"],
         occupant_rows,
     )
-    tables["structure_posterior"] = _parameter_table(
-        "Empty structure: posterior moments", summary["structure"]["parameters"]
-    )
-    for name, m in summary["models"].items():
-        if m["status"] == "ok":
-            tables[f"posterior_{name}"] = _parameter_table(
-                f"{name}: posterior moments (the layout of Tables 4.5, 4.7, 4.9-4.10, 4.15)", m["parameters"]
-            )
-    rows = []
-    for name, m in summary["models"].items():
-        if m["status"] != "ok" or not m.get("log_evidence"):
-            rows.append([name, m["condition"], "failed", "", "", "", "", "", "", "", ""])
+    tables["structure_posterior"] = _parameter_table("Empty structure: posterior moments", summary.structure.parameters)
+    calibrated = summary.calibrated()
+    for name, m in calibrated.items():
+        tables[f"posterior_{name}"] = _parameter_table(
+            f"{name}: posterior moments (the layout of Tables 4.5, 4.7, 4.9-4.10, 4.15)", m.parameters
+        )
+    rows: list[list] = []
+    for name, any_model in summary.models.items():
+        if not isinstance(any_model, ModelSummary) or not any_model.log_evidence:
+            rows.append([name, any_model.condition, "failed", "", "", "", "", "", "", "", ""])
             continue
-        for method, e in m["log_evidence"].items():
-            parts = e.get("log_prior_mass_parts", {})
+        for method, e in any_model.log_evidence.items():
+            parts = e.log_prior_mass_parts or {}
             rows.append(
                 [
                     name,
-                    m["condition"],
+                    any_model.condition,
                     method,
-                    e["value"],
-                    e["error"],
-                    e["value_thesis_normalisation"],
-                    e["value_renormalised"],
+                    e.value,
+                    e.error,
+                    e.value_thesis_normalisation,
+                    e.value_renormalised,
                     *(_part(parts, k) for k in ("stability", "derived", "constraints")),
-                    e["log_prior_mass"],
-                    e["n_evaluations"],
+                    e.log_prior_mass,
+                    e.n_evaluations,
                 ]
             )
     tables["evidence"] = Table(
-        f"Log-evidence of each candidate (the layout of Table 4.11; the study reads it {summary['evidence_normalisation']}). "
+        f"Log-evidence of each candidate (the layout of Table 4.11; the study reads it {summary.evidence_normalisation}). "
         "The two readings differ by the log prior mass; its parts, each alone: the stable share of the prior, the "
         "derived priors' normalising constant, the share inside the constraints' bounds (– where a model has none)",
         [
@@ -195,11 +217,11 @@ def _tables(summary: dict, result: StudyResult) -> dict[str, Table]:
         ],
         rows,
     )
-    for condition, sel in summary["model_selection"].items():
-        order = sel["order"]
+    for condition, sel in summary.model_selection.items():
+        order = sel.order
         if len(order) < 2:
             continue
-        matrix = summary["bayes_factors_2lnK"]
+        matrix = summary.bayes_factors_2lnK
         tables[f"bayes_factors_{condition}"] = Table(
             f"2 ln K, condition {condition} (rows over columns; the layout of Table 4.12)",
             ["model (i) \\ model (j)", *order[1:]],
@@ -211,29 +233,27 @@ def _tables(summary: dict, result: StudyResult) -> dict[str, Table]:
         tables[f"interpretation_{condition}"] = Table(
             f"Kass-Raftery reading, condition {condition} (the layout of Table 4.13)",
             ["numerator", "denominator", "2 ln K", "evidence against the denominator"],
-            [[x["numerator"], x["denominator"], x["two_ln_k"], x["label"]] for x in sel["interpretation"]],
+            [[x.numerator, x.denominator, x.two_ln_k, x.label] for x in sel.interpretation or ()],
         )
     rows = []
-    for condition, sel in summary["model_selection"].items():
-        ranking = sel.get("prediction") or {}
+    for condition, sel in summary.model_selection.items():
+        ranking = sel.prediction or {}
         heldout, loo = ranking.get("heldout_d3"), ranking.get("loo")
-        for name in (heldout or loo or {"order": []})["order"]:
-            h = heldout["models"][name] if heldout else {}
-            scores = summary["models"][name]["predictive_scores"]
-            l = scores["loo"] or {}
+        first = heldout or loo
+        for name in first.order if first is not None else ():
+            h = heldout.models[name] if heldout else None
+            loo_score = calibrated[name].predictive_scores.loo
             rows.append(
                 [
                     name,
                     condition,
-                    h.get("elpd", ""),
-                    h.get("se", ""),
-                    h.get("difference_from_best", ""),
-                    h.get("difference_se", ""),
-                    l.get("elpd", ""),
-                    l.get("se", ""),
-                    l.get("p_eff", ""),
-                    l.get("max_pareto_k", ""),
-                    summary["models"][name]["ppc_coverage"],
+                    *((h.elpd, h.se, h.difference_from_best, h.difference_se) if h else ("", "", "", "")),
+                    *(
+                        (loo_score.elpd, loo_score.se, _blank(loo_score.p_eff), _blank(loo_score.max_pareto_k))
+                        if loo_score
+                        else ("", "", "", "")
+                    ),
+                    calibrated[name].ppc_coverage,
                 ]
             )
     if rows:
@@ -256,8 +276,8 @@ def _tables(summary: dict, result: StudyResult) -> dict[str, Table]:
             ],
             rows,
         )
-    for condition, sel in summary["model_selection"].items():
-        sensitivity = sel.get("prior_sensitivity")
+    for condition, sel in summary.model_selection.items():
+        sensitivity = sel.prior_sensitivity
         if not sensitivity:
             continue
         factors = list(sensitivity)
@@ -267,60 +287,28 @@ def _tables(summary: dict, result: StudyResult) -> dict[str, Table]:
             ["numerator", "denominator", "2 ln K", *(f"change at x{f}" for f in factors)],
             [
                 [
-                    x["numerator"],
-                    x["denominator"],
-                    x["two_ln_k"],
-                    *(sensitivity[f]["change_2lnK"][x["numerator"]][x["denominator"]] for f in factors),
+                    x.numerator,
+                    x.denominator,
+                    x.two_ln_k,
+                    *(sensitivity[f].change_2lnK[x.numerator][x.denominator] for f in factors),
                 ]
-                for x in sel["interpretation"]
+                for x in sel.interpretation or ()
             ],
         )
-    rows = []
-    for i, mode in enumerate(summary["structure"]["modes"]):
-        rows.append(
-            [
-                "empty",
-                i + 1,
-                mode["frequency_hz"]["mean"],
-                mode["frequency_hz"]["hdi_95"],
-                100 * mode["damping_ratio"]["mean"],
-                [100 * x for x in mode["damping_ratio"]["hdi_95"]],
-            ]
-        )
-    for name, m in summary["models"].items():
-        for i, mode in enumerate(m.get("occupied_modes", [])):
-            rows.append(
-                [
-                    name,
-                    i + 1,
-                    mode["frequency_hz"]["mean"],
-                    mode["frequency_hz"]["hdi_95"],
-                    100 * mode["damping_ratio"]["mean"],
-                    [100 * x for x in mode["damping_ratio"]["hdi_95"]],
-                ]
-            )
-        for i, mode in enumerate(m.get("occupant_modes", [])):
-            rows.append(
-                [
-                    name,
-                    f"occupant {i + 1}",
-                    mode["frequency_hz"]["mean"],
-                    mode["frequency_hz"]["hdi_95"],
-                    100 * mode["damping_ratio"]["mean"],
-                    [100 * x for x in mode["damping_ratio"]["hdi_95"]],
-                ]
-            )
+    rows = _mode_rows("empty", summary.structure.modes)
+    for name, m in calibrated.items():
+        rows += _mode_rows(name, m.occupied_modes) + _mode_rows(name, m.occupant_modes, "occupant ")
     tables["modes"] = Table(
         "Natural frequency and damping ratio, empty and occupied (cf. Table 1.1); structural modes "
         "followed from the empty ones by continuation, the occupants' own modes labelled 'occupant'",
         ["model", "mode", "frequency [Hz]", "95 % HPD [Hz]", "damping ratio [%]", "95 % HPD [%]"],
         rows,
     )
-    if summary["groups"]:
+    if summary.groups:
         tables["groups"] = Table(
             "Groups predicted from individual posteriors (eq. 4.2)",
             ["group", "members", "points", "inside the 95 % band"],
-            [[g, " + ".join(v["members"]), v["n_points"], v["ppc_coverage"]] for g, v in summary["groups"].items()],
+            [[g, " + ".join(v.members), v.n_points, v.ppc_coverage] for g, v in summary.groups.items()],
         )
     del study
     return tables
@@ -420,29 +408,31 @@ def _apparent_mass_figure(result: StudyResult, condition: str) -> bytes | None:
     return png(fig)
 
 
-def _crowd_modes_figure(crowd: dict) -> bytes:
+def _crowd_modes_figure(crowd: CrowdSummary) -> bytes:
     """Each occupied mode's frequency and damping ratio against the number of people, with 95 % bands."""
     fig, (top, bottom) = subplots(2, 1, figsize=(7.0, 6.0), dpi=100, sharex=True)
-    n = [s["n_people"] for s in crowd["sizes"]]
-    for r, empty in enumerate(crowd["empty_modes"]):
+    n = [s.n_people for s in crowd.sizes]
+    for r, empty in enumerate(crowd.empty_modes):
         for ax, key, factor in ((top, "frequency_hz", 1.0), (bottom, "damping_ratio", 100.0)):
-            mid = [factor * s["modes"][r][key]["median"] for s in crowd["sizes"]]
-            lo = [factor * s["modes"][r][key]["interval_95"][0] for s in crowd["sizes"]]
-            hi = [factor * s["modes"][r][key]["interval_95"][1] for s in crowd["sizes"]]
-            ax.plot([0, *n], [factor * empty[key], *mid], "o-", color=f"C{r % 10}", ms=3, label=f"mode {r + 1}")
+            bands = [getattr(s.modes[r], key) for s in crowd.sizes]
+            mid = [factor * b.median for b in bands]
+            lo = [factor * b.interval_95[0] for b in bands]
+            hi = [factor * b.interval_95[1] for b in bands]
+            start = factor * getattr(empty, key)
+            ax.plot([0, *n], [start, *mid], "o-", color=f"C{r % 10}", ms=3, label=f"mode {r + 1}")
             ax.fill_between(n, lo, hi, color=f"C{r % 10}", alpha=0.2)
     top.set_ylabel("natural frequency [Hz]")
     bottom.set_ylabel("damping ratio [%]")
     bottom.set_xlabel("people in the crowd")
-    top.set_title(plain(f"Occupied modes against crowd size: {crowd['who']}"), fontsize=9)
+    top.set_title(plain(f"Occupied modes against crowd size: {crowd.who}"), fontsize=9)
     top.legend(fontsize=7)
     fig.tight_layout()
     return png(fig)
 
 
-def _serviceability_figure(name: str, case: dict) -> bytes | None:
+def _serviceability_figure(name: str, case: ServiceabilityCase) -> bytes | None:
     """Each model's measure (median and 95 % interval), occupied and as mass only, against the limit."""
-    rows = [(m, c) for m, c in case["models"].items()]
+    rows = list(case.models.items())
     if not rows:
         return None
     fig, ax = subplots(figsize=(7.0, 0.6 * len(rows) + 1.6), dpi=100)
@@ -451,16 +441,16 @@ def _serviceability_figure(name: str, case: dict) -> bytes | None:
             (0.12, "occupied", "C0", "occupied"),
             (-0.12, "mass_only", "C3", "mass only"),
         ):
-            e = c[key]
+            e = getattr(c, key)
             if e is None:
                 continue
-            lo, hi = e["interval_95"]
+            lo, hi = e.interval_95
             ax.plot([lo, hi], [i + offset, i + offset], color=color, lw=3, label=label if i == 0 else None)
-            ax.plot([e["median"]], [i + offset], "o", color=color, ms=5)
-    ax.axvline(case["limit"], color="k", ls="--", lw=1, label="limit")
+            ax.plot([e.median], [i + offset], "o", color=color, ms=5)
+    ax.axvline(case.limit, color="k", ls="--", lw=1, label="limit")
     ax.set_yticks(range(len(rows)), [plain(m) for m, _ in rows[::-1]])
-    unit = "m/s^1.75" if case["measure"] == "vdv" else "m/s^2"
-    ax.set_xlabel(plain(f"{case['weighting'] or ''} {case['measure']} [{unit}]".strip()))
+    unit = "m/s^1.75" if case.measure == "vdv" else "m/s^2"
+    ax.set_xlabel(plain(f"{case.weighting or ''} {case.measure} [{unit}]".strip()))
     ax.set_title(plain(f"{name}: median and 95 % interval over posterior draws"), fontsize=9)
     ax.grid(alpha=0.3, axis="x")
     ax.legend(fontsize=8, loc="best")
@@ -468,33 +458,33 @@ def _serviceability_figure(name: str, case: dict) -> bytes | None:
     return png(fig)
 
 
-def _crowd_frf_figure(crowd: dict) -> bytes | None:
-    frf = crowd.get("frf")
+def _crowd_frf_figure(crowd: CrowdSummary) -> bytes | None:
+    frf = crowd.frf
     if frf is None:
         return None
     fig, ax = subplots(figsize=(7.0, 4.2), dpi=100)
-    f = frf["frequency_hz"]
-    ax.semilogy(f, frf["abs_empty"], color="k", lw=1, label="empty")
-    ax.fill_between(f, frf["abs_lower_95"], frf["abs_upper_95"], color="C0", alpha=0.3, label="occupied, 95 % band")
-    ax.semilogy(f, frf["abs_median"], color="C0", lw=1, label="occupied, median")
+    f = frf.frequency_hz
+    ax.semilogy(f, frf.abs_empty, color="k", lw=1, label="empty")
+    ax.fill_between(f, frf.abs_lower_95, frf.abs_upper_95, color="C0", alpha=0.3, label="occupied, 95 % band")
+    ax.semilogy(f, frf.abs_median, color="C0", lw=1, label="occupied, median")
     ax.set_xlabel("frequency [Hz]")
-    ax.set_ylabel(plain(f"|accelerance| {frf['output']} / {frf['input']} [1/kg]"))
-    ax.set_title(plain(f"The largest crowd ({crowd['sizes'][-1]['n_people']} people)"), fontsize=9)
+    ax.set_ylabel(plain(f"|accelerance| {frf.output} / {frf.input} [1/kg]"))
+    ax.set_title(plain(f"The largest crowd ({crowd.sizes[-1].n_people} people)"), fontsize=9)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
     return png(fig)
 
 
-def _bayes_figure(summary: dict) -> bytes | None:
-    selections = [(c, s) for c, s in summary["model_selection"].items() if len(s["order"]) > 1]
+def _bayes_figure(summary: StudySummary) -> bytes | None:
+    selections = [(c, s) for c, s in summary.model_selection.items() if len(s.order) > 1]
     if not selections:
         return None
     fig, axes = subplots(1, len(selections), figsize=(6.5 * len(selections), 3.8), dpi=100, squeeze=False)
     for ax, (condition, sel) in zip(axes[0], selections):
-        best = sel["order"][0]
-        values = [summary["bayes_factors_2lnK"][best][m] for m in sel["order"]]
-        ax.barh([plain(m) for m in sel["order"][::-1]], values[::-1], color="C0")
+        best = sel.order[0]
+        values = [summary.bayes_factors_2lnK[best][m] for m in sel.order]
+        ax.barh([plain(m) for m in sel.order[::-1]], values[::-1], color="C0")
         for x, level in ((2, "positive"), (6, "strong"), (10, "very strong")):
             ax.axvline(x, color="k", lw=0.6, ls="--")
             ax.text(x, len(values) - 0.5, level, fontsize=7, rotation=90, va="top")
@@ -505,15 +495,15 @@ def _bayes_figure(summary: dict) -> bytes | None:
     return png(fig)
 
 
-def write_study_outputs(result: StudyResult, summary: dict, folder: Path, relative_to: Path) -> StudyFiles:
+def write_study_outputs(result: StudyResult, summary: StudySummary, folder: Path, relative_to: Path) -> StudyFiles:
     """Write the study's tables, figures and netCDF posteriors under ``folder``.
 
     Parameters
     ----------
     result : StudyResult
         The study's results.
-    summary : dict
-        Its summary (``summary.json``'s content).
+    summary : StudySummary
+        Its summary.
     folder : pathlib.Path
         The study's output folder.
     relative_to : pathlib.Path
@@ -537,12 +527,12 @@ def write_study_outputs(result: StudyResult, summary: dict, folder: Path, relati
             path = folder / "tables" / f"{file_name(key)}.{suffix}"
             atomic_write_text(path, text)
             rel(path)
-    best = {c: s["order"][0] for c, s in summary["model_selection"].items()}
+    best = {c: s.order[0] for c, s in summary.model_selection.items()}
     figures: dict[str, bytes | None] = {
         "frf_empty_vs_occupied": _frf_figure(result, best),
         "bayes_factors": _bayes_figure(summary),
     }
-    for condition in summary["model_selection"]:
+    for condition in summary.model_selection:
         figures[f"apparent_mass_{condition}"] = _apparent_mass_figure(result, condition)
     fits = {"structure": result.structure, **result.models}
     for name, r in fits.items():
@@ -565,10 +555,10 @@ def write_study_outputs(result: StudyResult, summary: dict, folder: Path, relati
             title=f"{name} predicted from {' + '.join(g.members)}: "
             f"{100 * g.check.coverage:.0f} % inside (cf. Figure 4.22)",
         )
-    if "crowd" in summary:
-        figures["crowd_modes"] = _crowd_modes_figure(summary["crowd"])
-        figures["crowd_frf"] = _crowd_frf_figure(summary["crowd"])
-    for name, case in summary.get("serviceability", {}).items():
+    if summary.crowd is not None:
+        figures["crowd_modes"] = _crowd_modes_figure(summary.crowd)
+        figures["crowd_frf"] = _crowd_frf_figure(summary.crowd)
+    for name, case in (summary.serviceability or {}).items():
         figures[f"serviceability_{name}"] = _serviceability_figure(name, case)
     for key, data in figures.items():
         if data is None:

@@ -7,6 +7,7 @@ from pathlib import Path
 from urllib.parse import quote
 
 from .outputs import StudyFiles, Table
+from .summary_types import Exceedance, ModelSummary, RunSummary, ServiceabilityCase, StudySummary
 from .verdict import condition_verdict
 
 __all__ = ["render_report"]
@@ -42,18 +43,18 @@ def _table(t: Table) -> str:
     return f"<table><caption>{_esc(t.title)}</caption><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
 
 
-def _serviceability_section(cases: dict, out_dir: Path, figures: dict) -> list[str]:
+def _serviceability_section(cases: dict[str, ServiceabilityCase], out_dir: Path, figures: dict) -> list[str]:
     """The load cases' table: each model's measure (median, 95 % interval), P(exceed) and verdict, beside mass only."""
     if not cases:
         return []
 
-    def cells(e: dict | None) -> str:
+    def cells(e: Exceedance | None) -> str:
         if e is None:
             return "<td colspan='3'>no mass known</td>"
-        lo, hi = e["interval_95"]
+        lo, hi = e.interval_95
         return (
-            f"<td>{e['median']:.3g} [{lo:.3g}, {hi:.3g}]</td>"
-            f"<td>{100 * e['probability']:.1f} ± {100 * e['standard_error']:.1f} %</td><td>{_esc(e['verdict'])}</td>"
+            f"<td>{e.median:.3g} [{lo:.3g}, {hi:.3g}]</td>"
+            f"<td>{100 * e.probability:.1f} ± {100 * e.standard_error:.1f} %</td><td>{_esc(e.verdict)}</td>"
         )
 
     out = [
@@ -67,26 +68,30 @@ def _serviceability_section(cases: dict, out_dir: Path, figures: dict) -> list[s
         ),
     ]
     for name, case in cases.items():
-        unit = "m/s^1.75" if case["measure"] == "vdv" else "m/s^2"
-        what = f"{case['weighting'] or ''} {case['measure'] or ''}".strip()
+        unit = "m/s^1.75" if case.measure == "vdv" else "m/s^2"
+        what = f"{case.weighting or ''} {case.measure or ''}".strip()
         rows = "".join(
-            f"<tr><td>{_esc(model)}</td>{cells(m['occupied'])}{cells(m['mass_only'])}</tr>"
-            for model, m in case["models"].items()
+            f"<tr><td>{_esc(model)}</td>{cells(m.occupied)}{cells(m.mass_only)}</tr>"
+            for model, m in case.models.items()
         )
         rows += "".join(
             f"<tr><td>{_esc(model)}</td><td colspan='6'>{_esc(reason)}</td></tr>"
-            for model, reason in case["failures"].items()
+            for model, reason in case.failures.items()
         )
         out += [
             (
-                f"<table><caption>{_esc(name)}: {_esc(what)} [{unit}] against {case['limit']:.3g}"
-                f"{' (' + _esc(case['source']) + ')' if case['source'] else ''}</caption><thead><tr><th>model</th>"
+                f"<table><caption>{_esc(name)}: {_esc(what)} [{unit}] against {case.limit:.3g}"
+                f"{' (' + _esc(case.source) + ')' if case.source else ''}</caption><thead><tr><th>model</th>"
                 "<th>occupied</th><th>P(exceed)</th><th>verdict</th><th>mass only</th><th>P(exceed)</th>"
                 f"<th>verdict</th></tr></thead><tbody>{rows}</tbody></table>"
             ),
             _figure(out_dir, figures.get(f"serviceability_{name}"), f"{name}: the measure against its limit"),
         ]
     return out
+
+
+def _fmt(value: float | None, spec: str) -> str:
+    return "–" if value is None else format(value, spec)
 
 
 def _figure(out_dir: Path, path: str | None, caption: str) -> str:
@@ -100,30 +105,31 @@ def _figure(out_dir: Path, path: str | None, caption: str) -> str:
     )
 
 
-def _verdict(name: str, summary: dict) -> str:
+def _verdict(summary: StudySummary) -> str:
     parts = []
-    for condition, sel in summary["model_selection"].items():
+    for condition, sel in summary.model_selection.items():
         verdict = condition_verdict(summary, condition)
         if verdict is None:
             continue
-        p = sel["posterior_probability"][sel["best"]]
+        best = verdict.evidence_best
+        p = sel.posterior_probability[best]
         text = " ".join(_esc(x) for x in verdict.sentences())
         parts.append(
             f"On condition <b>{_esc(condition)}</b>: {text} Posterior probability of "
-            f"{_esc(sel['best'])} {p:.3f} with equal prior probabilities ({_esc(sel['method'])} evidence)."
+            f"{_esc(best)} {p:.3f} with equal prior probabilities ({_esc(sel.method)} evidence)."
         )
-        other = sel.get("other_normalisation")
+        other = sel.other_normalisation
         if other:
-            ob = other["best_over_next"]
+            ob = other.best_over_next
             reading = (
                 "the thesis' reading of the stability constraint (prior not renormalised)"
-                if other["normalisation"] == "thesis"
+                if other.normalisation == "thesis"
                 else "the renormalised reading (prior renormalised over the stable and constrained region)"
             )
             parts.append(
                 f"&nbsp;&nbsp;Under {reading} "
-                f"the order is {_esc(' > '.join(other['order']))}: {_esc(other['order'][0])} by 2 ln K = "
-                f"{ob['two_ln_k']:.1f} (<i>{_esc(ob['label'])}</i>). The two readings differ by each model's log "
+                f"the order is {_esc(' > '.join(other.order))}: {_esc(other.order[0])} by 2 ln K = "
+                f"{ob.two_ln_k:.1f} (<i>{_esc(ob.label)}</i>). The two readings differ by each model's log "
                 "prior mass: the share of its prior inside the stable region and inside its constraints and "
                 "derived priors (table of evidences, column by column)."
             )
@@ -132,35 +138,35 @@ def _verdict(name: str, summary: dict) -> str:
     return '<p class="verdict">' + "<br>".join(parts) + "</p>"
 
 
-def _warnings(summary: dict) -> str:
-    items = [_esc(w) for w in summary.get("warnings", [])]
-    for name, m in summary["models"].items():
-        if m["status"] == "ok" and m.get("evidence_methods_agree") is False:
-            values = ", ".join(f"{k} {v['value']:.2f} ± {v['error']:.2g}" for k, v in m["log_evidence"].items())
+def _warnings(summary: StudySummary) -> str:
+    items = [_esc(w) for w in summary.warnings]
+    for name, m in summary.calibrated().items():
+        if m.evidence_methods_agree is False:
+            values = ", ".join(f"{k} {v.value:.2f} ± {v.error:.2g}" for k, v in m.log_evidence.items())
             items.append(f"{_esc(name)}: the two evidence methods disagree ({_esc(values)})")
     if not items:
         return ""
     return '<div class="warn"><b>Read with care:</b><ul>' + "".join(f"<li>{i}</li>" for i in items) + "</ul></div>"
 
 
-def _study_section(out_dir: Path, name: str, summary: dict, files: StudyFiles) -> str:
+def _study_section(out_dir: Path, name: str, summary: StudySummary, files: StudyFiles) -> str:
     t, f = files.tables, files.figures
     conditions = "".join(
-        f"<tr><td>{_esc(c)}</td><td>{v['n_points']}</td><td>{v['band_rad_s'][0]:.2f}–{v['band_rad_s'][1]:.2f}</td>"
-        f"<td>{_esc(v['exponential_tau_s'] if v['exponential_tau_s'] is not None else 'none')}</td>"
-        f'<td class="t">{_esc("; ".join(v["sources"]))}</td></tr>'
-        for c, v in summary["conditions"].items()
+        f"<tr><td>{_esc(c)}</td><td>{v.n_points}</td><td>{v.band_rad_s[0]:.2f}–{v.band_rad_s[1]:.2f}</td>"
+        f"<td>{_esc(v.exponential_tau_s if v.exponential_tau_s is not None else 'none')}</td>"
+        f'<td class="t">{_esc("; ".join(v.sources))}</td></tr>'
+        for c, v in summary.conditions.items()
     )
     out = [
         f"<h2>Study: {_esc(name)}</h2>",
-        f"<p>{_esc(summary['description'])}</p>" if summary["description"] else "",
-        _verdict(name, summary),
+        f"<p>{_esc(summary.description)}</p>" if summary.description else "",
+        _verdict(summary),
         _warnings(summary),
         "<h3>What was measured</h3>",
         (
             "<p>Each condition has impact tests in three roles: D1 for the preliminary fit, D2 for the calibration, D3 held "
             "out for the predictive check; a role may hold several hits. The FRF points used are those in the band "
-            f"below. Variability between hits: {_esc(summary.get('between_hits', ''))}.</p>"
+            f"below. Variability between hits: {_esc(summary.between_hits)}.</p>"
         ),
         (
             "<table><caption>Conditions</caption><thead><tr><th>condition</th><th>points per record</th><th>band [rad/s]</th>"
@@ -175,7 +181,7 @@ def _study_section(out_dir: Path, name: str, summary: dict, files: StudyFiles) -
         "<h3>Candidate occupant models</h3>",
         (
             "<p>Each candidate is calibrated with the empty structure's posterior as the prior of the structure's "
-            f"parameters (eq. 2.11). Evidence normalisation: {_esc(summary['evidence_normalisation_note'])}.</p>"
+            f"parameters (eq. 2.11). Evidence normalisation: {_esc(summary.evidence_normalisation_note)}.</p>"
         ),
         _table(t["occupant_priors"]),
         _table(t["evidence"]),
@@ -216,21 +222,21 @@ def _study_section(out_dir: Path, name: str, summary: dict, files: StudyFiles) -
             ),
             _table(t["groups"]),
         ]
-        out += [_figure(out_dir, f.get(f"group_{g}"), f"Group {g}: prediction and records") for g in summary["groups"]]
-    if "crowd" in summary:
-        c = summary["crowd"]
+        out += [_figure(out_dir, f.get(f"group_{g}"), f"Group {g}: prediction and records") for g in summary.groups]
+    if summary.crowd is not None:
+        c = summary.crowd
         rows = "".join(
-            f"<tr><td>{s['n_people']}</td><td>{r + 1}</td><td>{m['frequency_hz']['median']:.3f} "
-            f"[{m['frequency_hz']['interval_95'][0]:.3f}, {m['frequency_hz']['interval_95'][1]:.3f}]</td>"
-            f"<td>{100 * m['damping_ratio']['median']:.2f} [{100 * m['damping_ratio']['interval_95'][0]:.2f}, "
-            f"{100 * m['damping_ratio']['interval_95'][1]:.2f}]</td></tr>"
-            for s in c["sizes"]
-            for r, m in enumerate(s["modes"])
+            f"<tr><td>{s.n_people}</td><td>{r + 1}</td><td>{m.frequency_hz.median:.3f} "
+            f"[{m.frequency_hz.interval_95[0]:.3f}, {m.frequency_hz.interval_95[1]:.3f}]</td>"
+            f"<td>{100 * m.damping_ratio.median:.2f} [{100 * m.damping_ratio.interval_95[0]:.2f}, "
+            f"{100 * m.damping_ratio.interval_95[1]:.2f}]</td></tr>"
+            for s in c.sizes
+            for r, m in enumerate(s.modes)
         )
         out += [
             "<h3>The crowd</h3>",
             (
-                f"<p>{_esc(c['who'])}; {c['n_draws']} draw(s). Each occupied mode is followed from its empty mode "
+                f"<p>{_esc(c.who)}; {c.n_draws} draw(s). Each occupied mode is followed from its empty mode "
                 "(one-to-one); medians and 95 % intervals over the draws.</p>"
             ),
             (
@@ -240,18 +246,18 @@ def _study_section(out_dir: Path, name: str, summary: dict, files: StudyFiles) -
             _figure(out_dir, f.get("crowd_modes"), "Occupied modes against crowd size"),
             _figure(out_dir, f.get("crowd_frf"), "The crowd's FRF"),
         ]
-    out += _serviceability_section(summary.get("serviceability", {}), out_dir, f)
+    out += _serviceability_section(summary.serviceability or {}, out_dir, f)
     out.append("<h3>Each model in detail</h3>")
-    for model, m in summary["models"].items():
-        if m["status"] != "ok":
-            out.append(f"<h4>{_esc(model)}</h4><p>Calibration failed: {_esc(m['reason'])}</p>")
+    for model, m in summary.models.items():
+        if not isinstance(m, ModelSummary):
+            out.append(f"<h4>{_esc(model)}</h4><p>Calibration failed: {_esc(m.reason)}</p>")
             continue
-        d = m["diagnostics"]
+        d = m.diagnostics
         out.append(
-            f"<h4>{_esc(model)} ({_esc(m['occupant'])} on condition {_esc(m['condition'])})</h4>"
-            f"<p>max |Geweke z| {d['max_abs_geweke_z']:.2f}, min ESS {d['min_ess']:.0f}, max R-hat {d['max_rhat']:.3f}: "
-            f"{'converged' if d['converged'] else 'not converged'}; {100 * m['ppc_coverage']:.0f} % of the held-out "
-            "points inside the 95 % predictive band.</p>"
+            f"<h4>{_esc(model)} ({_esc(m.occupant)} on condition {_esc(m.condition)})</h4>"
+            f"<p>max |Geweke z| {_fmt(d.max_abs_geweke_z, '.2f')}, min ESS {_fmt(d.min_ess, '.0f')}, max R-hat "
+            f"{_fmt(d.max_rhat, '.3f')}: {'converged' if d.converged else 'not converged'}; "
+            f"{100 * m.ppc_coverage:.0f} % of the held-out points inside the 95 % predictive band.</p>"
         )
         out.append(_table(t[f"posterior_{model}"]))
         out += [
@@ -263,15 +269,15 @@ def _study_section(out_dir: Path, name: str, summary: dict, files: StudyFiles) -
     return "\n".join(x for x in out if x)
 
 
-def render_report(out_dir: Path, summary: dict, files: dict[str, StudyFiles]) -> str:
+def render_report(out_dir: Path, summary: RunSummary, files: dict[str, StudyFiles]) -> str:
     """The HTML text of the report of every study in ``summary``.
 
     Parameters
     ----------
     out_dir : pathlib.Path
         The output folder (the figures are linked relative to it).
-    summary : dict
-        ``{study: summary}``.
+    summary : RunSummary
+        The run's summary.
     files : dict of str to StudyFiles
         Each study's files.
 
@@ -279,18 +285,18 @@ def render_report(out_dir: Path, summary: dict, files: dict[str, StudyFiles]) ->
     -------
     str
     """
-    versions = ", ".join(f"{k} {v}" for k, v in summary["software"].items())
+    versions = ", ".join(f"{k} {v}" for k, v in summary.software.items())
     body = [
         (
             f"<h1>hsiloop report</h1><p>Standing people modelled as feedback controllers (PD, PI, PID) and as "
             f"mass–spring–damper bodies, updated from impact tests by Bayesian inference and ranked by their "
-            f"evidence. Studies: {_esc(', '.join(summary['studies']))}. Numbers in <code>summary.json</code> "
-            f"(schema version {summary['schema_version']}).</p>"
+            f"evidence. Studies: {_esc(', '.join(summary.studies))}. Numbers in <code>summary.json</code> "
+            f"(schema version {summary.schema_version}).</p>"
         )
     ]
-    for name, s in summary["studies"].items():
+    for name, s in summary.studies.items():
         body.append(_study_section(out_dir, name, s, files[name]))
-    body.append(f"<h2>Software</h2><p>{_esc(versions)}. Total run time {summary['total_run_time_s']:.0f} s.</p>")
+    body.append(f"<h2>Software</h2><p>{_esc(versions)}. Total run time {summary.total_run_time_s:.0f} s.</p>")
     return (
         '<!DOCTYPE html><html lang="en"><head><meta charset="utf-8"><title>hsiloop report</title>'
         f'<meta name="viewport" content="width=device-width,initial-scale=1"><style>{_STYLE}</style></head>'

@@ -35,6 +35,7 @@ from .prepare import PreparedStudy, prepare
 from .report import render_report
 from .schema import file_name
 from .summary import SCHEMA_VERSION, software_versions, study_summary, validate_summary
+from .summary_types import RunSummary, StudyFilesEntry, StudySummary
 
 __all__ = ["MARKER", "default_workers", "run_studies", "study_folder_name"]
 
@@ -108,7 +109,7 @@ def run_studies(
     progress: bool = True,
     workers: int | None = None,
     scheduler: str | None = None,
-) -> dict:
+) -> RunSummary:
     """Run studies (objects or study-file paths) into ``out_dir`` and return the summary.
 
     Parameters
@@ -133,8 +134,8 @@ def run_studies(
 
     Returns
     -------
-    dict
-        ``{study name: summary}`` (as each ``summary.json``).
+    RunSummary
+        The typed summary; ``summary.json`` is its :meth:`~RunSummary.to_json`.
 
     Raises
     ------
@@ -202,7 +203,7 @@ def _run_locked(
     began: float,
     phases: dict,
     executor=None,
-) -> dict:
+) -> RunSummary:
     """The stages and the outputs, with the output folder locked."""
     for stale in _temporaries(out):  # a run killed in the middle of a write leaves its temporary file
         stale.unlink(missing_ok=True)
@@ -238,28 +239,32 @@ def _run_locked(
         bar.close()
     phases["stages"] = time.perf_counter() - started
     writing = time.perf_counter()
-    summary: dict = {"schema_version": SCHEMA_VERSION, "studies": {}, "software": software_versions()}
     summaries = [study_summary(r) for r in results]
     written = _write_outputs(results, summaries, out, workers)
     files: dict[str, StudyFiles] = {}
+    studies: dict[str, StudySummary] = {}
     for r, s, f in zip(results, summaries, written):
         name = r.prepared.study.name
-        summary["studies"][name] = s
         files[name] = f
-        s["files"] = {
-            "tables": sorted(x for x in f.written if "/tables/" in x),
-            "figures": f.figures,
-            "posteriors": f.posteriors,
-        }
+        entry = StudyFilesEntry(
+            tables=tuple(sorted(x for x in f.written if "/tables/" in x)), figures=f.figures, posteriors=f.posteriors
+        )
+        studies[name] = s.model_copy(update={"files": entry})
     phases["outputs"] = time.perf_counter() - writing
-    summary["phase_times_s"] = phases
-    summary["workers"] = workers
-    summary["total_run_time_s"] = time.perf_counter() - began
+    summary = RunSummary(
+        schema_version=SCHEMA_VERSION,
+        studies=studies,
+        software=software_versions(),
+        phase_times_s=phases,
+        workers=workers,
+        total_run_time_s=time.perf_counter() - began,
+    )
+    document = summary.to_json()
     try:
-        validate_summary(summary)
+        validate_summary(document)
     except HsiloopError as exc:  # hsiloop's own bug, not the user's input: say so, keep the results
         logger.error("%s; this is a bug in hsiloop (please report it); the file is written as it is", exc)
-    atomic_write_text(out / "summary.json", json.dumps(summary, indent=2, allow_nan=False, default=_json_default))
+    atomic_write_text(out / "summary.json", json.dumps(document, indent=2, allow_nan=False))
     atomic_write_text(out / "report.html", render_report(out, summary, files))
     return summary
 
@@ -272,7 +277,9 @@ def _temporaries(out: Path) -> list[Path]:
     return found
 
 
-def _write_outputs(results: list[StudyResult], summaries: list[dict], out: Path, workers: int) -> list[StudyFiles]:
+def _write_outputs(
+    results: list[StudyResult], summaries: list[StudySummary], out: Path, workers: int
+) -> list[StudyFiles]:
     """Each study's tables, figures and posteriors; several studies at once in worker processes when allowed."""
     folders = [out / study_folder_name(r.prepared.study) for r in results]
     if workers <= 1 or len(results) < 2:
@@ -288,13 +295,3 @@ def _write_outputs(results: list[StudyResult], summaries: list[dict], out: Path,
     ) as pool:
         futures = [pool.submit(write_study_outputs, r, s, f, out) for r, s, f in zip(results, summaries, folders)]
         return [future.result() for future in futures]
-
-
-def _json_default(value):
-    import numpy as np
-
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    raise TypeError(f"not JSON serialisable: {type(value).__name__}")

@@ -1,9 +1,10 @@
-"""The numbers of a study as JSON-ready dictionaries (the shape of ``summary.json``, README "Outputs")."""
+"""The numbers of a study as typed summary objects (:mod:`.summary_types`; ``summary.json``, README "Outputs")."""
 
 from __future__ import annotations
 
 import platform
 import warnings
+from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -17,6 +18,45 @@ from ..inference.tables import distribution_parameters
 from ..models import ClosedLoop, TransferModel
 from .doubts import result_doubts
 from .pipeline import StudyResult
+from .summary_types import (
+    BestOverNext,
+    Calibration,
+    ConditionSummary,
+    CrowdBand,
+    CrowdEmptyMode,
+    CrowdFRF,
+    CrowdMode,
+    CrowdSize,
+    CrowdSummary,
+    Diagnostics,
+    EvidenceEntry,
+    Exceedance,
+    FailedModel,
+    GroupSummary,
+    Interpretation,
+    ModelSummary,
+    ModeSummary,
+    Moment,
+    OtherNormalisation,
+    ParameterSummary,
+    PersonSummary,
+    PredictiveScores,
+    PreliminaryFit,
+    PriorEntry,
+    PriorsFromRecords,
+    RecordMode,
+    RunSummary,
+    Score,
+    ScoreRanking,
+    Selection,
+    SensitivityEntry,
+    ServiceabilityCase,
+    ServiceabilityModel,
+    StructureSummary,
+    StudySummary,
+    ValueWithError,
+    VerdictSummary,
+)
 from .verdict import condition_verdict
 
 __all__ = [
@@ -24,7 +64,6 @@ __all__ = [
     "between_hits_note",
     "crowd_summary",
     "mode_summary",
-    "model_label",
     "occupied_modes",
     "prediction_ranking",
     "serviceability_summary",
@@ -37,17 +76,27 @@ __all__ = [
 #: Version of the layout of summary.json; bumped when a key changes meaning, goes away or joins.
 #: 2: per model ``predictive_scores`` (held-out D3 log score, PSIS-LOO), per condition ``prediction`` and ``verdict``.
 #: 4: per study ``serviceability`` (the ``[[serviceability]]`` load cases), when the study has any.
-SCHEMA_VERSION = 4
+#: 5: written from the typed summary (:mod:`.summary_types`); a selection's ``other_normalisation`` is left out,
+#: not null, where a prior mass is unknown.
+SCHEMA_VERSION = 5
 
 
-def _hdi(x: NDArray, prob: float = 0.95) -> list[float]:
+def _hdi(x: NDArray, prob: float = 0.95) -> tuple[float, float]:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         lo, hi = _arviz().hdi(np.asarray(x, dtype=float), hdi_prob=prob)
-    return [float(lo), float(hi)]
+    return float(lo), float(hi)
 
 
-def update_summary(result: UpdateResult) -> dict:
+def _score(score) -> Score | None:
+    return None if score is None else Score(**{k: _number(v) for k, v in score.as_dict().items()})
+
+
+def _number(v):
+    return v.item() if isinstance(v, np.generic) else v
+
+
+def update_summary(result: UpdateResult) -> Calibration:
     """Parameters (mean, sd, 95 % HPD), diagnostics and predictive coverage of one calibration.
 
     Parameters
@@ -57,42 +106,38 @@ def update_summary(result: UpdateResult) -> dict:
 
     Returns
     -------
-    dict
+    Calibration
     """
     c = result.convergence
-    return {
-        "parameters": {
-            s.name: {
-                "mean": s.mean,
-                "sd": s.sd,
-                "hdi_95": list(s.hdi_95),
-                "ess_bulk": s.ess_bulk,
-                "rhat": s.rhat,
-                "geweke_z": s.max_abs_geweke_z,
-            }
+    return Calibration(
+        parameters={
+            s.name: ParameterSummary(
+                mean=s.mean,
+                sd=s.sd,
+                hdi_95=s.hdi_95,
+                ess_bulk=s.ess_bulk,
+                rhat=s.rhat,
+                geweke_z=s.max_abs_geweke_z,
+            )
             for s in result.summaries
         },
-        "diagnostics": {
-            "max_abs_geweke_z": c.max_abs_geweke_z,
-            "min_ess": c.min_ess,
-            "max_rhat": c.max_rhat,
-            "converged": bool(c.converged),
-            "reasons": list(c.reasons),
-        },
-        "ppc_coverage": float(result.predictive.coverage),
-        "preliminary_fit": {
-            "rmse": float(result.fit.rmse),
-            "theta": dict(zip(result.fit.names, map(float, result.fit.theta))),
-        },
-        "n_draws": int(result.samples().shape[0]),
-        "predictive_scores": {
-            "heldout_d3": None if result.heldout is None else result.heldout.as_dict(),
-            "loo": None if result.loo is None else result.loo.as_dict(),
-        },
-    }
+        diagnostics=Diagnostics(
+            max_abs_geweke_z=c.max_abs_geweke_z,
+            min_ess=c.min_ess,
+            max_rhat=c.max_rhat,
+            converged=bool(c.converged),
+            reasons=tuple(c.reasons),
+        ),
+        ppc_coverage=float(result.predictive.coverage),
+        preliminary_fit=PreliminaryFit(
+            rmse=float(result.fit.rmse), theta=dict(zip(result.fit.names, map(float, result.fit.theta)))
+        ),
+        n_draws=int(result.samples().shape[0]),
+        predictive_scores=PredictiveScores(heldout_d3=_score(result.heldout), loo=_score(result.loo)),
+    )
 
 
-def prediction_ranking(results: dict[str, UpdateResult]) -> dict:
+def prediction_ranking(results: dict[str, UpdateResult]) -> dict[str, ScoreRanking]:
     """The candidates of one condition ranked by each predictive score (held-out D3, PSIS-LOO), where all have it.
 
     Parameters
@@ -102,14 +147,14 @@ def prediction_ranking(results: dict[str, UpdateResult]) -> dict:
 
     Returns
     -------
-    dict
+    dict of str to ScoreRanking
         Per score (``heldout_d3``, ``loo``), the order, each model's elpd and its difference from the best.
     """
     out = {}
     for key, attribute in (("heldout_d3", "heldout"), ("loo", "loo")):
         scores = {name: getattr(r, attribute) for name, r in results.items()}
         if scores and all(v is not None for v in scores.values()):
-            out[key] = compare_scores(scores).as_dict()
+            out[key] = ScoreRanking.model_validate(compare_scores(scores).as_dict())
     return out
 
 
@@ -164,23 +209,27 @@ def occupied_modes(
     return columns(structural), (columns(own) if own is not None else [])
 
 
-def mode_summary(draws: list[dict[str, NDArray]]) -> list[dict]:
+def _moment(v: NDArray) -> Moment:
+    return Moment(mean=float(np.mean(v)), sd=float(np.std(v, ddof=1)), hdi_95=_hdi(v))
+
+
+def mode_summary(draws: list[dict[str, NDArray]]) -> tuple[ModeSummary, ...]:
     """Mean and 95 % HPD of each mode's frequency and damping ratio.
 
     Parameters
     ----------
     draws : list of dict
-        Per mode, ``natural_frequency_hz`` and ``damping_ratio`` draws.
+        Per mode, ``frequency_hz`` and ``damping_ratio`` draws.
 
     Returns
     -------
-    list of dict
+    tuple of ModeSummary
         Per mode, each quantity's mean and 95 % HPD.
     """
-    return [
-        {key: {"mean": float(np.mean(v)), "sd": float(np.std(v, ddof=1)), "hdi_95": _hdi(v)} for key, v in mode.items()}
+    return tuple(
+        ModeSummary(frequency_hz=_moment(mode["frequency_hz"]), damping_ratio=_moment(mode["damping_ratio"]))
         for mode in draws
-    ]
+    )
 
 
 def _finite(x: float) -> float | None:
@@ -192,8 +241,8 @@ def _other_reading(e) -> float:
     return e.log_evidence + e.log_prior_mass if e.normalisation == "renormalised" else e.log_evidence - e.log_prior_mass
 
 
-def _evidence_entry(e) -> dict:
-    out = e.as_dict()
+def _evidence_entry(e) -> EvidenceEntry:
+    out = {k: _number(v) for k, v in e.as_dict().items()}
     out["log_prior_mass"] = _finite(e.log_prior_mass)
     out["log_prior_mass_error"] = _finite(e.log_prior_mass_error)
     thesis = e.log_evidence if e.normalisation == "thesis" else _other_reading(e)
@@ -202,26 +251,10 @@ def _evidence_entry(e) -> dict:
     out["value_renormalised"] = _finite(renormalised)
     parts = e.details.get("prior_mass_parts")
     if parts:
-        out["log_prior_mass_parts"] = {k: {"value": _finite(v[0]), "error": _finite(v[1])} for k, v in parts.items()}
-    return out
-
-
-def model_label(study_summary: dict, model: str) -> str:
-    """A model's name as a verdict line shows it: marked where its chains did not converge.
-
-    Parameters
-    ----------
-    study_summary : dict
-        One study's summary.
-    model : str
-        A candidate's name.
-
-    Returns
-    -------
-    str
-    """
-    m = study_summary["models"].get(model, {})
-    return model if m.get("status") != "ok" or m["diagnostics"]["converged"] else f"{model} [NOT CONVERGED]"
+        out["log_prior_mass_parts"] = {
+            k: ValueWithError(value=_finite(v[0]), error=_finite(v[1])) for k, v in parts.items()
+        }
+    return EvidenceEntry(**out)
 
 
 def between_hits_note(mode: str) -> str:
@@ -256,12 +289,12 @@ def between_hits_note(mode: str) -> str:
     )
 
 
-def _band(values: NDArray) -> dict:
+def _band(values: NDArray) -> CrowdBand:
     lo, mid, hi = np.percentile(values, [2.5, 50, 97.5])
-    return {"median": float(mid), "interval_95": [float(lo), float(hi)]}
+    return CrowdBand(median=float(mid), interval_95=(float(lo), float(hi)))
 
 
-def crowd_summary(crowd, spec) -> dict:
+def crowd_summary(crowd, spec) -> CrowdSummary:
     """The crowd stage's predictions: per crowd size, each occupied mode's median and 95 % interval over draws.
 
     Parameters
@@ -273,55 +306,56 @@ def crowd_summary(crowd, spec) -> dict:
 
     Returns
     -------
-    dict
+    CrowdSummary
     """
-    out = {
-        "who": crowd.who,
-        "n_draws": int(crowd.natural_frequency_hz.shape[1]),
-        "empty_modes": [
-            {"frequency_hz": float(f), "damping_ratio": float(z)}
-            for f, z in zip(spec.natural_frequency_hz, spec.damping_ratio)
-        ],
-        "sizes": [
-            {
-                "scale": float(k),
-                "n_people": int(n),
-                "modes": [
-                    {
-                        "frequency_hz": _band(crowd.natural_frequency_hz[j, :, r]),
-                        "damping_ratio": _band(crowd.damping_ratio[j, :, r]),
-                    }
-                    for r in range(crowd.natural_frequency_hz.shape[2])
-                ],
-            }
-            for j, (k, n) in enumerate(zip(crowd.scale, crowd.n_people))
-        ],
-    }
+    frf = None
     if crowd.frf is not None:
         q = np.percentile(np.abs(crowd.frf), [2.5, 50, 97.5], axis=0)
-        out["frf"] = {
-            "output": spec.frf["output"],
-            "input": spec.frf["input"],
-            "frequency_hz": crowd.frequency_hz.tolist(),
-            "abs_lower_95": q[0].tolist(),
-            "abs_median": q[1].tolist(),
-            "abs_upper_95": q[2].tolist(),
-            "abs_empty": np.abs(crowd.empty_frf).tolist(),
-        }
-    return out
+        frf = CrowdFRF(
+            output=spec.frf["output"],
+            input=spec.frf["input"],
+            frequency_hz=tuple(crowd.frequency_hz.tolist()),
+            abs_lower_95=tuple(q[0].tolist()),
+            abs_median=tuple(q[1].tolist()),
+            abs_upper_95=tuple(q[2].tolist()),
+            abs_empty=tuple(np.abs(crowd.empty_frf).tolist()),
+        )
+    return CrowdSummary(
+        who=crowd.who,
+        n_draws=int(crowd.natural_frequency_hz.shape[1]),
+        empty_modes=tuple(
+            CrowdEmptyMode(frequency_hz=float(f), damping_ratio=float(z))
+            for f, z in zip(spec.natural_frequency_hz, spec.damping_ratio)
+        ),
+        sizes=tuple(
+            CrowdSize(
+                scale=float(k),
+                n_people=int(n),
+                modes=tuple(
+                    CrowdMode(
+                        frequency_hz=_band(crowd.natural_frequency_hz[j, :, r]),
+                        damping_ratio=_band(crowd.damping_ratio[j, :, r]),
+                    )
+                    for r in range(crowd.natural_frequency_hz.shape[2])
+                ),
+            )
+            for j, (k, n) in enumerate(zip(crowd.scale, crowd.n_people))
+        ),
+        frf=frf,
+    )
 
 
-def _exceedance_entry(e) -> dict:
-    return {
-        "median": e.median,
-        "interval_95": [e.lower, e.upper],
-        "probability": e.probability,
-        "standard_error": e.standard_error,
-        "verdict": e.verdict,
-    }
+def _exceedance_entry(e) -> Exceedance:
+    return Exceedance(
+        median=float(e.median),
+        interval_95=(float(e.lower), float(e.upper)),
+        probability=float(e.probability),
+        standard_error=float(e.standard_error),
+        verdict=e.verdict,
+    )
 
 
-def serviceability_summary(result) -> dict:
+def serviceability_summary(result) -> ServiceabilityCase:
     """One load case as ``summary.json`` holds it: per model, the occupied and mass-only checks.
 
     Parameters
@@ -331,33 +365,33 @@ def serviceability_summary(result) -> dict:
 
     Returns
     -------
-    dict
+    ServiceabilityCase
     """
     first = next(iter(result.checks.values()), None)
-    return {
-        "limit": result.limit_m_s2,
-        "source": result.source,
-        "measure": None if first is None else first.measure,
-        "weighting": None if first is None else first.weighting,
-        "models": {
-            name: {
-                "occupied": _exceedance_entry(c.occupied),
-                "mass_only": None if c.mass_only is None else _exceedance_entry(c.mass_only),
-                "text": c.text(),
-            }
+    return ServiceabilityCase(
+        limit=float(result.limit_m_s2),
+        source=result.source,
+        measure=None if first is None else first.measure,
+        weighting=None if first is None else first.weighting,
+        models={
+            name: ServiceabilityModel(
+                occupied=_exceedance_entry(c.occupied),
+                mass_only=None if c.mass_only is None else _exceedance_entry(c.mass_only),
+                text=c.text(),
+            )
             for name, c in result.checks.items()
         },
-        "failures": dict(result.failures),
-    }
+        failures=dict(result.failures),
+    )
 
 
-def validate_summary(summary: dict) -> None:
+def validate_summary(summary: dict | RunSummary) -> None:
     """Check a summary (as ``summary.json`` holds it) against the JSON Schema shipped with hsiloop.
 
     Parameters
     ----------
-    summary : dict
-        ``{study: summary}`` as ``summary.json`` holds it.
+    summary : dict or RunSummary
+        ``summary.json``'s content, or the typed summary it is written from.
 
     Raises
     ------
@@ -370,7 +404,7 @@ def validate_summary(summary: dict) -> None:
     import jsonschema
 
     schema = json.loads(resources.files("hsiloop.data").joinpath("summary.schema.json").read_text(encoding="utf-8"))
-    document = json.loads(json.dumps(summary, default=_plain))
+    document = summary.to_json() if isinstance(summary, RunSummary) else json.loads(json.dumps(summary, default=_plain))
     errors = sorted(jsonschema.Draft202012Validator(schema).iter_errors(document), key=lambda e: list(e.path))
     if errors:
         first = errors[0]
@@ -411,7 +445,136 @@ def _structure_modes(result: StudyResult) -> list[dict[str, NDArray]]:
     return occupied_modes(s.model, s.samples(), seed=0)[0]
 
 
-def study_summary(result: StudyResult) -> dict:
+def _structure_summary(result: StudyResult) -> StructureSummary:
+    study = result.prepared.study
+    prior = result.prepared.structure_prior
+    rp = result.prepared.record_priors
+    from_records = None
+    if rp is not None:
+        from_records = PriorsFromRecords(
+            hits=tuple(rp.hits),
+            notes=tuple(rp.notes),
+            modes=tuple(
+                RecordMode(
+                    kind=m.kind,
+                    omega_rad_s=m.omega_rad_s,
+                    omega_hits_rad_s=tuple(m.omega_hits_rad_s),
+                    half_power_damping_ratio=m.damping_ratio,
+                    apparent_damping_ratio=m.apparent_damping_ratio,
+                    window_damping_ratio=m.window_damping_ratio,
+                )
+                for m in rp.modes
+            ),
+            free_decay_damping_ratios=tuple(tuple(d.damping_ratio for d in decays) for decays in rp.decays),
+        )
+    return StructureSummary(
+        **dict(update_summary(result.structure)),
+        model=study.structure.kind,
+        condition=study.structure.condition,
+        modes=mode_summary(_structure_modes(result)),
+        priors={
+            key.removeprefix("structure."): PriorEntry(
+                distribution=type(dist).__name__, source=prior.sources.get(key, ""), **distribution_parameters(dist)
+            )
+            for key, dist in prior.blocks.items()
+        },
+        priors_from_records=from_records,
+    )
+
+
+def _model_summaries(result: StudyResult) -> dict[str, ModelSummary | FailedModel]:
+    models: dict[str, ModelSummary | FailedModel] = {}
+    for spec in result.prepared.study.models:
+        name = spec.name
+        if name in result.failures:
+            models[name] = FailedModel(
+                occupant=spec.occupant,
+                occupant_name=spec.occupant_name,
+                condition=spec.condition,
+                reason=result.failures[name],
+            )
+            continue
+        r = result.models[name]
+        evidence = result.evidence.get(name, {})
+        structural, own = occupied_modes(r.model, r.samples(), seed=1)
+        models[name] = ModelSummary(
+            **dict(update_summary(r)),
+            occupant=spec.occupant,
+            occupant_name=spec.occupant_name,
+            condition=spec.condition,
+            log_evidence={method: _evidence_entry(e) for method, e in evidence.items()},
+            evidence_methods_agree=(
+                bool(next(iter(evidence.values())).details.get("agree", True)) if len(evidence) == 2 else None
+            ),
+            occupied_modes=mode_summary(structural),
+            occupant_modes=mode_summary(own),
+        )
+    return models
+
+
+def _best_over_next(table) -> BestOverNext:
+    value = table.two_ln_k[table.models[0]][table.models[1]]
+    return BestOverNext(two_ln_k=value, label=kass_raftery(value))
+
+
+def _selection(result: StudyResult, condition: str, matrix: dict) -> Selection | None:
+    """One condition's ranking by evidence (both readings), by prediction, and its prior sensitivity."""
+    study = result.prepared.study
+    method = study.evidence.methods[0]
+    values = {
+        m.name: result.evidence[m.name][method].log_evidence
+        for m in study.models
+        if m.condition == condition and m.name in result.evidence
+    }
+    if not values:
+        return None
+    if len(values) == 1:
+        only = next(iter(values))
+        matrix[only] = {only: 0.0}
+        return Selection(order=(only,), posterior_probability={only: 1.0}, method=method)
+    table = bayes_factor_table(values)
+    # The other reading of the stability constraint, from the same runs (None where a prior mass is unknown).
+    other_name: Literal["thesis", "renormalised"] = (
+        "thesis" if study.evidence.normalisation == "renormalised" else "renormalised"
+    )
+    other_values = {m: _other_reading(result.evidence[m][method]) for m in values}
+    other_table = bayes_factor_table(other_values) if all(np.isfinite(v) for v in other_values.values()) else None
+    for row in table.models:
+        matrix[row] = dict(table.two_ln_k[row])
+    sensitivity = result.sensitivity.get(condition)
+    return Selection(
+        order=tuple(table.models),
+        posterior_probability=table.posterior_probability,
+        method=method,
+        prediction=prediction_ranking({m: result.models[m] for m in values}),
+        interpretation=tuple(
+            Interpretation(numerator=a, denominator=b, two_ln_k=v, label=lab) for a, b, v, lab in table.upper_triangle()
+        ),
+        best=table.models[0],
+        best_over_next=_best_over_next(table),
+        other_normalisation=None
+        if other_table is None
+        else OtherNormalisation(
+            normalisation=other_name,
+            order=tuple(other_table.models),
+            bayes_factors_2lnK=other_table.two_ln_k,
+            best_over_next=_best_over_next(other_table),
+        ),
+        prior_sensitivity=None
+        if sensitivity is None
+        else {
+            f"{factor:g}": SensitivityEntry(
+                change_2lnK=entry["change"],
+                scaled_parameters={k: tuple(v) for k, v in entry["scaled"].items()},
+                posterior_cut=tuple(entry["cut"]),
+            )
+            for factor, entry in sensitivity.items()
+            if factor != "base"
+        },
+    )
+
+
+def study_summary(result: StudyResult) -> StudySummary:
     """The summary of one study: structure, candidate models, Bayes factors, groups, timings.
 
     Parameters
@@ -421,187 +584,75 @@ def study_summary(result: StudyResult) -> dict:
 
     Returns
     -------
-    dict
+    StudySummary
         ``summary.json``'s content for the study (schema :data:`SCHEMA_VERSION`).
     """
     study = result.prepared.study
-    empty_draws = _structure_modes(result)
-    structure = update_summary(result.structure)
-    structure["model"] = study.structure.kind
-    structure["condition"] = study.structure.condition
-    structure["modes"] = mode_summary(empty_draws)
-    prior = result.prepared.structure_prior
-    structure["priors"] = {
-        key.removeprefix("structure."): {
-            "distribution": type(dist).__name__,
-            **distribution_parameters(dist),
-            "source": prior.sources.get(key, ""),
-        }
-        for key, dist in prior.blocks.items()
-    }
-    rp = result.prepared.record_priors
-    if rp is not None:
-        structure["priors_from_records"] = {
-            "hits": list(rp.hits),
-            "notes": list(rp.notes),
-            "modes": [
-                {
-                    "kind": m.kind,
-                    "omega_rad_s": m.omega_rad_s,
-                    "omega_hits_rad_s": list(m.omega_hits_rad_s),
-                    "half_power_damping_ratio": m.damping_ratio,
-                    "apparent_damping_ratio": m.apparent_damping_ratio,
-                    "window_damping_ratio": m.window_damping_ratio,
-                }
-                for m in rp.modes
-            ],
-            "free_decay_damping_ratios": [[d.damping_ratio for d in decays] for decays in rp.decays],
-        }
-    models: dict = {}
-    for spec in study.models:
-        name = spec.name
-        entry: dict = {"occupant": spec.occupant, "occupant_name": spec.occupant_name, "condition": spec.condition}
-        if name in result.failures:
-            entry.update({"status": "failed", "reason": result.failures[name]})
-            models[name] = entry
-            continue
-        r = result.models[name]
-        entry["status"] = "ok"
-        entry.update(update_summary(r))
-        evidence = result.evidence.get(name, {})
-        entry["log_evidence"] = {method: _evidence_entry(e) for method, e in evidence.items()}
-        if len(evidence) == 2:
-            entry["evidence_methods_agree"] = bool(next(iter(evidence.values())).details.get("agree", True))
-        structural, own = occupied_modes(r.model, r.samples(), seed=1)
-        entry["occupied_modes"] = mode_summary(structural)
-        entry["occupant_modes"] = mode_summary(own)
-        models[name] = entry
     conditions = sorted({m.condition for m in study.models}, key=[m.condition for m in study.models].index)
     matrix: dict = {}
-    selection: dict = {}
-    method = study.evidence.methods[0]
-    for condition in conditions:
-        values = {
-            m.name: result.evidence[m.name][method].log_evidence
-            for m in study.models
-            if m.condition == condition and m.name in result.evidence
-        }
-        if not values:
-            continue
-        if len(values) == 1:
-            only = next(iter(values))
-            matrix[only] = {only: 0.0}
-            selection[condition] = {"order": [only], "posterior_probability": {only: 1.0}, "method": method}
-            continue
-        selection[condition] = {"prediction": prediction_ranking({m: result.models[m] for m in values})}
-        table = bayes_factor_table(values)
-        # The other reading of the stability constraint, from the same runs (None where a prior mass is unknown).
-        other_name = "thesis" if study.evidence.normalisation == "renormalised" else "renormalised"
-        other_values = {m: _other_reading(result.evidence[m][method]) for m in values}
-        other_table = bayes_factor_table(other_values) if all(np.isfinite(v) for v in other_values.values()) else None
-        for row in table.models:
-            matrix[row] = dict(table.two_ln_k[row])
-        selection[condition].update(
-            {
-                "method": method,
-                "order": list(table.models),
-                "posterior_probability": table.posterior_probability,
-                "interpretation": [
-                    {"numerator": a, "denominator": b, "two_ln_k": v, "label": lab}
-                    for a, b, v, lab in table.upper_triangle()
-                ],
-                "best": table.models[0],
-                "best_over_next": {
-                    "two_ln_k": table.two_ln_k[table.models[0]][table.models[1]],
-                    "label": kass_raftery(table.two_ln_k[table.models[0]][table.models[1]]),
-                },
-                "other_normalisation": None
-                if other_table is None
-                else {
-                    "normalisation": other_name,
-                    "order": list(other_table.models),
-                    "bayes_factors_2lnK": other_table.two_ln_k,
-                    "best_over_next": {
-                        "two_ln_k": other_table.two_ln_k[other_table.models[0]][other_table.models[1]],
-                        "label": kass_raftery(other_table.two_ln_k[other_table.models[0]][other_table.models[1]]),
-                    },
-                },
-            }
-        )
-    for condition, value in result.sensitivity.items():
-        if condition in selection:
-            selection[condition]["prior_sensitivity"] = {
-                f"{factor:g}": {
-                    "change_2lnK": value[factor]["change"],
-                    "scaled_parameters": value[factor]["scaled"],
-                    "posterior_cut": value[factor]["cut"],
-                }
-                for factor in value
-                if factor != "base"
-            }
-    groups = {
-        name: {
-            "members": list(g.members),
-            "ppc_coverage": float(g.check.coverage),
-            "n_points": int(g.check.inside.size),
-            "n_draws": g.n_draws,
-        }
-        for name, g in result.groups.items()
-    }
+    selection = {c: s for c in conditions if (s := _selection(result, c, matrix)) is not None}
     observations = {
-        c: {
-            "n_points": int(cond.observations[0].values.size),
-            "band_rad_s": [
-                float(cond.observations[0].omega_rad_s.min()),
-                float(cond.observations[0].omega_rad_s.max()),
-            ],
-            "exponential_tau_s": cond.settings.exponential_tau_s,
-            "roles": list(cond.roles),
-            "sources": [r.source for r in cond.records],
-        }
+        c: ConditionSummary(
+            n_points=int(cond.observations[0].values.size),
+            band_rad_s=(float(cond.observations[0].omega_rad_s.min()), float(cond.observations[0].omega_rad_s.max())),
+            exponential_tau_s=cond.settings.exponential_tau_s,
+            roles=tuple(cond.roles),
+            sources=tuple(r.source for r in cond.records),
+        )
         for c, cond in result.prepared.conditions.items()
     }
-    out = {
-        "description": study.description,
-        "source": study.source,
-        "seed": study.seed,
-        "error_form": study.error,
-        "evidence_normalisation": study.evidence.normalisation,
-        "evidence_normalisation_note": (
+    summary = StudySummary(
+        description=study.description,
+        source=study.source,
+        seed=study.seed,
+        error_form=study.error,
+        evidence_normalisation=study.evidence.normalisation,
+        evidence_normalisation_note=(
             "prior renormalised over the stable region (its mass estimated and reported as log_prior_mass)"
             if study.evidence.normalisation == "renormalised"
             else "thesis reading: prior density zero where unstable, not renormalised"
         ),
-        "conditions": observations,
-        "structure": structure,
-        "models": models,
-        "bayes_factors_2lnK": matrix,
-        "model_selection": selection,
-        "groups": groups,
-        "people": {p.name: {"mass_kg": dict(p.mass_kg), "height_m": p.height_m} for p in study.people.values()},
-        **({"crowd": crowd_summary(result.crowd, study.crowd)} if result.crowd is not None else {}),
-        **(
-            {"serviceability": {n: serviceability_summary(s) for n, s in result.serviceability.items()}}
-            if result.serviceability
-            else {}
+        conditions=observations,
+        structure=_structure_summary(result),
+        models=_model_summaries(result),
+        bayes_factors_2lnK=matrix,
+        model_selection=selection,
+        groups={
+            name: GroupSummary(
+                members=tuple(g.members),
+                ppc_coverage=float(g.check.coverage),
+                n_points=int(g.check.inside.size),
+                n_draws=g.n_draws,
+            )
+            for name, g in result.groups.items()
+        },
+        people={p.name: PersonSummary(mass_kg=dict(p.mass_kg), height_m=p.height_m) for p in study.people.values()},
+        crowd=crowd_summary(result.crowd, study.crowd) if result.crowd is not None else None,
+        serviceability=(
+            {n: serviceability_summary(s) for n, s in result.serviceability.items()} if result.serviceability else None
         ),
-        "failures": dict(result.failures),
-        "between_hits": between_hits_note(study.sampler.between_hits),
-        "warnings": [
+        failures=dict(result.failures),
+        between_hits=between_hits_note(study.sampler.between_hits),
+        warnings=(
             *result.prepared.warnings,
             *result_doubts(result.structure, result.models, result.groups, result.failures),
-        ],
-        "run_times_s": {k: float(v) for k, v in result.seconds.items()},
-    }
+        ),
+        run_times_s={k: float(v) for k, v in result.seconds.items()},
+    )
+    verdicts = {}
     for condition, sel in selection.items():
-        verdict = condition_verdict(out, condition)
+        verdict = condition_verdict(summary, condition)
         if verdict is not None:
-            sel["verdict"] = {
-                "text": verdict.text(),
-                "evidence_best": verdict.evidence_best,
-                "prediction_best": verdict.prediction_best,
-                "evidence_tied": verdict.evidence_tied,
-                "prediction_tied": verdict.prediction_tied,
-                "provisional": list(verdict.provisional),
-            }
-    return out
+            verdicts[condition] = sel.model_copy(
+                update={
+                    "verdict": VerdictSummary(
+                        text=verdict.text(),
+                        evidence_best=verdict.evidence_best,
+                        prediction_best=verdict.prediction_best,
+                        evidence_tied=verdict.evidence_tied,
+                        prediction_tied=verdict.prediction_tied,
+                        provisional=verdict.provisional,
+                    )
+                }
+            )
+    return summary.model_copy(update={"model_selection": {**selection, **verdicts}})

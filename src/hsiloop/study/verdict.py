@@ -17,6 +17,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from ..evidence import kass_raftery
+from .summary_types import Selection, StudySummary
 
 __all__ = ["TIE_N_SE", "TIE_TWO_LN_K", "Verdict", "condition_verdict"]
 
@@ -154,10 +155,10 @@ class Verdict:
         return f"Condition {self.condition}: " + " ".join(self.sentences())
 
 
-def _sensitivity_reasons(selection: dict, best: str, matrix: dict) -> list[str]:
+def _sensitivity_reasons(selection: Selection, best: str, matrix: dict) -> list[str]:
     out = []
-    for factor, entry in (selection.get("prior_sensitivity") or {}).items():
-        changes = entry["change_2lnK"].get(best, {})
+    for factor, entry in (selection.prior_sensitivity or {}).items():
+        changes = entry.change_2lnK.get(best, {})
         for other, change in changes.items():
             if other == best or change is None:
                 continue
@@ -167,12 +168,12 @@ def _sensitivity_reasons(selection: dict, best: str, matrix: dict) -> list[str]:
     return out
 
 
-def condition_verdict(summary: dict, condition: str) -> Verdict | None:
-    """The verdict of one condition of a study summary (``summary.json``'s layout); None with fewer than two models.
+def condition_verdict(summary: StudySummary, condition: str) -> Verdict | None:
+    """The verdict of one condition of a study summary; None with fewer than two models.
 
     Parameters
     ----------
-    summary : dict
+    summary : StudySummary
         One study's summary.
     condition : str
         An occupied condition.
@@ -181,48 +182,43 @@ def condition_verdict(summary: dict, condition: str) -> Verdict | None:
     -------
     Verdict or None
     """
-    selection = summary["model_selection"].get(condition)
-    if not selection or len(selection["order"]) < 2:
+    selection = summary.model_selection.get(condition)
+    if selection is None or len(selection.order) < 2 or selection.best_over_next is None:
         return None
-    models = summary["models"]
-    order = tuple(selection["order"])
+    calibrated = summary.calibrated()
+    order = tuple(selection.order)
     best, runner = order[0], order[1]
-    two_ln_k = float(selection["best_over_next"]["two_ln_k"])
-    prediction = (selection.get("prediction") or {}).get("heldout_d3")
-    loo = (selection.get("prediction") or {}).get("loo")
-    p_order: tuple[str, ...] = tuple(prediction["order"]) if prediction else ()
+    two_ln_k = float(selection.best_over_next.two_ln_k)
+    prediction = (selection.prediction or {}).get("heldout_d3")
+    loo = (selection.prediction or {}).get("loo")
+    p_order: tuple[str, ...] = tuple(prediction.order) if prediction else ()
     p_diff = p_se = None
     if prediction and len(p_order) > 1:
-        second = prediction["models"][p_order[1]]
-        p_diff, p_se = float(second["difference_from_best"]), float(second["difference_se"])
+        second = prediction.models[p_order[1]]
+        p_diff, p_se = float(second.difference_from_best), float(second.difference_se)
     leaders = {best, runner, *p_order[:1]}
-    unconverged = tuple(
-        sorted(
-            m for m in leaders if models.get(m, {}).get("status") == "ok" and not models[m]["diagnostics"]["converged"]
-        )
-    )
+    unconverged = tuple(sorted(m for m in leaders if m in calibrated and not calibrated[m].diagnostics.converged))
     reasons = [f"{m}'s chains did not converge" for m in unconverged]
-    other = selection.get("other_normalisation")
-    if other and other["order"][0] != best:
-        ob = other["best_over_next"]
-        reading = "the thesis' reading" if other["normalisation"] == "thesis" else "the renormalised reading"
+    other = selection.other_normalisation
+    if other and other.order[0] != best:
+        reading = "the thesis' reading" if other.normalisation == "thesis" else "the renormalised reading"
         reasons.append(
-            f"{reading} of the stability constraint picks {other['order'][0]} instead "
-            f"(2 ln K = {ob['two_ln_k']:.1f} over {other['order'][1]})"
+            f"{reading} of the stability constraint picks {other.order[0]} instead "
+            f"(2 ln K = {other.best_over_next.two_ln_k:.1f} over {other.order[1]})"
         )
-    reasons += _sensitivity_reasons(selection, best, summary["bayes_factors_2lnK"])
+    reasons += _sensitivity_reasons(selection, best, summary.bayes_factors_2lnK)
     for m in (best, runner):
-        if models.get(m, {}).get("evidence_methods_agree") is False:
+        if m in calibrated and calibrated[m].evidence_methods_agree is False:
             reasons.append(f"the two evidence methods disagree on {m}'s ln Z")
     return Verdict(
         condition,
         order,
         two_ln_k,
-        summary["evidence_normalisation"],
+        summary.evidence_normalisation,
         p_order,
         p_diff,
         p_se,
-        loo["order"][0] if loo else None,
+        loo.order[0] if loo else None,
         tuple(reasons),
         unconverged,
     )
