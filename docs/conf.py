@@ -8,7 +8,14 @@ from hsiloop.evidence.estimate import EVIDENCE_METHODS  # noqa: F401  (the packa
 from hsiloop.inference.update import UpdateSettings
 from hsiloop.measurements.virtual_lab import ImpactTest
 from hsiloop.settings import settings_table
-from hsiloop.study.config import SAMPLER_KEYS, TEST_KEYS, EvidenceSpec, ServiceabilitySpec
+from hsiloop.study.config import (
+    SAMPLER_KEYS,
+    TEST_KEYS,
+    CrowdFRFRequest,
+    CrowdSpec,
+    EvidenceSpec,
+    ServiceabilitySpec,
+)
 
 project = "hsiloop"
 author = "hsiloop developers"
@@ -27,7 +34,13 @@ _SECTIONS = (
     ("[sampler]", UpdateSettings, SAMPLER_KEYS),
     ("[evidence]", EvidenceSpec, None),
     ("[data.virtual_lab.test]", ImpactTest, TEST_KEYS),
-    ("[[serviceability]]", ServiceabilitySpec, tuple(k for k in ServiceabilitySpec.__dataclass_fields__ if k != "force_n")),
+    ("[crowd]", CrowdSpec, None),
+    ("[crowd.frf]", CrowdFRFRequest, None),
+    (
+        "[[serviceability]]",
+        ServiceabilitySpec,
+        tuple(k for k in ServiceabilitySpec.__dataclass_fields__ if k != "force_n"),
+    ),
 )
 
 

@@ -290,12 +290,50 @@ def test_a_study_crowd_runs_from_the_command_line_checkpoints_and_resumes(tmp_pa
     ],
 )
 def test_bad_crowd_sections_are_one_line(tmp_path, who, message):
+    # (the declared settings' own checks are in test_bad_crowd_settings_name_their_key below)
     from hsiloop.study import load_study
 
     from .test_reliability import _study
 
     study = _study(tmp_path)
     study.write_text(study.read_text() + CROWD_SECTION.format(n_draws=5, who=who))
+    with pytest.raises(HsiloopError, match=message):
+        load_study(study)
+
+
+@pytest.mark.parametrize(
+    "old, new, message",
+    [
+        (
+            "damping_ratio = [0.012, 0.015]",
+            "damping_ratio = [0.012]",
+            r"crowd.natural_frequency_hz \(line \d+\): .*one value per mode, received 2, 1, 2",
+        ),
+        (
+            "quarter = [0.71, 1.0] }",
+            "quarter = [0.71] }",
+            r"crowd.shapes.quarter \(line \d+\): expected 2 shape values",
+        ),
+        ("midspan = 20, quarter = 10", "midspan = 20, top = 10", r"crowd.positions.top .*received 'top'"),
+        ("midspan = 20, quarter = 10", "midspan = 0, quarter = 10", r"crowd.positions.midspan .*an integer >= 1"),
+        ('model = "PI"', 'reference = "istructe_pasive"', r"did you mean 'istructe_passive'"),
+        ("frequency_hz = [2.0, 12.0]", "frequency_hz = [12.0, 2.0]", r"crowd.frf.frequency_hz .*\[low, high\]"),
+        ('output = "midspan"', 'output = "mid"', r"crowd.frf.output .*received 'mid'"),
+        ("scale = [0.5, 1.0, 2.0]", "scale = [0.5, 1.0, 20000.0]", r"at most 100,000 people in a crowd"),
+        ("natural_frequency_hz = [4.2, 9.0]", "natural_frequency_hz = [4.2, -9.0]", r"natural_frequency_hz\[1\] .*> 0"),
+        ("n_draws = 5", "n_draws = 5\nextra = 1", r"crowd.extra .*unknown key 'extra'"),
+    ],
+)
+def test_bad_crowd_settings_name_their_key(tmp_path, old, new, message):
+    # [crowd] is validated from CrowdSpec's declaration (settings declared once): key path, line, expected, received.
+    from hsiloop.study import load_study
+
+    from .test_reliability import _study
+
+    study = _study(tmp_path)
+    section = CROWD_SECTION.format(n_draws=5, who='model = "PI"')
+    assert old in section
+    study.write_text(study.read_text() + section.replace(old, new))
     with pytest.raises(HsiloopError, match=message):
         load_study(study)
 

@@ -68,15 +68,17 @@ def _default(f: dataclasses.Field) -> Any:
 
 
 def _plain(value: Any) -> Any:
-    """Numpy scalars as Python numbers, lists as tuples.
+    """Numpy scalars as Python numbers, lists as tuples, in tables too.
 
     Strict validation refuses ``np.int64`` as an int and a list as a tuple;
     settings hold no lists.
     """
     if isinstance(value, np.generic):
         return value.item()
-    if isinstance(value, list):
+    if isinstance(value, list | tuple):
         return tuple(_plain(v) for v in value)
+    if isinstance(value, Mapping):
+        return {k: _plain(v) for k, v in value.items()}
     return value
 
 
@@ -214,18 +216,39 @@ def settings_table(settings_class: type, names: tuple[str, ...] | None = None) -
     rows = []
     for name in names or tuple(model.model_fields):
         info = model.model_fields[name]
-        limits = []
-        for item in info.metadata:
-            for attr, sign in (("gt", ">"), ("ge", ">="), ("lt", "<"), ("le", "<=")):
-                bound = getattr(item, attr, None)
-                if bound is not None:
-                    limits.append(f"{sign} {_number(bound)}")
         default = "required" if info.is_required() else repr(info.get_default(call_default_factory=True))
-        rows.append((name, _type_name(info.annotation), default, ", ".join(limits)))
+        rows.append((name, _type_name(info.annotation), default, _bounds(info.metadata)))
     return rows
 
 
+def _bounds(metadata: Any) -> str:
+    """A field's constraints in words: ``> 0``, ``>= 1, <= 100``, ``1 to 200 items``."""
+    # An inner Annotated keeps its pydantic.Field whole; the field's own metadata is already split up.
+    items = [m for item in metadata for m in (item.metadata if isinstance(item, pydantic.fields.FieldInfo) else [item])]
+    limits = []
+    for item in items:
+        for attr, sign in (("gt", ">"), ("ge", ">="), ("lt", "<"), ("le", "<=")):
+            bound = getattr(item, attr, None)
+            if bound is not None:
+                limits.append(f"{sign} {_number(bound)}")
+    low = next((m.min_length for m in items if getattr(m, "min_length", None) is not None), None)
+    high = next((m.max_length for m in items if getattr(m, "max_length", None) is not None), None)
+    if low is not None and high is not None:
+        limits.append(f"{low} item(s)" if low == high else f"{low} to {high} items")
+    elif low is not None:
+        limits.append(f"at least {low} item(s)")
+    elif high is not None:
+        limits.append(f"at most {high} items")
+    return ", ".join(limits)
+
+
 def _type_name(hint: Any) -> str:
+    if typing.get_origin(hint) is typing.Annotated:  # an item's own constraints, e.g. tuple of float (> 0)
+        base, *metadata = typing.get_args(hint)
+        bounds = _bounds(metadata)
+        return f"{_type_name(base)} ({bounds})" if bounds else _type_name(base)
+    if typing.get_origin(hint) is dict:
+        return f"table of {_type_name(typing.get_args(hint)[1])}"
     if typing.get_origin(hint) is typing.Literal:
         return " | ".join(repr(a) for a in typing.get_args(hint))
     args = typing.get_args(hint)

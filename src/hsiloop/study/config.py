@@ -289,6 +289,64 @@ class PersonSpec:
         return self.mass_kg.get(condition, self.mass_kg.get("*"))
 
 
+CrowdReference = Literal["istructe_passive", "istructe_active"]
+#: The reference spectators a crowd may be made of (hsiloop.crowds).
+CROWD_REFERENCES: tuple[str, ...] = get_args(CrowdReference)
+#: Most people a crowd may hold (memory: the occupants' H(s) in blocks of 256 frequencies).
+MAX_CROWD = 100_000
+#: Most modes of a crowd's modal structure.
+MAX_CROWD_MODES = 200
+_Positive = Annotated[float, Field(gt=0)]
+_Modes = Annotated[tuple[_Positive, ...], Field(min_length=1, max_length=MAX_CROWD_MODES)]
+
+
+@dataclass(frozen=True)
+class CrowdFRFRequest:
+    """The FRF a crowd's prediction includes (``[crowd.frf]``).
+
+    Parameters
+    ----------
+    output : str
+        The response point (a point of ``shapes``).
+    input : str
+        The excitation point.
+    frequency_hz : tuple of float
+        The band [low, high] in Hz.
+    n_points : int
+        Frequencies over the band.
+    """
+
+    output: str
+    input: str
+    frequency_hz: Annotated[tuple[_Positive, ...], Field(min_length=2, max_length=2)]
+    n_points: Annotated[int, Field(ge=2, le=100_000)] = 400
+
+    def __post_init__(self) -> None:
+        check_settings(self)
+        problem = self.relation_error(self.__dict__)
+        if problem:
+            raise HsiloopError(f"CrowdFRFRequest: {problem[0]} {problem[1]}")
+
+    @classmethod
+    def relation_error(cls, values: Mapping[str, Any]) -> tuple[str, str] | None:
+        """The first relation between the request's settings that ``values`` break, or None.
+
+        Parameters
+        ----------
+        values : mapping
+            The request's settings by name (each valid on its own).
+
+        Returns
+        -------
+        (str, str) or None
+            The setting to change and what is wrong with it.
+        """
+        band = values["frequency_hz"]
+        if not band[0] < band[1]:
+            return "frequency_hz", f"expected [low, high] in Hz, received {list(band)}"
+        return None
+
+
 @dataclass(frozen=True)
 class CrowdSpec:
     """A crowd on a modal structure, predicted from the study's calibrated people (``[crowd]``).
@@ -301,16 +359,20 @@ class CrowdSpec:
 
     Parameters
     ----------
-    natural_frequency_hz, damping_ratio, modal_mass_kg : tuple of float
-        The structure's modes.
-    shapes : dict
-        Mode-shape values by point.
-    positions : dict
-        People per point at scale 1.
+    natural_frequency_hz : tuple of float
+        The structure's natural frequencies [Hz], one per mode.
+    damping_ratio : tuple of float
+        Its modes' damping ratios.
+    modal_mass_kg : tuple of float
+        Its modal masses [kg] (of the shapes as given).
+    shapes : dict of str to tuple of float
+        Mode-shape values by point, one per mode (e.g. ``{ midspan = [1.0, 0.0] }``).
+    positions : dict of str to int
+        People per point at scale 1 (points of ``shapes``).
     model : str, optional
         A calibrated candidate.
     population : tuple of str
-        Calibrated candidates for a population.
+        Three or more calibrated candidates of one occupant kind, for a population.
     reference : {"istructe_passive", "istructe_active"}, optional
         An IStructE spectator.
     mass_kg : float
@@ -318,29 +380,88 @@ class CrowdSpec:
     scale : tuple of float
         Crowd sizes, as multiples of ``positions``.
     n_draws : int
-        Crowds drawn per size.
-    frf : dict, optional
-        The FRF wanted: ``output``, ``input``, ``frequency_hz`` (range) and ``n_points``.
+        Crowds drawn per size (one for a reference crowd).
+    frf : CrowdFRFRequest, optional
+        The FRF wanted (``[crowd.frf]``: ``output``, ``input``, ``frequency_hz`` and ``n_points``).
     """
 
-    natural_frequency_hz: tuple[float, ...]
-    damping_ratio: tuple[float, ...]
-    modal_mass_kg: tuple[float, ...]
-    shapes: dict
-    positions: dict
+    natural_frequency_hz: _Modes
+    damping_ratio: Annotated[tuple[Annotated[float, Field(ge=0)], ...], Field(min_length=1)]
+    modal_mass_kg: _Modes
+    shapes: Annotated[dict[str, Annotated[tuple[float, ...], Field(min_length=1)]], Field(min_length=1)]
+    positions: Annotated[dict[str, Annotated[int, Field(ge=1)]], Field(min_length=1)]
     model: str | None = None
     population: tuple[str, ...] = ()
-    reference: str | None = None
-    mass_kg: float = 75.0
-    scale: tuple[float, ...] = (1.0,)
-    n_draws: int = 200
-    frf: dict | None = None
+    reference: CrowdReference | None = None
+    mass_kg: _Positive = 75.0
+    scale: Annotated[tuple[_Positive, ...], Field(min_length=1)] = (1.0,)
+    n_draws: Annotated[int, Field(ge=1, le=100_000)] = 200
+    frf: CrowdFRFRequest | None = None
+
+    def __post_init__(self) -> None:
+        check_settings(self)
+        problem = self.relation_error(self.__dict__)
+        if problem:
+            raise HsiloopError(f"CrowdSpec: {problem[0]} {problem[1]}")
+
+    @classmethod
+    def relation_error(cls, values: Mapping[str, Any]) -> tuple[str, str] | None:
+        """The first relation between the crowd's settings that ``values`` break, or None.
+
+        Parameters
+        ----------
+        values : mapping
+            The crowd's settings by name (each valid on its own).
+
+        Returns
+        -------
+        (str, str) or None
+            The setting to change (a key path below ``[crowd]``) and what is wrong with it.
+        """
+        n = [len(values[k]) for k in ("natural_frequency_hz", "damping_ratio", "modal_mass_kg")]
+        if len(set(n)) != 1:
+            return (
+                "natural_frequency_hz",
+                (
+                    "natural_frequency_hz, damping_ratio and modal_mass_kg need one value per mode, "
+                    f"received {n[0]}, {n[1]}, {n[2]}"
+                ),
+            )
+        for point, shape in values["shapes"].items():
+            if len(shape) != n[0]:
+                return f"shapes.{point}", f"expected {n[0]} shape values, one per mode, received {len(shape)}"
+        for point in values["positions"]:
+            if point not in values["shapes"]:
+                return (
+                    f"positions.{point}",
+                    f"expected a point of shapes ({', '.join(values['shapes'])}), received {point!r}",
+                )
+        frf = values.get("frf")
+        if frf is not None:
+            for key in ("output", "input"):
+                if getattr(frf, key) not in values["shapes"]:
+                    return (
+                        f"frf.{key}",
+                        f"expected a point of shapes ({', '.join(values['shapes'])}), received {getattr(frf, key)!r}",
+                    )
+        who = [k for k in ("model", "population", "reference") if values.get(k)]
+        if len(who) != 1:
+            return (
+                "model",
+                (
+                    "give exactly one of 'model' (a calibrated candidate), 'population' (three or more of them) "
+                    f"and 'reference' ({', '.join(CROWD_REFERENCES)}), received {who or 'none'}"
+                ),
+            )
+        people = max(values.get("scale", (1.0,))) * sum(values["positions"].values())
+        if people > MAX_CROWD:
+            return "positions", f"at most {MAX_CROWD:,} people in a crowd, received {people:,.0f}"
+        return None
 
 
 LoadKind = Literal["harmonic", "transient"]
 #: The load kinds of ``[[serviceability]]``.
 LOAD_KINDS: tuple[str, ...] = get_args(LoadKind)
-_Positive = Annotated[float, Field(gt=0)]
 
 
 @dataclass(frozen=True)
@@ -737,104 +858,44 @@ def parse_study(text: str, source: str = "<study>", *, base: str | os.PathLike =
     )
 
 
-#: The reference spectators a crowd may be made of (hsiloop.crowds).
-CROWD_REFERENCES = ("istructe_passive", "istructe_active")
-#: Most people a crowd may hold (memory: the occupants' H(s) in blocks of 256 frequencies).
-MAX_CROWD = 100_000
-
-
-def _numbers(w: Where, value: Any, *, positive: bool = False, nonnegative: bool = False) -> tuple[float, ...]:
-    if not isinstance(value, list) or not value:
-        raise w.error(f"expected a non-empty list of numbers, received {value!r}")
-    return tuple((w / i).number(x, positive=positive, nonnegative=nonnegative) for i, x in enumerate(value))
-
-
 def _crowd(w: Where, value: Any, models: tuple[ModelSpec, ...]) -> CrowdSpec:
-    value = w.table(
-        value,
-        (
-            "natural_frequency_hz",
-            "damping_ratio",
-            "modal_mass_kg",
-            "shapes",
-            "positions",
-            "model",
-            "population",
-            "reference",
-            "mass_kg",
-            "scale",
-            "n_draws",
-            "frf",
-        ),
-        ("natural_frequency_hz", "damping_ratio", "modal_mass_kg", "shapes", "positions"),
+    keys = tuple(settings_model(CrowdSpec).model_fields)
+    value = w.table(value, keys, ("natural_frequency_hz", "damping_ratio", "modal_mass_kg", "shapes", "positions"))
+    frf = None
+    if "frf" in value:
+        fw = w / "frf"
+        entry = fw.table(
+            value["frf"], tuple(settings_model(CrowdFRFRequest).model_fields), ("output", "input", "frequency_hz")
+        )
+        checked = validate_settings(CrowdFRFRequest, entry, error=lambda path, message: fw.at(path).error(message))
+        problem = CrowdFRFRequest.relation_error(checked)
+        if problem:
+            raise (fw / problem[0]).error(problem[1])
+        frf = CrowdFRFRequest(**checked)
+    values = validate_settings(
+        CrowdSpec,
+        {k: v for k, v in value.items() if k != "frf"},
+        error=lambda path, message: w.at(path).error(message),
     )
-    f = _numbers(w / "natural_frequency_hz", value["natural_frequency_hz"], positive=True)
-    z = _numbers(w / "damping_ratio", value["damping_ratio"], nonnegative=True)
-    m = _numbers(w / "modal_mass_kg", value["modal_mass_kg"], positive=True)
-    if not len(f) == len(z) == len(m) or len(f) > 200:
-        raise w.error(
-            f"natural_frequency_hz, damping_ratio and modal_mass_kg need one value per mode (at most 200 modes), "
-            f"received {len(f)}, {len(z)}, {len(m)}"
-        )
-    s = w / "shapes"
-    shapes = {
-        str(k): _numbers(s / k, v)
-        for k, v in s.table(
-            value["shapes"], list(value["shapes"]) if isinstance(value["shapes"], Mapping) else ()
-        ).items()
-    }
-    for k, v in shapes.items():
-        if len(v) != len(f):
-            raise (s / k).error(f"expected {len(f)} shape values, one per mode, received {len(v)}")
-    if not shapes:
-        raise s.error("expected the mode shapes at one point at least, e.g. { midspan = [1.0, 0.0] }")
-    p = w / "positions"
-    positions = {str(k): (p / k).integer(v, minimum=1) for k, v in p.table(value["positions"], list(shapes)).items()}
-    if not positions:
-        raise p.error(f"expected people per point, e.g. {{ {next(iter(shapes))} = 100 }}")
-    who = [k for k in ("model", "population", "reference") if k in value]
-    if len(who) != 1:
-        raise w.error(
-            "give exactly one of 'model' (a calibrated candidate), 'population' (three or more of them) and "
-            f"'reference' ({', '.join(CROWD_REFERENCES)}), received {who or 'none'}"
-        )
+    values["frf"] = frf
+    problem = CrowdSpec.relation_error(values)
+    if problem:
+        raise w.at(tuple(problem[0].split("."))).error(problem[1])
+    # Cross-references to the candidates: the study's names and their occupant kinds.
     names = {mm.name: mm for mm in models}
-    model = population = reference = None
-    if "model" in value:
-        model = (w / "model").string(value["model"], tuple(names))
-    elif "population" in value:
-        population = tuple((w / "population").strings(value["population"], tuple(names)))
+    if values.get("model") is not None:
+        (w / "model").string(values["model"], tuple(names))
+    if values.get("population"):
+        population = (w / "population").strings(list(values["population"]), tuple(names))
         kinds = {names[n].occupant for n in population}
         if len(population) < 3 or len(kinds) != 1 or len(set(population)) != len(population):
             raise (w / "population").error(
                 f"expected three or more different candidates of one occupant kind, received "
                 f"{list(population)} ({', '.join(sorted(kinds))})"
             )
-    else:
-        reference = (w / "reference").string(value["reference"], CROWD_REFERENCES)
-    mass = (w / "mass_kg").number(value.get("mass_kg", 75.0), positive=True)
-    scale = _numbers(w / "scale", value.get("scale", [1.0]), positive=True)
-    n_draws = (w / "n_draws").integer(value.get("n_draws", 200), minimum=1)
-    if max(scale) * sum(positions.values()) > MAX_CROWD:
-        raise w.error(f"at most {MAX_CROWD:,} people in a crowd, received {max(scale) * sum(positions.values()):,.0f}")
-    frf = None
-    if "frf" in value:
-        fw = w / "frf"
-        entry = fw.table(
-            value["frf"], ("output", "input", "frequency_hz", "n_points"), ("output", "input", "frequency_hz")
-        )
-        band = _numbers(fw / "frequency_hz", entry["frequency_hz"], positive=True)
-        if len(band) != 2 or not band[0] < band[1]:
-            raise (fw / "frequency_hz").error(f"expected [low, high] in Hz, received {list(band)}")
-        frf = {
-            "output": (fw / "output").string(entry["output"], tuple(shapes)),
-            "input": (fw / "input").string(entry["input"], tuple(shapes)),
-            "frequency_hz": band,
-            "n_points": (fw / "n_points").integer(entry.get("n_points", 400), minimum=2),
-        }
-    return CrowdSpec(
-        f, z, m, shapes, positions, model, population or (), reference, mass, scale, 1 if reference else n_draws, frf
-    )
+    if values.get("reference") is not None:
+        values["n_draws"] = 1
+    return CrowdSpec(**values)
 
 
 #: Largest force file of a transient load case.

@@ -129,8 +129,8 @@ def run_crowd(prepared: PreparedStudy, inputs: dict, seed: int) -> CrowdResult:
     s = frequency = None
     frf = spec.frf
     if frf is not None:
-        lo, hi = frf["frequency_hz"]
-        frequency = np.linspace(lo, hi, frf["n_points"])
+        lo, hi = frf.frequency_hz
+        frequency = np.linspace(lo, hi, frf.n_points)
         s = 2j * np.pi * frequency
     sizes = np.array(spec.scale, dtype=float)
     counts = [np.maximum(1, np.round(np.array([spec.positions[p] for p in points]) * k).astype(int)) for k in sizes]
@@ -145,8 +145,8 @@ def run_crowd(prepared: PreparedStudy, inputs: dict, seed: int) -> CrowdResult:
             modes = crowd.modes()
             freqs[j, d], damping[j, d] = modes.natural_frequency_hz, modes.damping_ratio
             if s is not None and frf is not None and j == largest:
-                frfs.append(crowd.frf(s, frf["output"], frf["input"]))
-    empty = None if s is None or frf is None else structure.accelerance(s, frf["output"], frf["input"])
+                frfs.append(crowd.frf(s, frf.output, frf.input))
+    empty = None if s is None or frf is None else structure.accelerance(s, frf.output, frf.input)
     return CrowdResult(
         sizes,
         np.array([c.sum() for c in counts]),

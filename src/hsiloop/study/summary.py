@@ -312,8 +312,8 @@ def crowd_summary(crowd, spec) -> CrowdSummary:
     if crowd.frf is not None:
         q = np.percentile(np.abs(crowd.frf), [2.5, 50, 97.5], axis=0)
         frf = CrowdFRF(
-            output=spec.frf["output"],
-            input=spec.frf["input"],
+            output=spec.frf.output,
+            input=spec.frf.input,
             frequency_hz=tuple(crowd.frequency_hz.tolist()),
             abs_lower_95=tuple(q[0].tolist()),
             abs_median=tuple(q[1].tolist()),
