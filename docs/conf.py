@@ -13,8 +13,13 @@ from hsiloop.study.config import (
     TEST_KEYS,
     CrowdFRFRequest,
     CrowdSpec,
+    DelimitedOptions,
     EvidenceSpec,
     ServiceabilitySpec,
+    TdmsOptions,
+    Uff58Options,
+    VirtualLabHits,
+    VirtualLabSpec,
 )
 
 project = "hsiloop"
@@ -34,6 +39,11 @@ _SECTIONS = (
     ("[sampler]", UpdateSettings, SAMPLER_KEYS),
     ("[evidence]", EvidenceSpec, None),
     ("[data.virtual_lab.test]", ImpactTest, TEST_KEYS),
+    ("[data.virtual_lab]", VirtualLabSpec, None),
+    ("[data.virtual_lab.hits]", VirtualLabHits, None),
+    ('[[data.records]], format = "delimited"', DelimitedOptions, None),
+    ('[[data.records]], format = "tdms"', TdmsOptions, None),
+    ('[[data.records]], format = "uff58"', Uff58Options, None),
     ("[crowd]", CrowdSpec, None),
     ("[crowd.frf]", CrowdFRFRequest, None),
     (

@@ -379,7 +379,10 @@ def _records_study(tmp_path: Path, path: str, extra: str = "") -> Path:
     "extra, message",
     [
         (', skip_rows = "one"', "skip_rows .*expected an integer"),
-        (", delimiter = 5", "delimiter .*one to three characters"),
+        (", delimiter = 5", "delimiter .*expected a string, received 5"),
+        (', delimiter = "abcd"', "delimiter .*expected at most 3 character"),
+        (", sampling_rate_hz = 100.0", "time_column .*exactly one of 'time_column' and 'sampling_rate_hz'"),
+        (", force_channel = 'f'", "force_channel .*not an option of the delimited format"),
     ],
 )
 def test_wrong_typed_reader_options_are_refused(tmp_path, extra, message):

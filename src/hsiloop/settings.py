@@ -111,6 +111,12 @@ def _message(error: Mapping[str, Any], choices: Callable[[str], tuple[str, ...]]
         return f"expected one of {', '.join(map(repr, options))}, received {received}{hint}"
     if kind == "too_short":
         return f"expected at least {ctx.get('min_length', 1)} item(s), received {received}"
+    if kind == "too_long":
+        return f"expected at most {ctx.get('max_length')} item(s), received {received}"
+    if kind == "string_too_short":
+        return f"expected at least {ctx.get('min_length', 1)} character(s), received {received}"
+    if kind == "string_too_long":
+        return f"expected at most {ctx.get('max_length')} character(s), received {received}"
     if kind == "missing":
         return "is required"
     return f"{error['msg']}, received {received}"

@@ -59,11 +59,12 @@ OCCUPANT_KINDS: tuple[str, ...] = tuple(OCCUPANT_MODELS)
 #: Occupant models with a body mass that a measured mass informs.
 MASS_OCCUPANTS = ("Mass", "SDOFBody", "TwoDOFBody")
 ROLES = ("D1", "D2", "D3")
-FORMATS = ("delimited", "tdms", "uff58")
+FORMATS = ("delimited", "tdms", "uff58")  # RECORD_OPTIONS declares each one's options
 ERRORS: tuple[str, ...] = get_args(ErrorForm)
 METHODS = EVIDENCE_METHODS
+Realism = Literal["thesis", "measured-like"]
 #: Virtual-lab realism presets: the thesis' clean tests, or measured records' scatter, delay, cleaning.
-REALISM = ("thesis", "measured-like")
+REALISM: tuple[str, ...] = get_args(Realism)
 #: The settings of a simulated impact test a study may override (declared, with their types and bounds, by
 #: hsiloop.measurements.ImpactTest); the acquisition chain's (rates, oversampling, faults) stay the thesis'.
 TEST_KEYS = (
@@ -108,6 +109,191 @@ class RecordSpec:
     path: Path
     format: str
     options: dict
+
+
+_Index = Annotated[int, Field(ge=0)]
+_Rate = Annotated[float, Field(gt=0)]
+
+
+@dataclass(frozen=True)
+class DelimitedOptions:
+    """How to read a delimited text record (``format = "delimited"``, CSV and the like).
+
+    Parameters
+    ----------
+    force_column : int
+        The force's column (0-based).
+    response_columns : tuple of int
+        The responses' columns (0-based).
+    time_column : int, optional
+        A time column (0-based); give it or ``sampling_rate_hz``.
+    sampling_rate_hz : float, optional
+        The sampling rate [Hz]; give it or ``time_column``.
+    delimiter : str, optional
+        One to three characters (default: ``,`` for ``.csv``, whitespace otherwise).
+    skip_rows : int, optional
+        Header lines to skip (default: one for ``.csv``, none otherwise).
+    """
+
+    force_column: _Index
+    response_columns: Annotated[tuple[_Index, ...], Field(min_length=1)]
+    time_column: _Index | None = None
+    sampling_rate_hz: _Rate | None = None
+    delimiter: Annotated[str, Field(min_length=1, max_length=3)] | None = None
+    skip_rows: _Index | None = None
+
+    @classmethod
+    def relation_error(cls, values: Mapping[str, Any]) -> tuple[str, str] | None:
+        """The first relation between the options that ``values`` break, or None.
+
+        Parameters
+        ----------
+        values : mapping
+            The options by name (each valid on its own).
+
+        Returns
+        -------
+        (str, str) or None
+            The option to change and what is wrong with it.
+        """
+        if (values.get("time_column") is None) == (values.get("sampling_rate_hz") is None):
+            return "time_column", "a delimited record needs exactly one of 'time_column' and 'sampling_rate_hz'"
+        return None
+
+
+@dataclass(frozen=True)
+class TdmsOptions:
+    """How to read a TDMS record (``format = "tdms"``).
+
+    Parameters
+    ----------
+    force_channel : str
+        The force's channel.
+    response_channels : tuple of str
+        The responses' channels.
+    group : str, optional
+        The channels' group (default: the file's only group).
+    sampling_rate_hz : float, optional
+        The sampling rate [Hz] (default: the channels' ``wf_increment``).
+    """
+
+    force_channel: str
+    response_channels: Annotated[tuple[str, ...], Field(min_length=1)]
+    group: str | None = None
+    sampling_rate_hz: _Rate | None = None
+
+    @classmethod
+    def relation_error(cls, values: Mapping[str, Any]) -> tuple[str, str] | None:
+        """None: the options are independent.
+
+        Parameters
+        ----------
+        values : mapping
+            The options by name.
+
+        Returns
+        -------
+        None
+        """
+        return None
+
+
+@dataclass(frozen=True)
+class Uff58Options:
+    """How to read a universal file of type-58 function records (``format = "uff58"``).
+
+    Parameters
+    ----------
+    force_set : int, optional
+        The force's set (0-based; default: the first).
+    response_sets : tuple of int, optional
+        The responses' sets (default: the others).
+    """
+
+    force_set: _Index | None = None
+    response_sets: Annotated[tuple[_Index, ...], Field(min_length=1)] | None = None
+
+    @classmethod
+    def relation_error(cls, values: Mapping[str, Any]) -> tuple[str, str] | None:
+        """None: the options are independent.
+
+        Parameters
+        ----------
+        values : mapping
+            The options by name.
+
+        Returns
+        -------
+        None
+        """
+        return None
+
+
+@dataclass(frozen=True)
+class VirtualLabSpec:
+    """The virtual laboratory's settings (``[data.virtual_lab]``; its ``test``, ``hits`` and ``occupant`` apart).
+
+    Parameters
+    ----------
+    configuration : {"A", "B"}
+        The thesis' configuration simulated.
+    seed : int
+        The records' randomness.
+    realism : {"thesis", "measured-like"}
+        The thesis' clean hits, or the measured-like preset (scatter between hits, delay, cleaned zeros,
+        cut records; ``test`` overrides any of it).
+    """
+
+    configuration: Literal["A", "B"]
+    seed: Annotated[int, Field(ge=0)]
+    realism: Realism = "thesis"
+
+
+#: Most hits of one condition in the virtual lab.
+MAX_LAB_HITS = 50
+
+
+@dataclass(frozen=True)
+class VirtualLabHits:
+    """Hits per role of each condition in the virtual laboratory (``[data.virtual_lab.hits]``).
+
+    Parameters
+    ----------
+    D1 : int
+        Hits for the preliminary fit.
+    D2 : int
+        Hits for the calibration.
+    D3 : int
+        Hits held out for the predictive check.
+    """
+
+    D1: Annotated[int, Field(ge=1, le=MAX_LAB_HITS)] = 1
+    D2: Annotated[int, Field(ge=1, le=MAX_LAB_HITS)] = 1
+    D3: Annotated[int, Field(ge=1, le=MAX_LAB_HITS)] = 1
+
+    @classmethod
+    def relation_error(cls, values: Mapping[str, Any]) -> tuple[str, str] | None:
+        """The first relation between the counts that ``values`` break, or None.
+
+        Parameters
+        ----------
+        values : mapping
+            The counts by role (each valid on its own).
+
+        Returns
+        -------
+        (str, str) or None
+            The count to change and what is wrong with it.
+        """
+        total = sum(values.get(role, 1) for role in ROLES)
+        if total > MAX_LAB_HITS:
+            return "D1", f"at most {MAX_LAB_HITS} hits per condition, received {total}"
+        return None
+
+
+#: Each record format's options, declared once (the study file's ``[[data.records]]`` keys beside
+#: condition, role, path and format).
+RECORD_OPTIONS: dict[str, type] = {"delimited": DelimitedOptions, "tdms": TdmsOptions, "uff58": Uff58Options}
 
 
 @dataclass(frozen=True)
@@ -1028,15 +1214,12 @@ def _data(w: Where, value: Any, base: Path) -> DataSpec:
         raise w.error("give exactly one of 'virtual_lab' (simulated records) and 'records' (files)")
     if "virtual_lab" in value:
         v = w / "virtual_lab"
-        lab = v.table(
-            value["virtual_lab"],
-            ("configuration", "seed", "occupant", "realism", "test", "hits"),
-            ("configuration", "seed"),
-        )
+        own = tuple(settings_model(VirtualLabSpec).model_fields)
+        lab = v.table(value["virtual_lab"], (*own, "occupant", "test", "hits"), ("configuration", "seed"))
+        settings = {k: lab[k] for k in own if k in lab}
         out: dict[str, Any] = {
-            "configuration": (v / "configuration").string(lab["configuration"], ("A", "B")),
-            "seed": (v / "seed").integer(lab["seed"], minimum=0),
-            "realism": (v / "realism").string(lab.get("realism", "thesis"), REALISM),
+            "realism": "thesis",
+            **validate_settings(VirtualLabSpec, settings, error=lambda path, message: v.at(path).error(message)),
         }
         if "test" in lab:
             t = v / "test"
@@ -1046,10 +1229,11 @@ def _data(w: Where, value: Any, base: Path) -> DataSpec:
         if "hits" in lab:
             h = v / "hits"
             entries = h.table(lab["hits"], ROLES)
-            hits = {role: (h / role).integer(entries.get(role, 1), minimum=1) for role in ROLES}
-            if sum(hits.values()) > 50:
-                raise h.error(f"at most 50 hits per condition, received {sum(hits.values())}")
-            out["hits"] = hits
+            counts = validate_settings(VirtualLabHits, entries, error=lambda path, message: h.at(path).error(message))
+            problem = VirtualLabHits.relation_error(counts)
+            if problem:
+                raise h.error(problem[1])
+            out["hits"] = {role: counts.get(role, 1) for role in ROLES}
         if "occupant" in lab:
             if out["configuration"] != "A":
                 raise (v / "occupant").error("only configuration A takes an occupant; B has persons P1-P3")
@@ -1067,82 +1251,28 @@ def _data(w: Where, value: Any, base: Path) -> DataSpec:
     specs = []
     for i, entry in enumerate(records):
         e = r / i
-        entry = e.table(
-            entry,
-            (
-                "condition",
-                "role",
-                "path",
-                "format",
-                "force_column",
-                "response_columns",
-                "time_column",
-                "sampling_rate_hz",
-                "delimiter",
-                "skip_rows",
-                "force_channel",
-                "response_channels",
-                "group",
-                "force_set",
-                "response_sets",
-            ),
-            ("condition", "role", "path"),
-        )
+        common = ("condition", "role", "path", "format")
+        every = tuple(dict.fromkeys(k for c in RECORD_OPTIONS.values() for k in settings_model(c).model_fields))
+        entry = e.table(entry, (*common, *every), ("condition", "role", "path"))
         condition = (e / "condition").string(entry["condition"])
         role = (e / "role").string(entry["role"], ROLES)
         path = Path((e / "path").string(entry["path"]))
         path = path if path.is_absolute() else base / path
         fmt = entry.get("format") or _guess_format(path)
         fmt = (e / "format").string(fmt, FORMATS)
-        options = {k: v for k, v in entry.items() if k not in ("condition", "role", "path", "format")}
-        allowed = {
-            "delimited": (
-                "force_column",
-                "response_columns",
-                "time_column",
-                "sampling_rate_hz",
-                "delimiter",
-                "skip_rows",
-            ),
-            "tdms": ("force_channel", "response_channels", "group", "sampling_rate_hz"),
-            "uff58": ("force_set", "response_sets"),
-        }[fmt]
-        for k in options:
+        declared = RECORD_OPTIONS[fmt]
+        allowed = tuple(settings_model(declared).model_fields)
+        given = {k: v for k, v in entry.items() if k not in common}
+        for k in given:
             if k not in allowed:
                 raise (e / k).error(f"not an option of the {fmt} format; its options are {', '.join(allowed)}")
-        for k, v in options.items():
-            if k in ("skip_rows", "time_column", "force_column", "force_set"):
-                (e / k).integer(v, minimum=0)
-            elif k == "delimiter":
-                if not isinstance(v, str) or not 1 <= len(v) <= 3:
-                    raise (e / k).error(f'expected one to three characters, e.g. "," or ";", received {v!r}')
-            elif k in ("group", "force_channel"):
-                (e / k).string(v)
-            elif k == "response_sets":
-                if not isinstance(v, list) or not v:
-                    raise (e / k).error(f"expected a non-empty list of set numbers, received {v!r}")
-                for j, x in enumerate(v):
-                    (e / k / j).integer(x, minimum=0)
-            elif k == "response_channels" and fmt == "tdms":
-                (e / k).strings(v)
-        if fmt == "delimited":
-            for k in ("force_column", "response_columns"):
-                if k not in options:
-                    raise e.error(f"a delimited record needs '{k}' (0-based column numbers)")
-            (e / "force_column").integer(options["force_column"], minimum=0)
-            cols = options["response_columns"]
-            if not isinstance(cols, list) or not cols:
-                raise (e / "response_columns").error(f"expected a non-empty list of column numbers, received {cols!r}")
-            for j, c in enumerate(cols):
-                (e / "response_columns" / j).integer(c, minimum=0)
-            if ("time_column" in options) == ("sampling_rate_hz" in options):
-                raise e.error("a delimited record needs exactly one of 'time_column' and 'sampling_rate_hz'")
-        if fmt == "tdms":
-            for k in ("force_channel", "response_channels"):
-                if k not in options:
-                    raise e.error(f"a TDMS record needs '{k}'")
-        if "sampling_rate_hz" in options:
-            (e / "sampling_rate_hz").number(options["sampling_rate_hz"], positive=True)
+        missing = [k for k, f in settings_model(declared).model_fields.items() if f.is_required() and k not in given]
+        if missing:
+            raise e.error(f"a {fmt} record needs '{missing[0]}'")
+        options = validate_settings(declared, given, error=lambda path, message: e.at(path).error(message))  # noqa: B023
+        problem = declared.relation_error(options)  # type: ignore[attr-defined]
+        if problem:
+            raise (e / problem[0]).error(problem[1])
         specs.append(RecordSpec(condition, role, path, fmt, options))
     return DataSpec(records=tuple(specs))
 
