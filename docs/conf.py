@@ -5,6 +5,7 @@ from importlib.metadata import version as _version
 from numpydoc.docscrape import ClassDoc
 
 from hsiloop.evidence.estimate import EVIDENCE_METHODS  # noqa: F401  (the package must import)
+from hsiloop.identification import Inventory
 from hsiloop.inference.update import UpdateSettings
 from hsiloop.measurements.virtual_lab import ImpactTest
 from hsiloop.settings import settings_table
@@ -15,7 +16,12 @@ from hsiloop.study.config import (
     CrowdSpec,
     DelimitedOptions,
     EvidenceSpec,
+    GroupSpec,
+    ModelSpec,
+    OutputsSpec,
+    PersonSpec,
     ServiceabilitySpec,
+    StructureModel,
     TdmsOptions,
     Uff58Options,
     VirtualLabHits,
@@ -39,6 +45,12 @@ _SECTIONS = (
     ("[sampler]", UpdateSettings, SAMPLER_KEYS),
     ("[evidence]", EvidenceSpec, None),
     ("[data.virtual_lab.test]", ImpactTest, TEST_KEYS),
+    ("[structure]", StructureModel, None),
+    ("[structure.inventory]", Inventory, None),
+    ("[models.<name>]", ModelSpec, tuple(k for k in ModelSpec.__dataclass_fields__ if k != "name")),
+    ("[people.<name>]", PersonSpec, ("mass_kg", "height_m")),
+    ("[groups.<name>]", GroupSpec, ("condition", "members")),
+    ("[outputs]", OutputsSpec, None),
     ("[data.virtual_lab]", VirtualLabSpec, None),
     ("[data.virtual_lab.hits]", VirtualLabHits, None),
     ('[[data.records]], format = "delimited"', DelimitedOptions, None),

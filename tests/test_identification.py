@@ -128,7 +128,10 @@ def test_the_inventory_is_eq_3_2_and_sets_the_mass():
     assert priors["m"].spec["mu"] == pytest.approx(350.8, rel=0.01)
 
 
-@pytest.mark.parametrize("lumped, message", [({"blocks": -356.0}, "lumped_masses_kg.blocks"), ({}, "at least one")])
+@pytest.mark.parametrize(
+    "lumped, message",
+    [({"blocks": -356.0}, "lumped_masses_kg.blocks"), ({}, "expected lumped_masses_kg and/or distributed_masses_kg")],
+)
 def test_a_bad_inventory_is_one_clear_error(lumped, message):
     with pytest.raises(HsiloopError, match=message):
         Inventory(lumped)

@@ -163,8 +163,10 @@ def test_a_persons_measured_mass_sets_the_body_mass_prior():
 @pytest.mark.parametrize(
     "mass, message",
     [
-        ("-73.0", "expected a number > 0"),
-        ("700.0", "a person's mass in kg"),
+        ("-73.0", "expected a number >= 10, received -73"),
+        ("700.0", r"people\.P1\.mass_kg \(line \d+\): at most 300, received 700"),
+        ("5.0", r"people\.P1\.mass_kg \(line \d+\): expected a number >= 10, received 5"),
+        ("{ P1 = 500.0 }", r"people\.P1\.mass_kg\.P1 .*at most 300"),
         ("{ P9 = 70.0 }", r"people\.P1\.mass_kg\.P9.*no such condition"),
     ],
 )

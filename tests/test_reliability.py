@@ -346,7 +346,7 @@ def test_check_refuses_names_and_sizes_that_break_files_or_hang():
     long = "m" * 300
     with pytest.raises(HsiloopError, match="at most 100 characters"):
         parse_study(BASE.replace("[models.PI]", f'[models."{long}"]'), "s.toml")
-    with pytest.raises(HsiloopError, match="n_poles .*at most 20 pairs"):
+    with pytest.raises(HsiloopError, match="n_poles .*at most 20, received 100,000"):
         parse_study(BASE.replace('model = "SDOF"', 'model = "PolesZeros"\nn_poles = 100000'), "s.toml")
     lab = (
         'virtual_lab = { configuration = "A", seed = 1, occupant = { model = "SDOFBody", m = -1.0, c = 1.0, k = 1.0 } }'

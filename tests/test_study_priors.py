@@ -108,7 +108,7 @@ def test_a_measured_mass_sets_the_body_mass_prior():
     assert len(total) == 1 and total[0].distribution.mu == 73.0
     with pytest.raises(HsiloopError, match=r"models.body.occupant_mass_kg .*applies to the body models"):
         _study(occupant="PI", priors='"table_4_3"', extra="occupant_mass_kg = 67.0")
-    with pytest.raises(HsiloopError, match=r"occupant_mass_kg .*a person's mass in kg"):
+    with pytest.raises(HsiloopError, match=r"occupant_mass_kg .*at most 300, received 6700"):
         _study(extra="occupant_mass_kg = 6700.0")
 
 

@@ -25,6 +25,7 @@ import dataclasses
 import difflib
 import functools
 import math
+import types
 import typing
 from collections.abc import Callable, Mapping
 from typing import Any
@@ -173,12 +174,35 @@ def validate_settings(
         The settings given, as validated (tuples for lists).
     """
     model = settings_model(settings_class)
+    given = {k: _plain(v) for k, v in values.items()}
     try:
-        checked = model.model_validate({k: _plain(v) for k, v in values.items()})
+        checked = model.model_validate(given)
     except pydantic.ValidationError as exc:
-        first = exc.errors()[0]
-        raise error(tuple(first["loc"]), _message(first, _choices(settings_class))) from None
+        errors = exc.errors()
+        path = _key_path(given, errors[0]["loc"])
+        # A union (an integer or "all") fails once per member: one message naming every alternative.
+        alternatives = [_message(e, _choices(settings_class)) for e in errors if _key_path(given, e["loc"]) == path]
+        if len(alternatives) > 1 and all(", received " in a for a in alternatives):
+            received = alternatives[0].rsplit(", received ", 1)[1]
+            wanted = [a.rsplit(", received ", 1)[0].removeprefix("expected ") for a in alternatives]
+            message = f"expected {' or '.join(dict.fromkeys(wanted))}, received {received}"
+        else:
+            message = alternatives[0]
+        raise error(path, message) from None
     return {k: getattr(checked, k) for k in values}
+
+
+def _key_path(given: Mapping[str, Any], loc: tuple) -> tuple[str | int, ...]:
+    """The part of a pydantic error's location that is a key path of the input (union members' tags dropped)."""
+    path: list[str | int] = []
+    node: Any = given
+    for part in loc:
+        key = isinstance(node, Mapping) and part in node
+        index = isinstance(node, tuple | list) and isinstance(part, int) and 0 <= part < len(node)
+        if key or index:
+            node = node[part]
+            path.append(part)
+    return tuple(path)
 
 
 def check_settings(settings: Any) -> None:
@@ -253,13 +277,15 @@ def _type_name(hint: Any) -> str:
         base, *metadata = typing.get_args(hint)
         bounds = _bounds(metadata)
         return f"{_type_name(base)} ({bounds})" if bounds else _type_name(base)
-    if typing.get_origin(hint) is dict:
+    if typing.get_origin(hint) in (dict, Mapping):
         return f"table of {_type_name(typing.get_args(hint)[1])}"
     if typing.get_origin(hint) is typing.Literal:
         return " | ".join(repr(a) for a in typing.get_args(hint))
     args = typing.get_args(hint)
     if args and type(None) in args:
         return " | ".join(_type_name(a) for a in args if a is not type(None)) + " | None"
+    if typing.get_origin(hint) in (typing.Union, types.UnionType):
+        return " | ".join(_type_name(a) for a in args)
     if typing.get_origin(hint) is tuple:
         return f"tuple of {_type_name(args[0])}" if args else "tuple"
     return getattr(hint, "__name__", str(hint))

@@ -4,10 +4,15 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import Annotated, Any
 
-import numpy as np
+from pydantic import Field
 
 from ..errors import HsiloopError
+from ..settings import check_settings
+
+_Mass = Annotated[float, Field(gt=0)]
+_Fraction = Annotated[float, Field(gt=0, le=1)]
 
 __all__ = ["CANTILEVER_EFFECTIVE_MASS_FACTOR", "Inventory"]
 
@@ -43,31 +48,37 @@ class Inventory:
     377.0
     """
 
-    lumped_masses_kg: Mapping[str, float] = field(default_factory=dict)
-    distributed_masses_kg: Mapping[str, float] = field(default_factory=dict)
-    effective_mass_factor: float = CANTILEVER_EFFECTIVE_MASS_FACTOR
-    relative_sd: float = 0.10
+    lumped_masses_kg: Mapping[str, _Mass] = field(default_factory=dict)
+    distributed_masses_kg: Mapping[str, _Mass] = field(default_factory=dict)
+    effective_mass_factor: _Fraction = CANTILEVER_EFFECTIVE_MASS_FACTOR
+    relative_sd: _Fraction = 0.10
 
     def __post_init__(self) -> None:
-        for label, masses in (
-            ("lumped_masses_kg", self.lumped_masses_kg),
-            ("distributed_masses_kg", self.distributed_masses_kg),
-        ):
-            for name, value in masses.items():
-                if (
-                    isinstance(value, bool)
-                    or not isinstance(value, (int, float))
-                    or not (np.isfinite(value) and value > 0)
-                ):
-                    raise HsiloopError(f"Inventory: {label}.{name} must be a mass in kg > 0, received {value!r}")
-        if not self.lumped_masses_kg and not self.distributed_masses_kg:
-            raise HsiloopError("Inventory: expected at least one lumped or distributed mass, received none")
-        if not (np.isfinite(self.effective_mass_factor) and 0 < self.effective_mass_factor <= 1):
-            raise HsiloopError(
-                f"Inventory: effective_mass_factor must be in (0, 1], received {self.effective_mass_factor!r}"
+        check_settings(self)
+        problem = self.relation_error(self.__dict__)
+        if problem:
+            raise HsiloopError(f"Inventory: {problem[1]}")
+
+    @classmethod
+    def relation_error(cls, values: Mapping[str, Any]) -> tuple[str, str] | None:
+        """The first relation between the inventory's settings that ``values`` break, or None.
+
+        Parameters
+        ----------
+        values : mapping
+            The settings by name (each valid on its own).
+
+        Returns
+        -------
+        (str, str) or None
+            The setting to change and what is wrong with it.
+        """
+        if not values.get("lumped_masses_kg") and not values.get("distributed_masses_kg"):
+            return (
+                "lumped_masses_kg",
+                "expected lumped_masses_kg and/or distributed_masses_kg, e.g. lumped_masses_kg = { blocks = 356.0 }",
             )
-        if not (np.isfinite(self.relative_sd) and 0 < self.relative_sd <= 1):
-            raise HsiloopError(f"Inventory: relative_sd must be in (0, 1], received {self.relative_sd!r}")
+        return None
 
     @property
     def mass_kg(self) -> float:

@@ -4,6 +4,21 @@ See ``examples/configuration_a.toml`` for every key with a comment. Loading
 validates everything it can without the data: unknown keys (with the closest
 valid key), types, ranges, choices, distributions. :func:`~hsiloop.study.prepare`
 then checks what needs the data (files, columns, bands, starts).
+
+Each section's settings are declared once, as annotated fields of a frozen
+dataclass (:mod:`hsiloop.settings`): ``[structure]`` (:class:`StructureModel`,
+:class:`~hsiloop.identification.Inventory`), ``[models.*]`` (:class:`ModelSpec`),
+``[people.*]``, ``[groups.*]``, ``[outputs]``, ``[data.virtual_lab]`` and its
+``test`` and ``hits``, each record format's options (:data:`RECORD_OPTIONS`),
+``[sampler]``, ``[evidence]``, ``[crowd]`` and ``[[serviceability]]``. Their
+validation, defaults and the settings page of the API reference follow from the
+declarations; relations between settings are each class's ``relation_error``;
+references between sections (a group's members, a crowd's model) are checked
+here. Three things stay hand-written, because their keys are not fixed: a
+``priors`` table (its keys are the model's parameters and its values a small
+language of distributions, tables and files, checked against the distribution
+classes), a ``start`` table (the model's parameter names) and the virtual lab's
+``occupant`` (the chosen model's parameters).
 """
 
 from __future__ import annotations
@@ -54,7 +69,8 @@ __all__ = [
     "parse_study",
 ]
 
-STRUCTURE_KINDS = ("SDOF", "PolesZeros")
+StructureKind = Literal["SDOF", "PolesZeros"]
+STRUCTURE_KINDS: tuple[str, ...] = get_args(StructureKind)
 OCCUPANT_KINDS: tuple[str, ...] = tuple(OCCUPANT_MODELS)
 #: Occupant models with a body mass that a measured mass informs.
 MASS_OCCUPANTS = ("Mass", "SDOFBody", "TwoDOFBody")
@@ -387,6 +403,60 @@ class PriorSource:
     from_records: bool = False
 
 
+#: Most pole or zero pairs a PolesZeros structure may have.
+MAX_PAIRS = 20
+_Pairs = Annotated[int, Field(ge=0, le=MAX_PAIRS)]
+
+
+@dataclass(frozen=True)
+class StructureModel:
+    """The structure's model and condition (``[structure]``; its ``priors``, ``start`` and ``inventory`` apart).
+
+    Parameters
+    ----------
+    model : {"SDOF", "PolesZeros"}
+        The structure model: eq. 2.9's single mode, or poles and zeros (configuration B, eq. 3.1).
+    n_poles : int, optional
+        A PolesZeros structure's pole pairs (default 2).
+    n_zeros : int, optional
+        A PolesZeros structure's zero pairs (default 1).
+    condition : str
+        The empty structure's condition.
+    """
+
+    model: StructureKind
+    n_poles: _Pairs | None = None
+    n_zeros: _Pairs | None = None
+    condition: str = "empty"
+
+    @classmethod
+    def relation_error(cls, values: Mapping[str, Any]) -> tuple[str, str] | None:
+        """The first relation between the structure's settings that ``values`` break, or None.
+
+        Parameters
+        ----------
+        values : mapping
+            The settings by name (each valid on its own).
+
+        Returns
+        -------
+        (str, str) or None
+            The setting to change and what is wrong with it.
+        """
+        if values["model"] != "PolesZeros":
+            for key in ("n_poles", "n_zeros"):
+                if values.get(key) is not None:
+                    return key, "only the PolesZeros structure has this option"
+            return None
+        n_poles, n_zeros = values.get("n_poles") or 2, values.get("n_zeros")
+        n_zeros = 1 if n_zeros is None else n_zeros
+        if n_poles < 1:
+            return "n_poles", f"expected an integer >= 1, received {n_poles}"
+        if n_zeros > n_poles:
+            return "n_zeros", f"an accelerance needs n_zeros <= n_poles, received {n_zeros} > {n_poles}"
+        return None
+
+
 @dataclass(frozen=True)
 class StructureSpec:
     """The structure model, its condition, its priors and (for priors from the records) its inventory.
@@ -415,7 +485,11 @@ class StructureSpec:
     inventory: Inventory | None = None
 
 
-@dataclass(frozen=True)
+#: A person's mass [kg], as the study file may give it.
+_PersonMass = Annotated[float, Field(ge=10, le=300)]
+
+
+@dataclass(frozen=True, kw_only=True)
 class ModelSpec:
     """One candidate occupant model on one occupied condition.
 
@@ -429,7 +503,7 @@ class ModelSpec:
     occupant : str
         Its occupant model (``PI``, ``SDOFBody``, ...).
     occupant_name : str
-        The occupant's name in the closed loop.
+        The occupant's name in the closed loop (a person's name: no ".", not "structure" or "sigma").
     condition : str
         The occupied condition it is calibrated on.
     priors : PriorSource
@@ -442,11 +516,44 @@ class ModelSpec:
 
     name: str
     occupant: str
-    occupant_name: str
+    occupant_name: str = "occupant1"
     condition: str
     priors: PriorSource
-    start: dict | None
-    occupant_mass_kg: float | None = None
+    start: dict[str, float] | None = None
+    occupant_mass_kg: _PersonMass | None = None
+
+    def __post_init__(self) -> None:
+        check_settings(self)
+        problem = self.relation_error(self.__dict__)
+        if problem:
+            raise HsiloopError(f"ModelSpec: {problem[0]} {problem[1]}")
+
+    @classmethod
+    def relation_error(cls, values: Mapping[str, Any]) -> tuple[str, str] | None:
+        """The first relation between the candidate's settings that ``values`` break, or None.
+
+        Parameters
+        ----------
+        values : mapping
+            The candidate's settings by name (each valid on its own).
+
+        Returns
+        -------
+        (str, str) or None
+            The setting to change and what is wrong with it.
+        """
+        occupant = values["occupant"]
+        if occupant not in OCCUPANT_KINDS:
+            return "occupant", f"expected one of {', '.join(map(repr, OCCUPANT_KINDS))}, received {occupant!r}"
+        name = values.get("occupant_name", "occupant1")
+        if "." in name or name in ("structure", "sigma", ""):
+            return "occupant_name", f"expected a plain name such as 'P1', received {values['occupant_name']!r}"
+        if values.get("occupant_mass_kg") is not None and occupant not in MASS_OCCUPANTS:
+            return (
+                "occupant_mass_kg",
+                f"applies to the body models ({', '.join(MASS_OCCUPANTS)}), not to a {occupant} controller",
+            )
+        return None
 
 
 @dataclass(frozen=True)
@@ -467,8 +574,11 @@ class PersonSpec:
     """
 
     name: str
-    mass_kg: dict
-    height_m: float | None = None
+    mass_kg: dict[str, _PersonMass] = field(default_factory=dict)
+    height_m: Annotated[float, Field(ge=0.5, le=2.5)] | None = None
+
+    def __post_init__(self) -> None:
+        check_settings(self)
 
     def mass_on(self, condition: str) -> float | None:
         """The person's mass for a condition [kg], or None if none was given."""
@@ -781,7 +891,10 @@ class GroupSpec:
 
     name: str
     condition: str
-    members: tuple[str, ...]
+    members: Annotated[tuple[str, ...], Field(min_length=2)]
+
+    def __post_init__(self) -> None:
+        check_settings(self)
 
 
 @dataclass(frozen=True)
@@ -1153,13 +1266,28 @@ def _force_file(w: Where, path: Path, rate: float | None) -> tuple[tuple[float, 
 POSTERIOR_FILE_DRAWS = 3000
 
 
+@dataclass(frozen=True)
+class OutputsSpec:
+    """What the output files hold (``[outputs]``).
+
+    Parameters
+    ----------
+    posterior_draws : int or "all"
+        Draws kept per posterior file, evenly thinned, the pointwise log-likelihood in single
+        precision; ``"all"``: every draw, in full precision.
+    """
+
+    posterior_draws: Annotated[int, Field(ge=1000)] | Literal["all"] = POSTERIOR_FILE_DRAWS
+
+    def __post_init__(self) -> None:
+        check_settings(self)
+
+
 def _outputs(w: Where, value: Any) -> dict:
-    value = w.table(value, ("posterior_draws",))
-    out: dict[str, int | None] = {"posterior_draws": POSTERIOR_FILE_DRAWS}
-    if "posterior_draws" in value:
-        v = value["posterior_draws"]
-        out["posterior_draws"] = None if v == "all" else (w / "posterior_draws").integer(v, minimum=1000)
-    return out
+    value = w.table(value, tuple(settings_model(OutputsSpec).model_fields))
+    given = validate_settings(OutputsSpec, value, error=lambda path, message: w.at(path).error(message))
+    draws = given.get("posterior_draws", POSTERIOR_FILE_DRAWS)
+    return {"posterior_draws": None if draws == "all" else draws}
 
 
 def _people(w: Where, value: Any) -> dict[str, PersonSpec]:
@@ -1167,25 +1295,16 @@ def _people(w: Where, value: Any) -> dict[str, PersonSpec]:
     out = {}
     for name, entry in value.items():
         p = w / name
-        entry = p.table(entry, ("mass_kg", "height_m"))
-        masses: dict = {}
-        if "mass_kg" in entry:
-            m = entry["mass_kg"]
-            if isinstance(m, Mapping):
-                t = p / "mass_kg"
-                masses = {str(k): (t / k).number(v, positive=True) for k, v in t.table(m, list(m)).items()}
-            else:
-                masses = {"*": (p / "mass_kg").number(m, positive=True)}
-            for key, mass in masses.items():
-                if not 10 <= mass <= 300:
-                    where = p / "mass_kg" if key == "*" else p / "mass_kg" / key
-                    raise where.error(f"expected a person's mass in kg (10-300), received {mass:g}")
-        height = None
-        if "height_m" in entry:
-            height = (p / "height_m").number(entry["height_m"], positive=True)
-            if not 0.5 <= height <= 2.5:
-                raise (p / "height_m").error(f"expected a person's height in metres (0.5-2.5), received {height:g}")
-        out[str(name)] = PersonSpec(str(name), masses, height)
+        entry = dict(p.table(entry, ("mass_kg", "height_m")))
+        one_mass = "mass_kg" in entry and not isinstance(entry["mass_kg"], Mapping)
+        if one_mass:  # one mass for every condition: the key "*"
+            entry["mass_kg"] = {"*": entry["mass_kg"]}
+
+        def error(path: tuple[str | int, ...], message: str, p: Where = p, one_mass: bool = one_mass) -> Exception:
+            return p.at(path[:1] if one_mass and path[:1] == ("mass_kg",) else path).error(message)
+
+        values = validate_settings(PersonSpec, {"name": str(name), **entry}, error=error)
+        out[str(name)] = PersonSpec(**values)
     return out
 
 
@@ -1457,25 +1576,12 @@ def _priors(w: Where, value: Any, *, base: Path | None = None, structure: bool =
 
 
 def _inventory(w: Where, value: Any) -> Inventory:
-    value = w.table(value, ("lumped_masses_kg", "distributed_masses_kg", "effective_mass_factor", "relative_sd"))
-    masses = {}
-    for key in ("lumped_masses_kg", "distributed_masses_kg"):
-        t = w / key
-        entries = t.table(
-            value.get(key, {}), list(value.get(key, {})) if isinstance(value.get(key, {}), Mapping) else ()
-        )
-        masses[key] = {str(k): (t / k).number(v, positive=True) for k, v in entries.items()}
-    if not masses["lumped_masses_kg"] and not masses["distributed_masses_kg"]:
-        raise w.error(
-            "expected lumped_masses_kg and/or distributed_masses_kg, e.g. lumped_masses_kg = { blocks = 356.0 }"
-        )
-    options = {}
-    for key in ("effective_mass_factor", "relative_sd"):
-        if key in value:
-            options[key] = (w / key).number(value[key], positive=True)
-            if options[key] > 1:
-                raise (w / key).error(f"expected a fraction in (0, 1], received {options[key]:g}")
-    return Inventory(masses["lumped_masses_kg"], masses["distributed_masses_kg"], **options)
+    value = w.table(value, tuple(settings_model(Inventory).model_fields))
+    values = validate_settings(Inventory, value, error=lambda path, message: w.at(path).error(message))
+    problem = Inventory.relation_error(values)
+    if problem:
+        raise w.error(problem[1])
+    return Inventory(**values)
 
 
 def _start(w: Where, value: Any) -> dict:
@@ -1484,30 +1590,19 @@ def _start(w: Where, value: Any) -> dict:
 
 
 def _structure(w: Where, value: Any, base: Path) -> StructureSpec:
-    value = w.table(
-        value, ("model", "n_poles", "n_zeros", "condition", "priors", "start", "inventory"), ("model", "priors")
+    own = tuple(settings_model(StructureModel).model_fields)
+    value = w.table(value, (*own, "priors", "start", "inventory"), ("model", "priors"))
+    given = validate_settings(
+        StructureModel, {k: value[k] for k in own if k in value}, error=lambda path, message: w.at(path).error(message)
     )
-    kind = (w / "model").string(value["model"], STRUCTURE_KINDS)
+    problem = StructureModel.relation_error(given)
+    if problem:
+        raise (w / problem[0]).error(problem[1])
+    kind = given["model"]
     options = {}
     if kind == "PolesZeros":
-        options = {
-            "n_poles": (w / "n_poles").integer(value.get("n_poles", 2), minimum=1),
-            "n_zeros": (w / "n_zeros").integer(value.get("n_zeros", 1), minimum=0),
-        }
-        for key, n in options.items():
-            if n > MAX_PAIRS:
-                raise (w / key).error(
-                    f"at most {MAX_PAIRS} pairs (a measured FRF band shows a few modes), received {n}"
-                )
-        if options["n_zeros"] >= options["n_poles"] + 1:
-            raise (w / "n_zeros").error(
-                f"an accelerance needs n_zeros <= n_poles, received {options['n_zeros']} > {options['n_poles']}"
-            )
-    else:
-        for k in ("n_poles", "n_zeros"):
-            if k in value:
-                raise (w / k).error("only the PolesZeros structure has this option")
-    condition = (w / "condition").string(value.get("condition", "empty"))
+        options = {"n_poles": given.get("n_poles") or 2, "n_zeros": given.get("n_zeros", 1)}
+    condition = given.get("condition", "empty")
     start = _start(w / "start", value["start"]) if "start" in value else None
     priors = _priors(w / "priors", value["priors"], base=base, structure=True)
     inventory = None
@@ -1532,36 +1627,21 @@ def _models(w: Where, value: Any) -> tuple[ModelSpec, ...]:
     out = []
     for name, entry in value.items():
         m = w / name
-        entry = m.table(
-            entry,
-            ("occupant", "occupant_name", "condition", "priors", "start", "occupant_mass_kg"),
-            ("occupant", "condition", "priors"),
+        keys = tuple(k for k in settings_model(ModelSpec).model_fields if k != "name")
+        entry = dict(m.table(entry, keys, ("occupant", "condition", "priors")))
+        (m / "occupant").string(entry["occupant"], OCCUPANT_KINDS)  # the closest name, before the priors it selects
+        entry["priors"] = _priors(m / "priors", entry["priors"])
+        if "start" in entry:
+            entry["start"] = _start(m / "start", entry["start"])
+        values = validate_settings(
+            ModelSpec,
+            {"name": str(name), **entry},
+            error=lambda path, message: m.at(path).error(message),  # noqa: B023
         )
-        occupant = (m / "occupant").string(entry["occupant"], OCCUPANT_KINDS)
-        occupant_name = (m / "occupant_name").string(entry.get("occupant_name", "occupant1"))
-        if "." in occupant_name or occupant_name == "structure" or occupant_name == "sigma":
-            raise (m / "occupant_name").error(f"expected a plain name such as 'P1', received {occupant_name!r}")
-        start = _start(m / "start", entry["start"]) if "start" in entry else None
-        mass = None
-        if "occupant_mass_kg" in entry:
-            mass = (m / "occupant_mass_kg").number(entry["occupant_mass_kg"], positive=True)
-            if occupant not in MASS_OCCUPANTS:
-                raise (m / "occupant_mass_kg").error(
-                    f"applies to the body models ({', '.join(MASS_OCCUPANTS)}), not to a {occupant} controller"
-                )
-            if not 10 <= mass <= 300:
-                raise (m / "occupant_mass_kg").error(f"expected a person's mass in kg (10-300), received {mass:g}")
-        out.append(
-            ModelSpec(
-                str(name),
-                occupant,
-                occupant_name,
-                (m / "condition").string(entry["condition"]),
-                _priors(m / "priors", entry["priors"]),
-                start,
-                mass,
-            )
-        )
+        problem = ModelSpec.relation_error(values)
+        if problem:
+            raise (m / problem[0]).error(problem[1])
+        out.append(ModelSpec(**values))
     return tuple(out)
 
 
@@ -1572,13 +1652,16 @@ def _groups(w: Where, value: Any, models: tuple[ModelSpec, ...]) -> tuple[GroupS
     for name, entry in value.items():
         g = w / name
         entry = g.table(entry, ("condition", "members"), ("condition", "members"))
-        members = (g / "members").strings(entry["members"], tuple(names))
-        if len(members) < 2:
-            raise (g / "members").error(f"a group needs at least two members, received {members}")
+        values = validate_settings(
+            GroupSpec,
+            {"name": str(name), **entry},
+            error=lambda path, message: g.at(path).error(message),  # noqa: B023
+        )
+        members = (g / "members").strings(list(values["members"]), tuple(names))
         occupants = [names[m].occupant_name for m in members]
         if len(set(occupants)) != len(occupants):
             raise (g / "members").error(f"members must be different people (occupant_name), received {occupants}")
-        out.append(GroupSpec(str(name), (g / "condition").string(entry["condition"]), tuple(members)))
+        out.append(GroupSpec(**values))
     return tuple(out)
 
 
@@ -1620,8 +1703,6 @@ MAX_EVALUATIONS = 2e10
 SECONDS_PER_EVALUATION = 7e-6
 #: Longest name of a study, model, group, condition or person (they become file names and table headers).
 MAX_NAME_LENGTH = 100
-#: Most pole or zero pairs a PolesZeros structure may have.
-MAX_PAIRS = 20
 #: Fewest kept draws per chain the diagnostics work with (Geweke's first 10 % and last half, ESS, split R-hat).
 MIN_KEPT_PER_CHAIN = 200
 #: Parameters a model can have at most, the error model included (PID on a 3-pole structure is 13).
