@@ -21,7 +21,7 @@ from hsiloop.measurements import estimate_frf, measured_like, simulate_hits
 
 def main() -> None:
     truth = ClosedLoop(SDOF(**CONFIGURATION_A_STRUCTURE), [PI(kp=33.7, ti=0.036)])
-    hits = simulate_hits(truth, seed=10_100, n_hits=4, test=measured_like())
+    hits = simulate_hits(truth, rng=10_100, n_hits=4, test=measured_like())
     observations = [estimate_frf([h], exponential_tau_s=1.0, force_window_s=0.2).select_peak(25) for h in hits]
     priors = {
         "gain_scatter": TruncatedNormal(0.0, 0.1, 0.0, 0.5),

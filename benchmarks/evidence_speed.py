@@ -39,12 +39,12 @@ def _timed(fn):
 
 def main() -> None:
     logging.disable(logging.WARNING)
-    hits = simulate_hits(configuration_a(None), seed=0)
+    hits = simulate_hits(configuration_a(None), rng=0)
     data = [estimate_frf([h], exponential_tau_s=1.0, force_window_s=0.2).select_peak(25) for h in hits]
     structure = structure_prior_from(
-        calibrate(ClosedLoop(SDOF()), thesis_priors("table_3_1", "structure"), *data, seed=0)
+        calibrate(ClosedLoop(SDOF()), thesis_priors("table_3_1", "structure"), *data, rng=0)
     )
-    hits = simulate_hits(configuration_a(), seed=1)
+    hits = simulate_hits(configuration_a(), rng=1)
     data = [estimate_frf([h], force_window_s=0.2).select_peak(25) for h in hits]
     models = {
         "1 PID": (PID(), thesis_priors("table_4_3", "occupant1", ["kp", "td", "ti"])),
@@ -57,7 +57,7 @@ def main() -> None:
     print(f"{'model':8} {'method':22} {'log Z':>10} {'error':>7} {'evaluations':>12} {'wall s':>7}")
     total = {"vegas": 0.0, "tmcmc": 0.0, "thesis": 0.0, "mass": 0.0}
     for name, (occupant, prior) in models.items():
-        result = calibrate(ClosedLoop(SDOF(), [occupant]), structure.merged(prior), *data, seed=2)
+        result = calibrate(ClosedLoop(SDOF(), [occupant]), structure.merged(prior), *data, rng=2)
         target = Target(result.prior, result.likelihood)
         rng = np.random.default_rng(3)
         samples = result.samples()[rng.choice(result.samples().shape[0], 4000, replace=False)]

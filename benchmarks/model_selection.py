@@ -80,7 +80,7 @@ TEST_OVERRIDES: dict[str, float] = {}
 
 
 def _observations(model, seed: int):
-    hits = simulate_hits(model, seed=seed, n_hits=5, test=measured_like(**TEST_OVERRIDES))
+    hits = simulate_hits(model, rng=seed, n_hits=5, test=measured_like(**TEST_OVERRIDES))
     obs = [estimate_frf([h], exponential_tau_s=1.0, force_window_s=0.2).select_peak(25) for h in hits]
     return obs[0], obs[1:4], obs[4:]
 
@@ -108,7 +108,7 @@ def dataset(generator: str, seed: int, settings: UpdateSettings = SETTINGS) -> d
         ClosedLoop(SDOF()),
         thesis_priors("table_3_1", "structure"),
         *_observations(ClosedLoop(structure), seed),
-        seed=seed,
+        rng=seed,
         settings=settings,
         label="structure",
     )
@@ -121,7 +121,7 @@ def dataset(generator: str, seed: int, settings: UpdateSettings = SETTINGS) -> d
                 ClosedLoop(SDOF(), [kind()]),
                 structure_prior_from(empty).merged(prior()),
                 *records,
-                seed=seed,
+                rng=seed,
                 settings=settings,
                 label=name,
             )

@@ -46,7 +46,7 @@ TEST_OVERRIDES: dict[str, float] = {}
 
 
 def _observations(model, seed: int, tau: float | None):
-    hits = simulate_hits(model, seed=seed, n_hits=5, test=measured_like(**TEST_OVERRIDES))
+    hits = simulate_hits(model, rng=seed, n_hits=5, test=measured_like(**TEST_OVERRIDES))
     obs = [estimate_frf([h], exponential_tau_s=tau, force_window_s=0.2).select_peak(25) for h in hits]
     return obs[0], obs[1:4], obs[4:]
 
@@ -58,7 +58,7 @@ def replicate(kind: str, seed: int, settings: UpdateSettings = SETTINGS) -> tupl
         ClosedLoop(SDOF()),
         thesis_priors("table_3_1", "structure"),
         *_observations(ClosedLoop(structure), seed, 1.0),
-        seed=seed,
+        rng=seed,
         settings=settings,
     )
     truth_loop = ClosedLoop(structure, [occupant])
@@ -71,7 +71,7 @@ def replicate(kind: str, seed: int, settings: UpdateSettings = SETTINGS) -> tupl
             model,
             structure_prior_from(empty).merged(prior()),
             *_observations(truth_loop, seed + 10_000, 1.0),
-            seed=seed,
+            rng=seed,
             settings=settings,
             label=kind,
         )

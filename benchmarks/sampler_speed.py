@@ -39,7 +39,7 @@ N_CHAINS = 256
 
 
 def _problem():
-    hits = simulate_hits(configuration_a(), seed=1)
+    hits = simulate_hits(configuration_a(), rng=1)
     d2 = estimate_frf([hits[1]], force_window_s=0.2).select_peak(25)
     model = ClosedLoop(SDOF(), [PI()])
     like = FRFLikelihood(model, d2, require_stable=False)

@@ -120,10 +120,10 @@ PROBLEMS = {
 def test_vegas_and_tmcmc_recover_analytic_evidence(problem, d):
     rng = np.random.default_rng(d)
     target, samples, true = PROBLEMS[problem](d, rng)
-    vegas = vegas_evidence(target, samples, seed=1, neval=20_000)
+    vegas = vegas_evidence(target, samples, rng=1, neval=20_000)
     assert abs(vegas.log_evidence - true) < 0.02
     assert abs(vegas.log_evidence - true) < 3 * vegas.error + 1e-12 or abs(vegas.log_evidence - true) < 0.002
-    tm = tmcmc_evidence(target, samples, seed=2)
+    tm = tmcmc_evidence(target, samples, rng=2)
     assert abs(tm.log_evidence - true) < 0.1
     assert abs(tm.log_evidence - true) < 3 * tm.error
     ok, _ = agreement(vegas, tm)
@@ -135,8 +135,8 @@ def test_vegas_and_tmcmc_recover_analytic_evidence(problem, d):
 def test_half_space_normalisation_options():
     rng = np.random.default_rng(0)
     target, samples, full = half_space(3, rng)
-    renormalised = vegas_evidence(target, samples, seed=1)
-    thesis = vegas_evidence(target, samples, seed=1, normalisation="thesis")
+    renormalised = vegas_evidence(target, samples, rng=1)
+    thesis = vegas_evidence(target, samples, rng=1, normalisation="thesis")
     assert renormalised.log_prior_mass == pytest.approx(np.log(0.5), abs=0.01)
     assert thesis.log_evidence == pytest.approx(full + np.log(0.5), abs=0.02)
     assert renormalised.normalisation == "renormalised" and thesis.normalisation == "thesis"
@@ -200,10 +200,10 @@ def test_bad_evidence_input():
     rng = np.random.default_rng(0)
     target, samples, _ = wide_normal_prior(3, rng)
     with pytest.raises(HsiloopError, match="neval must be > 0"):
-        vegas_evidence(target, samples, seed=1, neval=0)
+        vegas_evidence(target, samples, rng=1, neval=0)
     half_space_target, half_samples, _ = half_space(3, rng)
     with pytest.raises(HsiloopError, match="not finite at the posterior samples' mean"):
-        vegas_evidence(half_space_target, half_samples * np.array([-1.0, 1.0, 1.0]), seed=1)
+        vegas_evidence(half_space_target, half_samples * np.array([-1.0, 1.0, 1.0]), rng=1)
     with pytest.raises(HsiloopError, match="at least two models"):
         bayes_factor_table({"PI": -3.0})
     with pytest.raises(HsiloopError, match="log evidence of 'PD' must be finite"):
@@ -232,7 +232,7 @@ def test_dynesty_agrees_on_the_analytic_problems(problem):
     result = sampler.results
     log_z, err = result.logz[-1], result.logzerr[-1]
     assert abs(log_z - true) < 4 * err + 0.05
-    vegas = vegas_evidence(target, samples, seed=1)
+    vegas = vegas_evidence(target, samples, rng=1)
     assert abs(vegas.log_evidence - log_z) < 4 * err + 0.05
 
 
@@ -244,12 +244,12 @@ def _selection(generating_occupant, seed):
     from hsiloop.inference import calibrate, structure_prior_from, thesis_priors
     from hsiloop.measurements import estimate_frf, simulate_hits
 
-    hits = simulate_hits(configuration_a(None), seed=seed)
+    hits = simulate_hits(configuration_a(None), rng=seed)
     data = [estimate_frf([h], exponential_tau_s=1.0, force_window_s=0.2).select_peak(25) for h in hits]
     structure = structure_prior_from(
-        calibrate(ClosedLoop(SDOF()), thesis_priors("table_3_1", "structure"), *data, seed=seed)
+        calibrate(ClosedLoop(SDOF()), thesis_priors("table_3_1", "structure"), *data, rng=seed)
     )
-    hits = simulate_hits(configuration_a(generating_occupant), seed=seed + 1)
+    hits = simulate_hits(configuration_a(generating_occupant), rng=seed + 1)
     data = [estimate_frf([h], force_window_s=0.2).select_peak(25) for h in hits]
     candidates = {
         "PID": (PID(), thesis_priors("table_4_3", "occupant1", ["kp", "td", "ti"])),
@@ -260,9 +260,7 @@ def _selection(generating_occupant, seed):
     log_z, failed = {}, []
     for name, (occupant, prior) in candidates.items():
         try:
-            result = calibrate(
-                ClosedLoop(SDOF(), [occupant]), structure.merged(prior), *data, seed=seed + 2, label=name
-            )
+            result = calibrate(ClosedLoop(SDOF(), [occupant]), structure.merged(prior), *data, rng=seed + 2, label=name)
         except HsiloopError as exc:  # a model that cannot follow the records is a failed fit, not a ranked one
             assert "preliminary fit on D1 failed" in str(exc)
             failed.append(name)
@@ -304,7 +302,7 @@ def test_prior_width_sensitivity_matches_the_box_volume():
     from hsiloop.inference import calibrate, thesis_priors
     from hsiloop.measurements import estimate_frf, simulate_hits
 
-    hits = simulate_hits(configuration_a(), seed=4)
+    hits = simulate_hits(configuration_a(), rng=4)
     data = [estimate_frf([h], force_window_s=0.2).select_peak(25) for h in hits]
     structure = thesis_priors("table_4_2", "structure")
     results = {
@@ -312,16 +310,16 @@ def test_prior_width_sensitivity_matches_the_box_volume():
             ClosedLoop(SDOF(), [PI()]),
             structure.merged(thesis_priors("table_4_3", "occupant1", ["kp", "ti"])),
             *data,
-            seed=4,
+            rng=4,
         ),
         "PID": calibrate(
             ClosedLoop(SDOF(), [PID()]),
             structure.merged(thesis_priors("table_4_3", "occupant1", ["kp", "td", "ti"])),
             *data,
-            seed=4,
+            rng=4,
         ),
     }
-    study = prior_sensitivity(results, seed=5, factors=(10.0,), normalisation="thesis")
+    study = prior_sensitivity(results, rng=5, factors=(10.0,), normalisation="thesis")
     change = study[10.0]["change"]
     # PI has two controller parameters, PID three: 2 ln K(PI / PID) grows by 2 ln 10.
     assert change["PI"]["PID"] == pytest.approx(2 * np.log(10.0), abs=0.3)
@@ -367,7 +365,7 @@ def test_convergence_study_errors_shrink_with_evaluations_and_cover_the_truth():
 
     rng = np.random.default_rng(7)
     target, samples, true = correlated_gaussian_in_a_box(6, rng)
-    study = convergence_study(target, samples, seed=3, nevals=(1000, 4000, 16000), n_repeats=10)
+    study = convergence_study(target, samples, rng=3, nevals=(1000, 4000, 16000), n_repeats=10)
     errors = [e.error for e in study]
     assert [e.details["neval"] for e in study] == [1000, 4000, 16000]
     # Monte Carlo: error ~ 1 / sqrt(evaluations); 4x the evaluations halves it (within the

@@ -256,7 +256,7 @@ def test_thesis_tables_ship():
 @pytest.fixture(scope="module")
 def empty_observations():
     model = configuration_a(None)
-    hits = simulate_hits(model, seed=3, test=ImpactTest(response_noise=0.01, force_noise_n=0.1))
+    hits = simulate_hits(model, rng=3, test=ImpactTest(response_noise=0.01, force_noise_n=0.1))
     return [estimate_frf([h], exponential_tau_s=1.0, force_window_s=0.2).select_peak(25) for h in hits]
 
 

@@ -35,7 +35,7 @@ def _magnitude_error(frf, model) -> np.ndarray:
 @pytest.mark.parametrize("seed", range(5))
 def test_occupied_configuration_a_h1_within_2_percent(seed):
     model = configuration_a()
-    hits = simulate_hits(model, seed=seed)
+    hits = simulate_hits(model, rng=seed)
     frf = estimate_frf(hits, force_window_s=FORCE_WINDOW_S)
     assert frf.n_hits == 3 and all(h.accepted for h in frf.hits)
     assert _magnitude_error(frf, model).max() < 0.02
@@ -44,7 +44,7 @@ def test_occupied_configuration_a_h1_within_2_percent(seed):
 @pytest.mark.parametrize("seed", range(5))
 def test_empty_configuration_a_needs_the_exponential_window(seed):
     model = configuration_a(None)  # 0.12 % damping: far from decayed after 16 s
-    hits = simulate_hits(model, seed=100 + seed)
+    hits = simulate_hits(model, rng=100 + seed)
     windowed = estimate_frf(hits, exponential_tau_s=2.0, force_window_s=FORCE_WINDOW_S)
     assert _magnitude_error(windowed, model).max() < 0.02
     plain = estimate_frf(hits, force_window_s=FORCE_WINDOW_S)
@@ -55,7 +55,7 @@ def test_empty_configuration_a_needs_the_exponential_window(seed):
 
 
 def test_h1_equals_scipy_csd_over_welch_with_a_rectangular_window(rng):
-    hits = simulate_hits(configuration_a(), seed=5)
+    hits = simulate_hits(configuration_a(), rng=5)
     frf = estimate_frf(hits)
     n = hits[0].n_samples
     opts = {"fs": hits[0].sampling_rate_hz, "window": "boxcar", "nperseg": n, "noverlap": 0, "detrend": False}
@@ -71,7 +71,7 @@ def test_h1_equals_scipy_csd_over_welch_with_a_rectangular_window(rng):
 
 def test_h1_and_h2_equal_pyfrf():
     pyFRF = pytest.importorskip("pyFRF")
-    hits = simulate_hits(configuration_a(), seed=6)
+    hits = simulate_hits(configuration_a(), rng=6)
     frf = estimate_frf(hits)
     peer = pyFRF.FRF(
         int(hits[0].sampling_rate_hz),  # pyFRF accepts an int rate only
@@ -89,9 +89,9 @@ def test_h1_and_h2_equal_pyfrf():
 
 
 def test_virtual_lab_is_deterministic_and_thesis_shaped():
-    a = simulate_hits(configuration_a(), seed=11)
-    b = simulate_hits(configuration_a(), seed=11)
-    c = simulate_hits(configuration_a(), seed=12)
+    a = simulate_hits(configuration_a(), rng=11)
+    b = simulate_hits(configuration_a(), rng=11)
+    c = simulate_hits(configuration_a(), rng=12)
     np.testing.assert_array_equal(a[0].responses, b[0].responses)
     assert not np.array_equal(a[0].responses, c[0].responses)
     assert not np.array_equal(a[0].responses, a[1].responses)  # D1, D2, D3 differ
@@ -115,7 +115,7 @@ def test_virtual_lab_response_is_exact_for_the_piecewise_linear_force(model):
 
 
 def test_configuration_b_pairs_simulate():
-    hits = simulate_hits(configuration_b(["P1", "P2"]), seed=3)
+    hits = simulate_hits(configuration_b(["P1", "P2"]), rng=3)
     frf = estimate_frf(hits, force_window_s=FORCE_WINDOW_S)
     obs = frf.select_peak(100)
     assert obs.values.size == 100 and np.all(np.diff(obs.indices) == 1)
@@ -166,7 +166,7 @@ def test_resample_1652_to_150_keeps_the_band():
 
 
 def test_point_selection():
-    frf = estimate_frf(simulate_hits(configuration_a(), seed=9), force_window_s=FORCE_WINDOW_S)
+    frf = estimate_frf(simulate_hits(configuration_a(), rng=9), force_window_s=FORCE_WINDOW_S)
     peak = frf.select_peak(25)
     assert peak.values.size == 25 and np.all(np.diff(peak.indices) == 1)
     band = frf.select_band(*BAND)
@@ -220,13 +220,29 @@ def test_unstable_model_cannot_be_tested():
 
 
 def test_thesis_conditions():
-    a = thesis_conditions("A", seed=1)
+    a = thesis_conditions("A", rng=1)
     assert list(a) == ["empty", "occupied"] and all(len(v) == 3 for v in a.values())
-    b = thesis_conditions("B", seed=1)
+    b = thesis_conditions("B", rng=1)
     assert list(b) == ["empty", "P1", "P2", "P3", "P1+P2", "P1+P3", "P2+P3"]
     assert b["P1+P2"][0].source == "configuration B P1+P2 D1"
-    again = thesis_conditions("B", seed=1)
+    again = thesis_conditions("B", rng=1)
     np.testing.assert_array_equal(b["P2"][2].responses, again["P2"][2].responses)
     assert not np.array_equal(b["P2"][0].responses, b["P3"][0].responses)
     with pytest.raises(HsiloopError, match="configuration must be 'A' or 'B', received 'C'"):
-        thesis_conditions("C", seed=1)
+        thesis_conditions("C", rng=1)
+
+
+def test_randomness_is_an_integer_seed_or_a_generator():
+    # SPEC 7: `rng` takes a seed or a Generator; a seed gives the records it always gave (the streams spawned from
+    # SeedSequence(seed)), a Generator its own reproducible ones.
+    by_seed = thesis_conditions("A", rng=4)
+    streams = np.random.SeedSequence(4).spawn(2)
+    first = simulate_hits(configuration_a(None), int(streams[0].generate_state(1)[0]), label="configuration A empty")
+    np.testing.assert_array_equal(by_seed["empty"][1].responses, first[1].responses)
+    a = thesis_conditions("A", rng=np.random.default_rng(4))
+    b = thesis_conditions("A", rng=np.random.default_rng(4))
+    np.testing.assert_array_equal(a["occupied"][0].responses, b["occupied"][0].responses)
+    assert not np.array_equal(a["occupied"][0].responses, by_seed["occupied"][0].responses)
+    hits = simulate_hits(configuration_a(), np.random.default_rng(8), n_hits=2)
+    again = simulate_hits(configuration_a(), np.random.default_rng(8), n_hits=2)
+    np.testing.assert_array_equal(hits[1].force, again[1].force)

@@ -13,7 +13,7 @@ from hsiloop.measurements.tdms import read_tdms
 
 @pytest.fixture
 def hit():
-    return simulate_hits(configuration_a(), seed=21, n_hits=1)[0]
+    return simulate_hits(configuration_a(), rng=21, n_hits=1)[0]
 
 
 def test_lab_export_three_whitespace_columns_at_128_hz(tmp_path):

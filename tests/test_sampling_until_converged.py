@@ -56,7 +56,7 @@ def test_lost_chains_restart_from_good_ones():
 
 
 def _data(model, seed, tau):
-    hits = simulate_hits(model, seed=seed)
+    hits = simulate_hits(model, rng=seed)
     return [estimate_frf([h], exponential_tau_s=tau, force_window_s=0.2).select_peak(25) for h in hits]
 
 
@@ -65,13 +65,13 @@ def test_unconverged_chains_are_extended_and_named_at_the_cap(caplog):
     prior = thesis_priors("table_3_1", "structure")
     short = UpdateSettings(n_tmcmc=500, n_chains=8, n_iterations=300, burn_in=150, max_iterations=300)
     with caplog.at_level(logging.WARNING, logger="hsiloop"):
-        capped = calibrate(ClosedLoop(SDOF()), prior, d1, d2, d3, seed=0, settings=short, label="empty slab")
+        capped = calibrate(ClosedLoop(SDOF()), prior, d1, d2, d3, rng=0, settings=short, label="empty slab")
     assert not capped.convergence.converged and capped.mcmc.n_iterations == 300
     assert any("empty slab: NOT CONVERGED after 300 iterations" in r.getMessage() for r in caplog.records)
     longer = UpdateSettings(
         n_tmcmc=500, n_chains=8, n_iterations=300, burn_in=150, max_iterations=40_000, max_kept=1000
     )
-    extended = calibrate(ClosedLoop(SDOF()), prior, d1, d2, d3, seed=0, settings=longer)
+    extended = calibrate(ClosedLoop(SDOF()), prior, d1, d2, d3, rng=0, settings=longer)
     assert extended.convergence.converged, extended.convergence.reasons
     assert 300 < extended.mcmc.n_iterations <= 40_000
     assert extended.mcmc.samples.shape[1] <= 1000  # thinned to stay bounded
@@ -84,7 +84,7 @@ def test_a_model_that_cannot_fit_the_records_is_a_failed_calibration():
         ClosedLoop(SDOF()),
         thesis_priors("table_3_1", "structure"),
         *_data(configuration_a(None), 0, 1.0),
-        seed=0,
+        rng=0,
         settings=UpdateSettings(n_tmcmc=500, n_chains=8, n_iterations=2000, burn_in=1000),
     )
     from hsiloop.inference import structure_prior_from
@@ -100,7 +100,7 @@ def test_a_model_that_cannot_fit_the_records_is_a_failed_calibration():
             ClosedLoop(SDOF(), [PD()]),
             prior,
             *occupied,
-            seed=1,
+            rng=1,
             label="PD",
             settings=UpdateSettings(n_tmcmc=500, n_chains=8, n_iterations=2000, burn_in=1000),
         )
@@ -110,7 +110,7 @@ def test_a_model_that_cannot_fit_the_records_is_a_failed_calibration():
         ClosedLoop(SDOF(), [PI()]),
         prior_pi,
         *occupied,
-        seed=1,
+        rng=1,
         settings=UpdateSettings(n_tmcmc=500, n_chains=8, n_iterations=2000, burn_in=1000),
     )
     assert abs(pi.fit.theta[3] - 33.7) < 2.0 and abs(pi.fit.theta[4] - 0.036) < 0.002

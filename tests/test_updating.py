@@ -17,7 +17,7 @@ FORCE_WINDOW_S = 0.2
 
 
 def _datasets(model, seed, tau):
-    hits = simulate_hits(model, seed=seed)
+    hits = simulate_hits(model, rng=seed)
     return [estimate_frf([h], exponential_tau_s=tau, force_window_s=FORCE_WINDOW_S).select_peak(25) for h in hits]
 
 
@@ -28,7 +28,7 @@ def empty_result():
     d1, d2, d3 = _datasets(configuration_a(None), 0, TAU_EMPTY_S)
     # Geweke at the Bonferroni threshold flags about 1 run in 8 of this length
     # (seeds 0-7 measured); seed 1 is one of the other 7.
-    return calibrate(ClosedLoop(SDOF()), thesis_priors("table_3_1", "structure"), d1, d2, d3, seed=1)
+    return calibrate(ClosedLoop(SDOF()), thesis_priors("table_3_1", "structure"), d1, d2, d3, rng=1)
 
 
 def test_empty_structure_is_recovered(empty_result):
@@ -48,7 +48,7 @@ def test_empty_structure_is_recovered(empty_result):
 def test_occupied_pi_is_recovered_with_the_structure_posterior_as_prior(empty_result):
     prior = structure_prior_from(empty_result).merged(thesis_priors("table_4_3", "occupant1", ["kp", "ti"]))
     d1, d2, d3 = _datasets(configuration_a(), 1, None)
-    result = calibrate(ClosedLoop(SDOF(), [PI()]), prior, d1, d2, d3, seed=1)
+    result = calibrate(ClosedLoop(SDOF(), [PI()]), prior, d1, d2, d3, rng=1)
     truth = dict(zip(result.names, configuration_a().values))
     for name in ("occupant1.kp", "occupant1.ti", "structure.m", "structure.c", "structure.k"):
         lo, hi = result.summary(name).hdi_95
@@ -75,7 +75,7 @@ def test_interval_coverage_over_replicate_datasets(between_hits):
     for replicate in range(50):
         d1, d2, d3 = _datasets(model, 5000 + replicate, TAU_EMPTY_S)
         result = calibrate(
-            ClosedLoop(SDOF()), thesis_priors("table_3_1", "structure"), d1, d2, d3, seed=replicate, settings=settings
+            ClosedLoop(SDOF()), thesis_priors("table_3_1", "structure"), d1, d2, d3, rng=replicate, settings=settings
         )
         inside.append([s.hdi_95[0] <= v <= s.hdi_95[1] for s, v in zip(result.summaries[:3], truth)])
     fraction = np.mean(inside, axis=0)
@@ -110,7 +110,7 @@ def scatter_replicates(
         truth = np.array([rng.normal(377.0, 16.0), rng.normal(31.0, 3.1), rng.uniform(300e3, 500e3)])
         hits = simulate_hits(
             ClosedLoop(SDOF(*truth)),
-            seed=7000 + replicate,
+            rng=7000 + replicate,
             n_hits=1 + n_d2 + n_d3,
             test=test or ImpactTest(gain_scatter=gain_scatter),
         )
@@ -119,7 +119,7 @@ def scatter_replicates(
             for h in hits
         ]
         result = calibrate(
-            ClosedLoop(SDOF()), prior, obs[0], obs[1 : 1 + n_d2], obs[1 + n_d2 :], seed=replicate, settings=settings
+            ClosedLoop(SDOF()), prior, obs[0], obs[1 : 1 + n_d2], obs[1 + n_d2 :], rng=replicate, settings=settings
         )
         held_out.append(result.predictive.coverage)
         inside.append([s.hdi_95[0] <= v <= s.hdi_95[1] for s, v in zip(result.summaries[:3], truth)])

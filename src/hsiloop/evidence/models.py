@@ -80,7 +80,7 @@ def _vegas(
 
 def model_evidence(
     result: UpdateResult,
-    seed: int,
+    rng: int | np.random.Generator,
     *,
     normalisation: str = "thesis",
     neval: int = 20_000,
@@ -99,7 +99,7 @@ def model_evidence(
     ----------
     result : UpdateResult
         A calibration (its prior, likelihood and posterior draws).
-    seed : int
+    rng : int or numpy.random.Generator
         Randomness of both methods and of the prior-mass estimate.
     normalisation : {"thesis", "renormalised"}
         The reading reported (the other is one subtraction away: ``log_prior_mass``).
@@ -118,7 +118,7 @@ def model_evidence(
     unknown = [m for m in methods if m not in EVIDENCE_METHODS]
     if unknown or not methods:
         raise HsiloopError(f"model_evidence: methods must be some of 'vegas', 'tmcmc', received {list(methods)!r}")
-    rng = np.random.default_rng(seed)
+    rng = np.random.default_rng(rng)
     samples = _samples(result, rng)
     target = _target(result)
     vegas_seed, tmcmc_seed = (int(x) for x in rng.integers(2**31, size=2))
@@ -191,7 +191,7 @@ def _scaled(prior: JointPrior, factor: float) -> tuple[JointPrior, list[str]]:
 
 def prior_sensitivity(
     results: Mapping[str, UpdateResult],
-    seed: int,
+    rng: int | np.random.Generator,
     *,
     factors: Sequence[float] = (0.1, 10.0),
     normalisation: str = "thesis",
@@ -211,7 +211,7 @@ def prior_sensitivity(
     ----------
     results : mapping of str to UpdateResult
         The calibrated candidates of one condition.
-    seed : int
+    rng : int or numpy.random.Generator
         Randomness of the Vegas runs.
     factors : sequence of float
         Scalings of the uniform boxes' widths (about their centres).
@@ -225,7 +225,7 @@ def prior_sensitivity(
     dict
         The tables and changes (above).
     """
-    rng = np.random.default_rng(seed)
+    rng = np.random.default_rng(rng)
     base = {
         name: _vegas(
             _target(r), _samples(r, rng), int(rng.integers(2**31)), neval=neval, normalisation=normalisation, label=name

@@ -24,7 +24,7 @@ __all__ = ["tmcmc_evidence"]
 def tmcmc_evidence(
     target: Target,
     posterior_samples: NDArray,
-    seed: int,
+    rng: int | np.random.Generator,
     *,
     n_runs: int = 5,
     n_samples: int = 2000,
@@ -45,7 +45,7 @@ def tmcmc_evidence(
         The prior and likelihood.
     posterior_samples : ndarray, shape (n, dim)
         Draws that fix the reference distribution the tempering starts from.
-    seed : int
+    rng : int or numpy.random.Generator
         Randomness of the runs.
     n_runs : int
         Independent runs (at least two: their spread is the error).
@@ -67,7 +67,7 @@ def tmcmc_evidence(
     if not (isinstance(n_runs, (int, np.integer)) and n_runs >= 2):
         raise HsiloopError(f"tmcmc_evidence: n_runs must be an integer >= 2, received {n_runs!r}")
     check_normalisation(normalisation)
-    rng = np.random.default_rng(seed)
+    rng = np.random.default_rng(rng)
     reference = GaussianMap.from_samples(posterior_samples, inflate=inflate, dof=dof)
     evaluations0 = target.n_evaluations
     runs = [tmcmc(target, rng, n_samples=n_samples, reference=reference) for _ in range(n_runs)]

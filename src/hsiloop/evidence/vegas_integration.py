@@ -116,7 +116,7 @@ def _integrand(target: Target, mapping: GaussianMap, shift: list[float]):
 def vegas_evidence(
     target: Target,
     posterior_samples: NDArray,
-    seed: int,
+    rng: int | np.random.Generator,
     *,
     neval: int = 20_000,
     n_adapt: int = 10,
@@ -149,7 +149,7 @@ def vegas_evidence(
     prior_mass : (float, float), optional
         The prior's log mass and its error, computed already (e.g. once per
         model for both methods); estimated here when not given.
-    seed : int
+    rng : int or numpy.random.Generator
         Randomness of the map's pilot and of Vegas.
     inflate, dof : float
         The Student-t map's widening and tail (:class:`GaussianMap`).
@@ -182,7 +182,7 @@ def vegas_evidence(
             raise HsiloopError(
                 f"vegas_evidence: the prior {dist!r} of {[target.names[c] for c in cols]} is improper or degenerate"
             )
-    rng = np.random.default_rng(seed)
+    rng = np.random.default_rng(rng)
     mapping = GaussianMap.from_samples(posterior_samples, inflate=inflate, dof=dof)
     log_prior, log_like = target.evaluate(mapping.mean[None, :])
     if not np.isfinite(log_prior[0] + log_like[0]):
@@ -242,7 +242,11 @@ def _generator(rng: np.random.Generator):
 
 
 def convergence_study(
-    target: Target, posterior_samples: NDArray, seed: int, nevals=(1000, 3000, 10_000, 30_000, 100_000), **kwargs
+    target: Target,
+    posterior_samples: NDArray,
+    rng: int | np.random.Generator,
+    nevals=(1000, 3000, 10_000, 30_000, 100_000),
+    **kwargs,
 ) -> list[EvidenceEstimate]:
     """Vegas estimates over a range of evaluations per iteration (the data of Figure 4.20).
 
@@ -252,8 +256,8 @@ def convergence_study(
         The prior and likelihood.
     posterior_samples : ndarray, shape (n, dim)
         Draws that fix the map.
-    seed : int
-        Randomness of every run.
+    rng : int or numpy.random.Generator
+        Randomness of every run (an integer seed s: run i has seed s + i).
     nevals : sequence of int
         Evaluations per iteration, one run each.
     **kwargs
@@ -264,4 +268,9 @@ def convergence_study(
     list of EvidenceEstimate
         One per entry of ``nevals``.
     """
-    return [vegas_evidence(target, posterior_samples, seed + i, neval=int(n), **kwargs) for i, n in enumerate(nevals)]
+    streams: list[int | np.random.Generator] = (
+        [int(rng) + i for i in range(len(nevals))]
+        if isinstance(rng, int | np.integer)
+        else [*np.random.default_rng(rng).spawn(len(nevals))]
+    )
+    return [vegas_evidence(target, posterior_samples, s, neval=int(n), **kwargs) for s, n in zip(streams, nevals)]

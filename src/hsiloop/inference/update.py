@@ -422,7 +422,7 @@ def calibrate(
     d1: Sequence[Observation] | Observation,
     d2: Sequence[Observation] | Observation,
     d3: Sequence[Observation] | Observation,
-    seed: int,
+    rng: int | np.random.Generator,
     *,
     settings: UpdateSettings | None = None,
     start: NDArray | None = None,
@@ -440,7 +440,10 @@ def calibrate(
         Priors of the model's parameters (sigma's Inverse-Gamma is added:
         alpha from the settings, beta from the fit on D1).
     d1, d2, d3 : Observation or sequence of Observation
-    seed : int
+        The preliminary fit's hits, the calibration's and the held-out check's.
+    rng : int or numpy.random.Generator
+        The randomness of the fit's starts, the chains and the checks (an integer seed is recorded with the
+        posterior).
     start : ndarray, optional
         Where the preliminary fit starts. Default: the best of the prior means
         and ``n_start_candidates`` prior draws.
@@ -472,7 +475,8 @@ def calibrate(
     """
     settings = settings or UpdateSettings()
     label = label or model.kind
-    rng = np.random.default_rng(seed)
+    seed = int(rng) if isinstance(rng, int | np.integer) else None
+    rng = np.random.default_rng(rng)
     names = tuple(model.parameter_names)
     missing = [n for n in names if not any(n == k or (not isinstance(k, str) and n in k) for k in prior.blocks)]
     if missing:
@@ -491,7 +495,8 @@ def calibrate(
     target = Target(joint, l2)
     pilot = _pilot(target, joint, fit, l1, l2, prior, settings, rng)
     sampler, chains = _chains(model, target, joint, pilot, settings, rng)
-    scatter_rng = np.random.default_rng([seed, 1])  # the gain-scatter draws' own stream: extensions do not shift it
+    # The gain-scatter draws' own stream: extensions do not shift it.
+    scatter_rng = np.random.default_rng([seed, 1]) if seed is not None else rng.spawn(1)[0]
     chains, (summaries, convergence, corr), hit_scales = _until_converged(
         sampler, chains, rng, settings, label, l2 if l2.gain_scatter is not None else None, scatter_rng
     )
@@ -518,7 +523,7 @@ def calibrate(
         prior_draws = joint.sample_blocks(rng, 2000)
         prior_note = "block priors only: the constraints leave too little mass for rejection sampling"
     attrs = {
-        "seed": int(seed),
+        **({"seed": seed} if seed is not None else {}),
         "tmcmc_log_evidence": pilot.log_evidence,
         "converged": int(convergence.converged),
         "sigma_prior": f"InverseGamma(alpha={settings.sigma_alpha:g}, beta={beta:.6g})",

@@ -321,7 +321,7 @@ def _cleaned(record: Record, test: ImpactTest) -> Record:
 
 def simulate_hits(
     model: TransferModel,
-    seed: int,
+    rng: int | np.random.Generator,
     n_hits: int = 3,
     *,
     theta: ArrayLike | None = None,
@@ -334,7 +334,7 @@ def simulate_hits(
     ----------
     model : TransferModel
         Any stable structure or closed loop of the model library.
-    seed : int
+    rng : int or numpy.random.Generator
         Each hit gets its own stream spawned from it.
     n_hits : int
         Number of hits.
@@ -352,7 +352,7 @@ def simulate_hits(
     """
     if not (isinstance(n_hits, int) and n_hits >= 1):
         raise HsiloopError(f"simulate_hits: n_hits must be an integer >= 1, received {n_hits!r}")
-    streams = np.random.default_rng(seed).spawn(n_hits)
+    streams = np.random.default_rng(rng).spawn(n_hits)
     return [
         simulate_impact(model, stream, theta=theta, test=test, source=f"{label} D{i + 1}")
         for i, stream in enumerate(streams)
@@ -361,7 +361,7 @@ def simulate_hits(
 
 def thesis_conditions(
     configuration: str,
-    seed: int,
+    rng: int | np.random.Generator,
     *,
     occupant: Occupant | None | str = "default",
     test: ImpactTest | None = None,
@@ -375,7 +375,7 @@ def thesis_conditions(
         "A": the empty structure and one occupant (``occupant``, by default
         the PI posterior means of Table 4.5). "B": empty, P1, P2, P3 alone
         and the pairs P1+P2, P1+P3, P2+P3 (Table 4.15's PI means).
-    seed : int
+    rng : int or numpy.random.Generator
         Every condition gets its own stream spawned from it.
     test : ImpactTest, optional
         The test's settings (e.g. :func:`measured_like`).
@@ -399,10 +399,12 @@ def thesis_conditions(
         models = {("+".join(g) or "empty"): configuration_b(g) for g in groups}
     else:
         raise HsiloopError(f"thesis_conditions: configuration must be 'A' or 'B', received {configuration!r}")
-    seeds = np.random.SeedSequence(seed).spawn(len(models))
+    streams: list[int | np.random.Generator]
+    if isinstance(rng, int | np.integer):  # an integer seed: the records every earlier version simulated from it
+        streams = [int(s.generate_state(1)[0]) for s in np.random.SeedSequence(int(rng)).spawn(len(models))]
+    else:
+        streams = [*np.random.default_rng(rng).spawn(len(models))]
     return {
-        name: simulate_hits(
-            model, int(s.generate_state(1)[0]), n_hits, test=test, label=f"configuration {configuration} {name}"
-        )
-        for (name, model), s in zip(models.items(), seeds)
+        name: simulate_hits(model, s, n_hits, test=test, label=f"configuration {configuration} {name}")
+        for (name, model), s in zip(models.items(), streams)
     }

@@ -159,7 +159,7 @@ def prediction_ranking(results: dict[str, UpdateResult]) -> dict[str, ScoreRanki
 
 
 def occupied_modes(
-    model: TransferModel, samples: NDArray, seed: int = 0, n_draws: int = 2000
+    model: TransferModel, samples: NDArray, *, rng: int | np.random.Generator = 0, n_draws: int = 2000
 ) -> tuple[list[dict[str, NDArray]], list[dict[str, NDArray]]]:
     """Per structural mode, the natural frequency [Hz] and damping ratio of each draw; and the occupants' own modes.
 
@@ -175,7 +175,7 @@ def occupied_modes(
         The empty structure or a closed loop.
     samples : ndarray, shape (n, dim)
         Posterior draws (sampled parameters; the model's come first).
-    seed : int
+    rng : int or numpy.random.Generator
         Which draws are used.
     n_draws : int
         Draws used.
@@ -189,7 +189,7 @@ def occupied_modes(
     """
     from ..models.tracking import track_modes
 
-    rng = np.random.default_rng(seed)
+    rng = np.random.default_rng(rng)
     theta = samples[rng.choice(samples.shape[0], min(n_draws, samples.shape[0]), replace=False), : model.n_params]
     if isinstance(model, ClosedLoop) and model.occupants:
         tracked = track_modes(model, theta, check=False)
@@ -442,7 +442,7 @@ def software_versions() -> dict[str, str]:
 
 def _structure_modes(result: StudyResult) -> list[dict[str, NDArray]]:
     s = result.structure
-    return occupied_modes(s.model, s.samples(), seed=0)[0]
+    return occupied_modes(s.model, s.samples(), rng=0)[0]
 
 
 def _structure_summary(result: StudyResult) -> StructureSummary:
@@ -496,7 +496,7 @@ def _model_summaries(result: StudyResult) -> dict[str, ModelSummary | FailedMode
             continue
         r = result.models[name]
         evidence = result.evidence.get(name, {})
-        structural, own = occupied_modes(r.model, r.samples(), seed=1)
+        structural, own = occupied_modes(r.model, r.samples(), rng=1)
         models[name] = ModelSummary(
             **dict(update_summary(r)),
             occupant=spec.occupant,
