@@ -1,0 +1,162 @@
+"""A population recovered from calibrated virtual-lab persons (issue 14): coverage of its mean and spread, and a pair.
+
+Per replicate: persons drawn from a known PI population (log kp ~ N(ln 33.7, 0.25^2), log ti ~ N(ln 0.036,
+0.30^2): Table 4.5's means, a spread like Table 4.15's three persons), each tested alone on configuration A's
+structure with measured-like records (8 % gain scatter between hits, drift, delay, cleaned zeros; D1 one hit, D2
+three, D3 one; exponential window of 1 s); the empty structure calibrated once (Table 3.1), each person's PI
+calibrated with the structure's posterior as prior and Table 4.3's boxes; the population fitted to the persons'
+posteriors (`hsiloop.crowds.fit_population`). Counts the replicates whose 95 % intervals of each population mean and
+sd contain the truth (issue 14: >= 88 % over >= 20 replicates), and predicts a pair of two new persons from the
+population, both on the structure at once (eq. 4.2), against the pair's own records: the share of their points inside
+the 95 % band (configuration B's groups score 0.8 and more in the demo).
+
+    python benchmarks/population_recovery.py [--replicates 20] [--persons 10] [--out DIR] [--report-only]
+
+Each replicate is cached in --out (JSON) and skipped when present: a stopped run continues.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from hsiloop import PI, SDOF, ClosedLoop
+from hsiloop.configurations import CONFIGURATION_A_STRUCTURE
+from hsiloop.crowds import fit_population
+from hsiloop.errors import HsiloopError
+from hsiloop.inference import FRFLikelihood, UpdateSettings, calibrate, structure_prior_from, thesis_priors
+from hsiloop.inference.predictive import posterior_predictive
+from hsiloop.measurements import estimate_frf, measured_like, simulate_hits
+
+#: The true population (transformed space: log kp, log ti).
+MEAN = np.log([33.7, 0.036])
+SD = np.array([0.25, 0.30])
+SETTINGS = UpdateSettings(n_tmcmc=1000, n_chains=16, n_iterations=3000, burn_in=1500, between_hits="gain_and_drift")
+
+
+def _observations(model, seed: int):
+    hits = simulate_hits(model, rng=seed, n_hits=5, test=measured_like())
+    obs = [estimate_frf([h], exponential_tau_s=1.0, force_window_s=0.2).select_peak(25) for h in hits]
+    return obs[0], obs[1:4], obs[4:]
+
+
+def replicate(index: int, n_persons: int) -> dict:
+    rng = np.random.default_rng(9000 + index)
+    structure = SDOF(**CONFIGURATION_A_STRUCTURE)
+    seed = 50_000 + 1000 * index
+    empty = calibrate(
+        ClosedLoop(SDOF()),
+        thesis_priors("table_3_1", "structure"),
+        *_observations(ClosedLoop(structure), seed),
+        rng=seed,
+        settings=SETTINGS,
+    )
+    prior = structure_prior_from(empty).merged(thesis_priors("table_4_3", "occupant1", ["kp", "ti"]))
+    truths = np.exp(MEAN + SD * rng.standard_normal((n_persons, 2)))
+    draws, noise, failed, unconverged = [], [], 0, 0
+    likelihood_settings = None
+    for p, (kp, ti) in enumerate(truths):
+        loop = ClosedLoop(structure, [PI(kp=float(kp), ti=float(ti))])
+        try:
+            result = calibrate(
+                ClosedLoop(SDOF(), [PI()]),
+                prior,
+                *_observations(loop, seed + 1 + p),
+                rng=seed + 1 + p,
+                settings=SETTINGS,
+                label=f"person {p}",
+            )
+        except HsiloopError:
+            failed += 1
+            continue
+        unconverged += not result.convergence.converged
+        samples = result.samples()
+        columns = [result.names.index(f"occupant1.{k}") for k in ("kp", "ti")]
+        draws.append(samples[:, columns])
+        # The lab's error model (sigma and the between-hit scales), drawn jointly: a new pair's records share it.
+        scales = result.hit_scales.reshape(-1, result.hit_scales.shape[2])
+        noise.append(np.column_stack([samples[:, -1], scales]))
+        likelihood_settings = result.likelihood
+    population = fit_population(PI(), draws, rng=rng)
+    intervals = population.intervals()
+    covered = {
+        f"{kind} {name}": bool(intervals[name][kind][0] <= truth <= intervals[name][kind][1])
+        for j, name in enumerate(("kp", "ti"))
+        for kind, truth in (("mean", MEAN[j]), ("sd", SD[j]))
+    }
+    # A pair of two new persons from the true population, on the structure together, predicted from the fitted one.
+    pair = np.exp(MEAN + SD * rng.standard_normal((2, 2)))
+    loop = ClosedLoop(
+        structure,
+        {"a": PI(kp=float(pair[0, 0]), ti=float(pair[0, 1])), "b": PI(kp=float(pair[1, 0]), ti=float(pair[1, 1]))},
+    )
+    d1, d2, d3 = _observations(loop, seed + 999)
+    model = ClosedLoop(SDOF(), {"a": PI(), "b": PI()})
+    n = 4000
+    people = population.draw_people(2 * n, rng=rng).reshape(n, 2, 2)
+    structure_draws = empty.model_samples()[rng.integers(0, empty.model_samples().shape[0], n)]
+    pooled = np.concatenate(noise)
+    errors = pooled[rng.integers(0, pooled.shape[0], n)]
+    samples = np.column_stack([structure_draws, people[:, 0], people[:, 1], errors[:, 0]])
+    likelihood = FRFLikelihood(
+        model,
+        [d1, *d2, *d3],
+        "magnitude",
+        require_stable=True,
+        gain_scatter=likelihood_settings.gain_scatter,
+        frequency_drift=likelihood_settings.frequency_drift,
+        decay_drift=likelihood_settings.decay_drift,
+        noise_floor=likelihood_settings.noise_floor,
+    )
+    check = posterior_predictive(likelihood, samples, rng, n_draws=n, hit_scales=errors[:, 1:])
+    return {
+        "covered": covered,
+        "pair_coverage": float(check.coverage),
+        "failed": failed,
+        "unconverged": unconverged,
+        "persons": n_persons,
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--replicates", type=int, default=20)
+    parser.add_argument("--persons", type=int, default=10)
+    parser.add_argument("--out", default="population-recovery")
+    parser.add_argument("--report-only", action="store_true")
+    args = parser.parse_args()
+    out = Path(args.out)
+    out.mkdir(exist_ok=True)
+    for r in range(args.replicates):
+        path = out / f"replicate_{r:03d}.json"
+        if args.report_only or path.exists():
+            continue
+        start = time.perf_counter()
+        result = replicate(r, args.persons)
+        result["seconds"] = time.perf_counter() - start
+        path.write_text(json.dumps(result, indent=1))
+        print(f"replicate {r}: {result}", flush=True)
+    results = [json.loads(p.read_text()) for p in sorted(out.glob("replicate_*.json"))]
+    if not results:
+        print("no replicates yet")
+        return
+    keys = list(results[0]["covered"])
+    print(f"\n{len(results)} replicates of {results[0]['persons']} persons each\n")
+    print("| quantity (transformed space) | 95 % interval contains the truth |")
+    print("|---|---|")
+    for key in keys:
+        print(f"| population {key} | {np.mean([r['covered'][key] for r in results]):.2f} |")
+    pair = [r["pair_coverage"] for r in results]
+    print(
+        f"\npair predicted from the population: {np.mean(pair):.2f} of its records' points inside the 95 % band "
+        f"(min {np.min(pair):.2f}); failed fits {sum(r['failed'] for r in results)}, unconverged "
+        f"{sum(r['unconverged'] for r in results)}; {np.mean([r['seconds'] for r in results]):.0f} s a replicate"
+    )
+
+
+if __name__ == "__main__":
+    main()
