@@ -12,6 +12,8 @@ the 95 % band (configuration B's groups score 0.8 and more in the demo).
 
     python benchmarks/population_recovery.py [--replicates 20] [--persons 10] [--out DIR] [--report-only]
 
+About 10 minutes a replicate on one core of this machine (eleven calibrations).
+
 Each replicate is cached in --out (JSON) and skipped when present: a stopped run continues.
 """
 
@@ -35,7 +37,10 @@ from hsiloop.measurements import estimate_frf, measured_like, simulate_hits
 #: The true population (transformed space: log kp, log ti).
 MEAN = np.log([33.7, 0.036])
 SD = np.array([0.25, 0.30])
-SETTINGS = UpdateSettings(n_tmcmc=1000, n_chains=16, n_iterations=3000, burn_in=1500, between_hits="gain_and_drift")
+# Shorter chains than a study's (each extended until converged, up to 4x): eleven calibrations a replicate.
+SETTINGS = UpdateSettings(
+    n_tmcmc=500, n_chains=8, n_iterations=2000, burn_in=1000, max_iterations=8000, between_hits="gain_and_drift"
+)
 
 
 def _observations(model, seed: int):

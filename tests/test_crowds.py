@@ -378,3 +378,17 @@ def test_continuation_from_another_crowd_finds_the_same_modes():
     np.testing.assert_allclose(warm, cold, rtol=1e-9)
     with pytest.raises(HsiloopError, match="same structure"):
         b.modes(start=(Crowd(ModalStructure.from_sdof(m=1.0, c=0.1, k=1.0), []), cold[:1]))
+
+
+def test_people_with_the_same_parameters_share_one_coupling_term():
+    # Identical bodies are summed once (their outer products added first): the same FRF and modes as every body
+    # counted on its own (one group each), to rounding.
+    floor = ModalStructure.from_mdof(*_chain(), {f"dof{i}": i for i in range(4)})
+    psi = floor.mass_normalised([f"dof{i % 4}" for i in range(30)])
+    body = [75.0, 1500.0, 7e4]
+    together = Crowd(floor, [OccupantGroup(SDOFBody(), np.tile(body, (30, 1)), psi)])
+    apart = Crowd(floor, [OccupantGroup(SDOFBody(), np.array([body]), psi[i : i + 1]) for i in range(30)])
+    assert together._outer[0].shape[0] == 1 and len(apart._outer) == 30
+    s = 1j * np.linspace(5.0, 150.0, 40)
+    np.testing.assert_allclose(together.frf(s, "dof3", "dof0"), apart.frf(s, "dof3", "dof0"), rtol=1e-12)
+    np.testing.assert_allclose(together.modes().pole, apart.modes().pole, rtol=1e-10)

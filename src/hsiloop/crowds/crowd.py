@@ -149,12 +149,26 @@ class Crowd:
         m = structure.n_modes
         self._upper = np.triu_indices(m)
         # Each occupant's psi psi^T, upper triangle: the coupling is H(s) @ this, one product per block of frequencies.
-        self._outer = [g.shapes[:, self._upper[0]] * g.shapes[:, self._upper[1]] for g in groups]
-        self._rational = [self._coefficients(g) for g in groups]
         # A group whose H are sums of powers of s (controllers and masses: a denominator c s^q) has a coupling
         # sum_p s^p M_p with M_p = sum_j a_jp psi_j psi_j^T, summed over the people once: its cost per
         # frequency is then independent of the number of people.
-        self._powers = [_power_series(r[0], r[1], outer) for r, outer in zip(self._rational, self._outer)]
+        self._outer, self._rational, self._powers = [], [], []
+        for g in groups:
+            outer = g.shapes[:, self._upper[0]] * g.shapes[:, self._upper[1]]
+            rational = self._coefficients(g.model, g.theta)
+            series = _power_series(rational[0], rational[1], outer)
+            if series is None:
+                # People with poles of their own and the same parameters share one H: their outer products are
+                # summed once (copies of one person, seats of one kind, the population-median crowd).
+                theta, inverse = np.unique(g.theta, axis=0, return_inverse=True)
+                if theta.shape[0] < g.n:
+                    order = np.argsort(inverse.reshape(-1), kind="stable")
+                    starts = np.searchsorted(inverse.reshape(-1)[order], np.arange(theta.shape[0]))
+                    outer = np.add.reduceat(outer[order], starts, axis=0)
+                    rational = self._coefficients(g.model, theta)
+            self._outer.append(outer)
+            self._rational.append(rational)
+            self._powers.append(series)
 
     @classmethod
     def at_points(cls, structure: ModalStructure, occupants: Sequence[tuple[Occupant, str]]) -> Crowd:
@@ -178,9 +192,9 @@ class Crowd:
         return sum(g.n for g in self.groups)
 
     @staticmethod
-    def _coefficients(group: OccupantGroup) -> tuple[NDArray, NDArray, NDArray, NDArray]:
-        """Full numerator and denominator coefficients of each occupant's H, and their derivatives."""
-        r = group.model.rational(group.theta, check=False).cancel_common_s()
+    def _coefficients(model: Occupant, theta: NDArray) -> tuple[NDArray, NDArray, NDArray, NDArray]:
+        """Full numerator and denominator coefficients of each parameter row's H, and their derivatives."""
+        r = model.rational(theta, check=False).cancel_common_s()
         num, den = r.full_numerator(), r.full_denominator()
         return num, den, _derivative(num), _derivative(den)
 
@@ -241,31 +255,35 @@ class Crowd:
         """
         idx = np.arange(self.structure.n_modes)
         w, z = self.structure.omega_rad_s, self.structure.damping_ratio
+        s = s.copy()
+        # Roots that have converged stay put (and keep deflating the others): each iteration evaluates the
+        # coupling at the roots still moving only, which for many people is the whole cost.
+        active = np.ones(s.size, dtype=bool)
         for _ in range(max_iterations):
-            c, dc = self.coupling_and_derivative(s)
+            x = s[active]
+            c, dc = self.coupling_and_derivative(x)
             c, dc = scale * c, scale * dc
             if reference is not None and scale < 1.0:  # at the path's end the reference has no weight
-                c_ref, dc_ref = reference.coupling_and_derivative(s)
+                c_ref, dc_ref = reference.coupling_and_derivative(x)
                 c, dc = c + (1 - scale) * c_ref, dc + (1 - scale) * dc_ref
-            s2 = s[:, None, None] ** 2
-            d = s2 * c
-            d[:, idx, idx] += self.structure.modal_stiffness(s)
-            dd = 2 * s[:, None, None] * c + s2 * dc
-            dd[:, idx, idx] += 2 * s[:, None] + 2 * z * w
+            x2 = x[:, None, None] ** 2
+            d = x2 * c
+            d[:, idx, idx] += self.structure.modal_stiffness(x)
+            dd = 2 * x[:, None, None] * c + x2 * dc
+            dd[:, idx, idx] += 2 * x[:, None] + 2 * z * w
             try:
                 newton = 1.0 / np.trace(np.linalg.solve(d, dd), axis1=1, axis2=2)  # det / det'
             except np.linalg.LinAlgError:
                 return s, False
             # Aberth's correction: the other modes' roots are roots of the same determinant; deflating them keeps
             # the convergence quadratic when modes are close.
-            others = np.where(
-                np.eye(s.size, dtype=bool),
-                0.0,
-                1.0 / np.where(np.eye(s.size, dtype=bool), 1.0, s[:, None] - s[None, :]),
-            ).sum(axis=1)
+            gaps = x[:, None] - s[None, :]
+            own = np.flatnonzero(active)[:, None] == np.arange(s.size)[None, :]
+            others = np.where(own, 0.0, 1.0 / np.where(own, 1.0, gaps)).sum(axis=1)
             step = -newton / (1.0 - newton * others)
-            s = s + step
-            if np.all(np.abs(step) <= tolerance * np.abs(s)):
+            s[active] = x + step
+            active[active] = np.abs(step) > tolerance * np.abs(x + step)
+            if not np.any(active):
                 return s, True
         return s, False
 
@@ -291,6 +309,11 @@ class Crowd:
             A crowd at the same positions on the same structure and its modes' poles (``modes().pole``): the
             continuation then runs from that crowd to this one, which for crowds of one population is a
             step or two, not the whole way from the empty structure. The poles keep the empty modes' order.
+            A known limit, for occupants with poles of their own: where many bodies' frequencies spread over a
+            structural mode, their roots crowd around its pole and the mode mixes with them; the root a path
+            ends on then depends on the path (another start, another step size), by up to 1 % of the pole
+            (0.3 Hz and a few % of damping for 12 of 20 crowds of 10,000 SDOF bodies near a 7 Hz mode). Each
+            is a root of the determinant; the FRF is unaffected. Controllers and masses have no such roots.
 
         Returns
         -------
