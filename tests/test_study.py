@@ -217,6 +217,33 @@ def test_summary_has_the_documented_shape(small_run):
     assert study["structure"]["priors"]["m"]["source"].startswith("table_3_1")
 
 
+def test_the_report_names_the_winner_under_the_renormalised_reading_too(small_run, tmp_path, monkeypatch):
+    # issue 13: the report under both normalisations. The small run read the evidence the thesis' way; the same
+    # study with the prior renormalised resumes from its checkpoints and reruns only the evidence stages.
+    folder, _, _ = small_run
+    out = tmp_path / "renormalised"
+    shutil.copytree(folder / "out-a", out)
+    study = folder / "a-renormalised.toml"
+    study.write_text(
+        (folder / "a.toml").read_text().replace("[evidence]\n", '[evidence]\nnormalisation = "renormalised"\n')
+    )
+    ran = []
+    original = pipeline_module._run_stage
+    monkeypatch.setattr(
+        pipeline_module, "_run_stage", lambda p, stage, inputs: ran.append(stage) or original(p, stage, inputs)
+    )
+    assert main(["run", str(study), "--out", str(out), "--quiet", "--resume", "--workers", "1"]) == 0
+    assert ran and all(stage.startswith(("evidence/", "sensitivity/")) for stage in ran), ran
+    summary = RunSummary.from_json(json.loads((out / "summary.json").read_text()))
+    selection = summary.studies["small A"].model_selection["occupied"]
+    assert summary.studies["small A"].evidence_normalisation == "renormalised"
+    assert selection.other_normalisation is not None and selection.other_normalisation.normalisation == "thesis"
+    best = selection.order[0]
+    verdict = (out / "report.html").read_text().split('<p class="verdict">')[1].split("</p>")[0]
+    assert f"By evidence (prior renormalised over the stable region) the best model is {best}: 2 ln K = " in verdict
+    assert "Under the thesis&#x27; reading" in verdict or "Under the thesis' reading" in verdict
+
+
 def test_the_typed_summary_reads_back_what_it_wrote(small_run):
     # summary.json is RunSummary.to_json(); reading it back gives the same objects, and the same file.
     _, a, b = small_run
