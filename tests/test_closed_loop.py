@@ -67,13 +67,13 @@ def test_table_4_5_pi_means_give_the_thesis_modal_values():
     # Closed form from eq. A.2: omega^2 = k / (kp + m), 2 zeta omega = (kp / ti + c) / (kp + m).
     m, c, k, kp, ti = 350.8, 28.9, 383e3, 33.7, 0.036
     wn = np.sqrt(k / (kp + m))
-    assert occupied.natural_frequency_rad[0] == pytest.approx(wn, rel=1e-12)
+    assert occupied.natural_frequency_rad_s[0] == pytest.approx(wn, rel=1e-12)
     assert occupied.damping_ratio[0] == pytest.approx((kp / ti + c) / (kp + m) / (2 * wn), rel=1e-10)
 
 
 def test_configuration_b_p1_modes_sit_near_20_9_and_23_6_rad_s():
     modes = configuration_b(["P1"]).modes()
-    np.testing.assert_allclose(modes.natural_frequency_rad, [20.9, 23.6], atol=0.06)
+    np.testing.assert_allclose(modes.natural_frequency_rad_s, [20.9, 23.6], atol=0.06)
 
 
 def test_no_occupants_gives_the_structure():

@@ -40,12 +40,12 @@ def test_free_decay_matches_the_exact_damping_within_its_stated_error(seed):
     # must be narrow). The least-squares slope's standard error ignores that band-passed peaks are correlated,
     # so the bar is three standard errors plus 1 % of the value.
     r = simulate_hits(configuration_a(None), seed, 1)[0]
-    d = free_decay(r, TRUE_A.natural_frequency_rad[0])
+    d = free_decay(r, TRUE_A.natural_frequency_rad_s[0])
     assert abs(d.damping_ratio - TRUE_A.damping_ratio[0]) < 3 * d.damping_ratio_se + 0.01 * TRUE_A.damping_ratio[0]
     assert d.n_cycles > 50
     r = simulate_hits(configuration_b(), seed, 1)[0]
     for i in range(2):
-        d = free_decay(r, TRUE_B.natural_frequency_rad[i], half_bandwidth_rad_s=1.2)
+        d = free_decay(r, TRUE_B.natural_frequency_rad_s[i], half_bandwidth_rad_s=1.2)
         assert abs(d.damping_ratio - TRUE_B.damping_ratio[i]) < 3 * d.damping_ratio_se + 0.01 * TRUE_B.damping_ratio[i]
 
 
@@ -66,7 +66,7 @@ def test_the_window_correction_of_the_half_power_width():
     # 1 / (tau omega), which pick_modes removes and reports.
     recs = simulate_hits(configuration_a(None), 5, 1)
     mode = pick_modes([estimate_frf(recs, exponential_tau_s=1.0)], n_poles=1)[0]
-    w = TRUE_A.natural_frequency_rad[0]
+    w = TRUE_A.natural_frequency_rad_s[0]
     assert mode.window_damping_ratio == pytest.approx(1 / w, rel=3e-3)
     assert mode.apparent_damping_ratio == pytest.approx(TRUE_A.damping_ratio[0] + 1 / w, rel=0.02)
     # What is left is the difference of two close numbers: 0.15 % against the true 0.125 %.
@@ -120,7 +120,7 @@ def test_the_inventory_is_eq_3_2_and_sets_the_mass():
     assert priors["m"].spec == {"distribution": "Normal", "mu": inv.mass_kg, "sigma": inv.mass_sd_kg}
     assert "eq. 3.2" in priors["m"].source
     # k and c follow the inventory's mass: omega^2 m and 2 zeta omega m.
-    w = TRUE_A.natural_frequency_rad[0]
+    w = TRUE_A.natural_frequency_rad_s[0]
     assert priors["k"].spec["mu"] == pytest.approx(w**2 * inv.mass_kg, rel=0.01)
     assert priors["c"].spec["mu"] == pytest.approx(2 * TRUE_A.damping_ratio[0] * w * inv.mass_kg, rel=0.05)
     # Without the inventory the FRF's gain gives the mass (the lab's 350.8 kg).
@@ -144,7 +144,7 @@ def test_a_band_without_a_peak_and_a_decay_too_short_are_clear_errors():
         pick_modes([frf], n_poles=1, band_rad_s=(40.0, 60.0))  # rising to the mass line: no local maximum
     short = simulate_hits(configuration_a(None), 1, 1, test=ImpactTest(duration_s=4.6, pretrigger_s=4.0))[0]
     with pytest.raises(HsiloopError, match="fewer than the 4 needed"):
-        free_decay(short, TRUE_A.natural_frequency_rad[0])
+        free_decay(short, TRUE_A.natural_frequency_rad_s[0])
 
 
 STUDY = """

@@ -120,7 +120,7 @@ def test_configuration_b_pairs_simulate():
     obs = frf.select_peak(100)
     assert obs.values.size == 100 and np.all(np.diff(obs.indices) == 1)
     peak_omega = obs.omega_rad_s[np.argmax(np.abs(obs.values))]
-    modes = configuration_b(["P1", "P2"]).modes().natural_frequency_rad
+    modes = configuration_b(["P1", "P2"]).modes().natural_frequency_rad_s
     assert np.min(np.abs(modes - peak_omega)) < 0.5  # the peak is a closed-loop mode
     assert abs(np.median(obs.omega_rad_s) - peak_omega) < 0.5  # centred on it
 

@@ -34,7 +34,7 @@ def test_sdof_modes_of_configuration_a_empty():
     assert modes.damping_ratio[0] == pytest.approx(0.0012, abs=0.00005)
     # Closed form: zeta = c / (2 sqrt(k m)), omega_n = sqrt(k / m).
     assert modes.damping_ratio[0] == pytest.approx(28.9 / (2 * np.sqrt(383e3 * 350.8)), rel=1e-12)
-    assert modes.natural_frequency_rad[0] == pytest.approx(np.sqrt(383e3 / 350.8), rel=1e-12)
+    assert modes.natural_frequency_rad_s[0] == pytest.approx(np.sqrt(383e3 / 350.8), rel=1e-12)
 
 
 @pytest.mark.parametrize("n_dof", [1, 2, 3, 5])
@@ -92,7 +92,7 @@ def test_poles_zeros_matches_eq_2_3_with_eq_2_4_poles():
     eq_2_3 = values["K"] * s**2 * np.prod([s - z for z in zeros], axis=0) / np.prod([s - p for p in poles], axis=0)
     np.testing.assert_allclose(g.frequency_response(OMEGA), eq_2_3, rtol=1e-10)
     modes = g.modes()
-    np.testing.assert_allclose(modes.natural_frequency_rad, [21.8, 24.7], rtol=1e-12)
+    np.testing.assert_allclose(modes.natural_frequency_rad_s, [21.8, 24.7], rtol=1e-12)
     np.testing.assert_allclose(modes.damping_ratio, [0.008, 0.003], rtol=1e-9)
     # K is the high-frequency accelerance when zeros = poles - 1.
     assert abs(g.evaluate([1e6j])[0]) == pytest.approx(1 / 600, rel=1e-6)

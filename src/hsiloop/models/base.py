@@ -266,17 +266,17 @@ class TransferModel(abc.ABC):
 
     def frequency_response(
         self,
-        omega: ArrayLike,
+        omega_rad_s: ArrayLike,
         theta: ArrayLike | None = None,
         *,
         check: bool = True,
         out: NDArray[np.complex128] | None = None,
     ) -> NDArray[np.complex128]:
-        """Accelerance (or apparent mass, for an occupant) at angular frequencies ``omega`` [rad/s].
+        """Accelerance (or apparent mass, for an occupant) at angular frequencies ``omega_rad_s`` [rad/s].
 
-        Equivalent to ``evaluate(1j * omega, theta, check=check, out=out)``.
+        Equivalent to ``evaluate(1j * omega_rad_s, theta, check=check, out=out)``.
         """
-        w = np.atleast_1d(np.asarray(omega, dtype=float))
+        w = np.atleast_1d(np.asarray(omega_rad_s, dtype=float))
         if w.ndim != 1 or not np.all(np.isfinite(w)):
             raise HsiloopError(
                 f"{self.kind}: expected a 1-D array of finite frequencies omega [rad/s], received "

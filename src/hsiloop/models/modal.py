@@ -36,7 +36,7 @@ class ModalProperties:
     pole: NDArray[np.complex128]
 
     @property
-    def natural_frequency_rad(self) -> NDArray[np.float64]:
+    def natural_frequency_rad_s(self) -> NDArray[np.float64]:
         """Undamped natural frequency [rad/s]."""
         return 2.0 * np.pi * self.natural_frequency_hz
 
