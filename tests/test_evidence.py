@@ -288,13 +288,11 @@ def test_model_selection_recovers_a_pi_occupant():
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="known defect (issue 10): with Table 4.2's independent structure prior and the "
-    "between-hit gain model, PI and PID do not converge within 64,000 iterations (R-hat 1.24-1.26); "
-    "from those samples 2 ln K moves by 4.20, not 2 ln 10 = 4.61",
-)
 def test_prior_width_sensitivity_matches_the_box_volume():
+    # Was a strict xfail (issue 10: with Table 4.2's independent structure prior and the between-hit gain model
+    # PI and PID did not converge, and 2 ln K moved by 4.20, not 2 ln 10 = 4.61). It passed on 2026-12-13's code
+    # (after the free-gain preliminary fit, the recentred drifts and the noise floor; which of them fixed it is
+    # not established).
     """Under the thesis' normalisation a uniform box scaled by s changes log Z by -n ln s (posterior inside)."""
     from hsiloop import PI, PID, SDOF, ClosedLoop
     from hsiloop.configurations import configuration_a
