@@ -157,6 +157,10 @@ def validate_settings(
 ) -> dict:
     """The given settings of ``settings_class``, validated against its declaration; defaults are not filled in.
 
+    Each value is checked against its field's type and bounds, then the relations between them against the
+    class's ``relation_error(values)`` classmethod, if it has one (it returns the setting to change, a key path
+    with dots, and what is wrong, or None; settings not given are at their defaults).
+
     Parameters
     ----------
     settings_class : type
@@ -189,7 +193,14 @@ def validate_settings(
         else:
             message = alternatives[0]
         raise error(path, message) from None
-    return {k: getattr(checked, k) for k in values}
+    out = {k: getattr(checked, k) for k in values}
+    # Relations between settings (a burn-in below the iterations, a band's low end below its high end): the
+    # class's own ``relation_error``, named by the setting (a key path with dots) a user would change.
+    relation = getattr(settings_class, "relation_error", None)
+    problem = relation(out) if relation is not None else None
+    if problem is not None:
+        raise error(tuple(problem[0].split(".")), problem[1])
+    return out
 
 
 def _key_path(given: Mapping[str, Any], loc: tuple) -> tuple[str | int, ...]:

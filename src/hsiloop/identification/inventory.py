@@ -8,7 +8,6 @@ from typing import Annotated, Any
 
 from pydantic import Field
 
-from ..errors import HsiloopError
 from ..settings import check_settings
 
 _Mass = Annotated[float, Field(gt=0)]
@@ -55,9 +54,6 @@ class Inventory:
 
     def __post_init__(self) -> None:
         check_settings(self)
-        problem = self.relation_error(self.__dict__)
-        if problem:
-            raise HsiloopError(f"Inventory: {problem[1]}")
 
     @classmethod
     def relation_error(cls, values: Mapping[str, Any]) -> tuple[str, str] | None:

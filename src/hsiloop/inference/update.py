@@ -146,12 +146,7 @@ class UpdateSettings:
         return self.max_iterations if self.max_iterations is not None else 8 * self.n_iterations
 
     def __post_init__(self) -> None:
-        check_settings(self)
-        problem = self.relation_error(
-            {"n_iterations": self.n_iterations, "burn_in": self.burn_in, "max_iterations": self.max_iterations}
-        )
-        if problem is not None:
-            raise HsiloopError(f"UpdateSettings: {problem[0]}: {problem[1]}")
+        check_settings(self)  # types, bounds and relation_error
 
     @classmethod
     def relation_error(cls, values: Mapping[str, Any]) -> tuple[str, str] | None:

@@ -198,21 +198,6 @@ class TdmsOptions:
     group: str | None = None
     sampling_rate_hz: _Rate | None = None
 
-    @classmethod
-    def relation_error(cls, values: Mapping[str, Any]) -> tuple[str, str] | None:
-        """None: the options are independent.
-
-        Parameters
-        ----------
-        values : mapping
-            The options by name.
-
-        Returns
-        -------
-        None
-        """
-        return None
-
 
 @dataclass(frozen=True)
 class Uff58Options:
@@ -228,21 +213,6 @@ class Uff58Options:
 
     force_set: _Index | None = None
     response_sets: Annotated[tuple[_Index, ...], Field(min_length=1)] | None = None
-
-    @classmethod
-    def relation_error(cls, values: Mapping[str, Any]) -> tuple[str, str] | None:
-        """None: the options are independent.
-
-        Parameters
-        ----------
-        values : mapping
-            The options by name.
-
-        Returns
-        -------
-        None
-        """
-        return None
 
 
 @dataclass(frozen=True)
@@ -524,9 +494,6 @@ class ModelSpec:
 
     def __post_init__(self) -> None:
         check_settings(self)
-        problem = self.relation_error(self.__dict__)
-        if problem:
-            raise HsiloopError(f"ModelSpec: {problem[0]} {problem[1]}")
 
     @classmethod
     def relation_error(cls, values: Mapping[str, Any]) -> tuple[str, str] | None:
@@ -619,9 +586,6 @@ class CrowdFRFRequest:
 
     def __post_init__(self) -> None:
         check_settings(self)
-        problem = self.relation_error(self.__dict__)
-        if problem:
-            raise HsiloopError(f"CrowdFRFRequest: {problem[0]} {problem[1]}")
 
     @classmethod
     def relation_error(cls, values: Mapping[str, Any]) -> tuple[str, str] | None:
@@ -696,9 +660,6 @@ class CrowdSpec:
 
     def __post_init__(self) -> None:
         check_settings(self)
-        problem = self.relation_error(self.__dict__)
-        if problem:
-            raise HsiloopError(f"CrowdSpec: {problem[0]} {problem[1]}")
 
     @classmethod
     def relation_error(cls, values: Mapping[str, Any]) -> tuple[str, str] | None:
@@ -830,9 +791,6 @@ class ServiceabilitySpec:
 
     def __post_init__(self) -> None:
         check_settings(self)
-        problem = self.relation_error(self.__dict__)
-        if problem:
-            raise HsiloopError(f"ServiceabilitySpec: {problem[0]} {problem[1]}")
 
     @classmethod
     def relation_error(cls, values: Mapping[str, Any]) -> tuple[str, str] | None:
@@ -1167,19 +1125,8 @@ def _crowd(w: Where, value: Any, models: tuple[ModelSpec, ...]) -> CrowdSpec:
             value["frf"], tuple(settings_model(CrowdFRFRequest).model_fields), ("output", "input", "frequency_hz")
         )
         checked = validate_settings(CrowdFRFRequest, entry, error=lambda path, message: fw.at(path).error(message))
-        problem = CrowdFRFRequest.relation_error(checked)
-        if problem:
-            raise (fw / problem[0]).error(problem[1])
         frf = CrowdFRFRequest(**checked)
-    values = validate_settings(
-        CrowdSpec,
-        {k: v for k, v in value.items() if k != "frf"},
-        error=lambda path, message: w.at(path).error(message),
-    )
-    values["frf"] = frf
-    problem = CrowdSpec.relation_error(values)
-    if problem:
-        raise w.at(tuple(problem[0].split("."))).error(problem[1])
+    values = validate_settings(CrowdSpec, {**value, "frf": frf}, error=lambda path, message: w.at(path).error(message))
     # Cross-references to the candidates: the study's names and their occupant kinds.
     names = {mm.name: mm for mm in models}
     if values.get("model") is not None:
@@ -1213,9 +1160,6 @@ def _serviceability(w: Where, value: Any, models: tuple[ModelSpec, ...], base: P
         values = validate_settings(ServiceabilitySpec, entry, error=lambda path, message: e.at(path).error(message))  # noqa: B023
         for j, m in enumerate(values["models"]):
             (e / "models" / j).string(m, names)
-        problem = ServiceabilitySpec.relation_error(values)
-        if problem:
-            raise (e / problem[0]).error(problem[1])
         if values.get("load") == "transient":
             force, rate = _force_file(e, base / values["force_file"], values.get("sampling_rate_hz"))
             values["force_file"], values["sampling_rate_hz"], values["force_n"] = (
@@ -1349,9 +1293,6 @@ def _data(w: Where, value: Any, base: Path) -> DataSpec:
             h = v / "hits"
             entries = h.table(lab["hits"], ROLES)
             counts = validate_settings(VirtualLabHits, entries, error=lambda path, message: h.at(path).error(message))
-            problem = VirtualLabHits.relation_error(counts)
-            if problem:
-                raise h.error(problem[1])
             out["hits"] = {role: counts.get(role, 1) for role in ROLES}
         if "occupant" in lab:
             if out["configuration"] != "A":
@@ -1389,9 +1330,6 @@ def _data(w: Where, value: Any, base: Path) -> DataSpec:
         if missing:
             raise e.error(f"a {fmt} record needs '{missing[0]}'")
         options = validate_settings(declared, given, error=lambda path, message: e.at(path).error(message))  # noqa: B023
-        problem = declared.relation_error(options)  # type: ignore[attr-defined]
-        if problem:
-            raise (e / problem[0]).error(problem[1])
         specs.append(RecordSpec(condition, role, path, fmt, options))
     return DataSpec(records=tuple(specs))
 
@@ -1578,9 +1516,6 @@ def _priors(w: Where, value: Any, *, base: Path | None = None, structure: bool =
 def _inventory(w: Where, value: Any) -> Inventory:
     value = w.table(value, tuple(settings_model(Inventory).model_fields))
     values = validate_settings(Inventory, value, error=lambda path, message: w.at(path).error(message))
-    problem = Inventory.relation_error(values)
-    if problem:
-        raise w.error(problem[1])
     return Inventory(**values)
 
 
@@ -1595,9 +1530,6 @@ def _structure(w: Where, value: Any, base: Path) -> StructureSpec:
     given = validate_settings(
         StructureModel, {k: value[k] for k in own if k in value}, error=lambda path, message: w.at(path).error(message)
     )
-    problem = StructureModel.relation_error(given)
-    if problem:
-        raise (w / problem[0]).error(problem[1])
     kind = given["model"]
     options = {}
     if kind == "PolesZeros":
@@ -1638,9 +1570,6 @@ def _models(w: Where, value: Any) -> tuple[ModelSpec, ...]:
             {"name": str(name), **entry},
             error=lambda path, message: m.at(path).error(message),  # noqa: B023
         )
-        problem = ModelSpec.relation_error(values)
-        if problem:
-            raise (m / problem[0]).error(problem[1])
         out.append(ModelSpec(**values))
     return tuple(out)
 
@@ -1667,11 +1596,8 @@ def _groups(w: Where, value: Any, models: tuple[ModelSpec, ...]) -> tuple[GroupS
 
 def _sampler(w: Where, value: Any) -> UpdateSettings:
     value = w.table(value, SAMPLER_KEYS)
+    # Types, bounds and the relations between settings (UpdateSettings' own), each named by its key.
     values = validate_settings(UpdateSettings, value, error=lambda path, message: w.at(path).error(message))
-    # Relations between settings (UpdateSettings' own), each named by the setting a user would change.
-    problem = UpdateSettings.relation_error(values)
-    if problem is not None:
-        raise (w / problem[0]).error(problem[1])
     settings = UpdateSettings(**values)
     kept = (settings.n_iterations - settings.burn_in) // settings.thin
     if kept < MIN_KEPT_PER_CHAIN:
