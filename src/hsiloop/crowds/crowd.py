@@ -319,24 +319,13 @@ class Crowd:
         The path is the crowd scaled by ``scale``, or (with ``reference``) the
         reference crowd blended into this one.
         """
-        idx = np.arange(self.structure.n_modes)
-        w, z = self.structure.omega_rad_s, self.structure.damping_ratio
         s = s.copy()
         # Roots that have converged stay put (and keep deflating the others): each iteration evaluates the
         # coupling at the roots still moving only, which for many people is the whole cost.
         active = np.ones(s.size, dtype=bool)
         for _ in range(max_iterations):
             x = s[active]
-            c, dc = self.coupling_and_derivative(x)
-            c, dc = scale * c, scale * dc
-            if reference is not None and scale < 1.0:  # at the path's end the reference has no weight
-                c_ref, dc_ref = reference.coupling_and_derivative(x)
-                c, dc = c + (1 - scale) * c_ref, dc + (1 - scale) * dc_ref
-            x2 = x[:, None, None] ** 2
-            d = x2 * c
-            d[:, idx, idx] += self.structure.modal_stiffness(x)
-            dd = 2 * x[:, None, None] * c + x2 * dc
-            dd[:, idx, idx] += 2 * x[:, None] + 2 * z * w
+            d, dd, _ = self._path(x, scale, reference, along=False)
             try:
                 newton = 1.0 / np.trace(np.linalg.solve(d, dd), axis1=1, axis2=2)  # det / det'
             except np.linalg.LinAlgError:
@@ -352,6 +341,47 @@ class Crowd:
             if not np.any(active):
                 return s, True
         return s, False
+
+    def _path(
+        self, x: NDArray, scale: float, reference: Crowd | None, *, along: bool
+    ) -> tuple[NDArray, NDArray, NDArray | None]:
+        """D(s) = s^2 C(s) + diag(K(s)) on the path at ``scale``, its derivative in s and (``along``) in the scale.
+
+        The path's coupling is the crowd's scaled by ``scale``, plus the
+        reference crowd's scaled by ``1 - scale`` when there is one.
+        """
+        idx = np.arange(self.structure.n_modes)
+        w, z = self.structure.omega_rad_s, self.structure.damping_ratio
+        c, dc = self.coupling_and_derivative(x)
+        c_path, dc_path = scale * c, scale * dc
+        c_ref = None
+        if reference is not None and (along or scale < 1.0):  # at the path's end the reference has no weight
+            c_ref, dc_ref = reference.coupling_and_derivative(x)
+            c_path, dc_path = c_path + (1 - scale) * c_ref, dc_path + (1 - scale) * dc_ref
+        x2 = x[:, None, None] ** 2
+        d = x2 * c_path
+        d[:, idx, idx] += self.structure.modal_stiffness(x)
+        dd = 2 * x[:, None, None] * c_path + x2 * dc_path
+        dd[:, idx, idx] += 2 * x[:, None] + 2 * z * w
+        dt = (x2 * (c if c_ref is None else c - c_ref)) if along else None
+        return d, dd, dt
+
+    def _slope(self, s: NDArray, scale: float, reference: Crowd | None) -> NDArray:
+        """Each root's rate of change along the path, ds/dt = -tr(D^-1 dD/dt) / tr(D^-1 dD/ds) (zero if singular).
+
+        The continuation's predictor: its error is second order in the step,
+        where the secant's is first order at the path's start, so close modes
+        (two within a fraction of a percent) keep their roots apart at steps
+        many times larger.
+        """
+        d, dd, dt = self._path(s, scale, reference, along=True)
+        assert dt is not None
+        try:
+            both = np.linalg.solve(d, np.concatenate([dd, dt], axis=2))
+        except np.linalg.LinAlgError:
+            return np.zeros_like(s)
+        m = self.structure.n_modes
+        return -np.trace(both[..., m:], axis1=1, axis2=2) / np.trace(both[..., :m], axis1=1, axis2=2)
 
     def modes(
         self,
@@ -403,22 +433,25 @@ class Crowd:
             s = -z * w + 1j * w * np.sqrt(np.clip(1 - z**2, 0, None))
         if self.n_occupants == 0 and reference is None:
             return _properties(s)
-        scale, step, last = 0.0, initial_step, 0.0
-        previous = s.copy()
+        scale, step = 0.0, initial_step
+        slope = self._slope(s, scale, reference)
         while scale < 1.0:
             target = min(1.0, scale + step)
-            # A secant predictor along the path, then Newton's corrector.
-            guess = s + (s - previous) * (target - scale) / last if last > 0 else s
+            # A tangent predictor along the path, then Newton's corrector.
+            guess = s + slope * (target - scale)
             found, ok = self._newton(guess, target, tolerance, max_iterations, reference)
             # A step is taken only if every root is nearest its own prediction (no mode landed on another's root)
             # and none moved by more than a fifth of itself.
             nearest = np.argmin(np.abs(found[:, None] - guess[None, :]), axis=1)
             moved = np.abs(found - s)
             if ok and np.all(nearest == np.arange(s.size)) and np.all(moved < 0.2 * np.abs(s)):
-                previous, s, last, scale = s, found, target - scale, target
-                step = min(2 * step, 1.0)
+                step = min(2 * (target - scale), 1.0)
+                s, scale = found, target
+                if scale < 1.0:
+                    slope = self._slope(s, scale, reference)
             else:
-                step /= 2
+                # Half the step that failed (the step may have been cut by the path's end already).
+                step = (target - scale) / 2
                 if step < 1e-6:
                     raise HsiloopError(
                         f"Crowd.modes: the continuation could not follow the modes past {100 * scale:.4g} % "
