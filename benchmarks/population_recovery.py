@@ -10,7 +10,7 @@ sd contain the truth (issue 14: >= 88 % over >= 20 replicates), and predicts a p
 population, both on the structure at once (eq. 4.2), against the pair's own records: the share of their points inside
 the 95 % band (configuration B's groups score 0.8 and more in the demo).
 
-    python benchmarks/population_recovery.py [--replicates 20] [--persons 10] [--out DIR] [--report-only]
+    python benchmarks/population_recovery.py [--replicates 20] [--persons 10] [--jobs 1] [--out DIR] [--report-only]
 
 A replicate is eleven calibrations of minutes each (about 30 minutes on one core): see benchmarks/README.md for
 how far it has been run.
@@ -22,8 +22,13 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")  # one replicate per core: BLAS threads would only contend
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np
 
@@ -128,24 +133,37 @@ def replicate(index: int, n_persons: int) -> dict:
     }
 
 
+def _path(out: Path, index: int) -> Path:
+    return out / f"replicate_{index:03d}.json"
+
+
+def _run(index: int, out: Path, n_persons: int) -> str:
+    """One replicate, written to its JSON file when done (a stopped run loses only the replicates under way)."""
+    start = time.perf_counter()
+    result = replicate(index, n_persons)
+    result["seconds"] = time.perf_counter() - start
+    _path(out, index).write_text(json.dumps(result, indent=1))
+    return f"replicate {index}: {result}"
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--replicates", type=int, default=20)
     parser.add_argument("--persons", type=int, default=10)
     parser.add_argument("--out", default="population-recovery")
     parser.add_argument("--report-only", action="store_true")
+    parser.add_argument("--jobs", type=int, default=1, help="replicates run at once, one process each")
     args = parser.parse_args()
     out = Path(args.out)
     out.mkdir(exist_ok=True)
-    for r in range(args.replicates):
-        path = out / f"replicate_{r:03d}.json"
-        if args.report_only or path.exists():
-            continue
-        start = time.perf_counter()
-        result = replicate(r, args.persons)
-        result["seconds"] = time.perf_counter() - start
-        path.write_text(json.dumps(result, indent=1))
-        print(f"replicate {r}: {result}", flush=True)
+    todo = [] if args.report_only else [r for r in range(args.replicates) if not _path(out, r).exists()]
+    if args.jobs > 1 and len(todo) > 1:
+        with ProcessPoolExecutor(args.jobs) as pool:
+            for line in pool.map(_run, todo, [out] * len(todo), [args.persons] * len(todo)):
+                print(line, flush=True)
+    else:
+        for r in todo:
+            print(_run(r, out, args.persons), flush=True)
     results = [json.loads(p.read_text()) for p in sorted(out.glob("replicate_*.json"))]
     if not results:
         print("no replicates yet")
