@@ -11,6 +11,8 @@ from hsiloop import SDOF, ClosedLoop, Mass
 from hsiloop.configurations import configuration_a
 from hsiloop.errors import HsiloopError
 from hsiloop.serviceability import (
+    BASE_CURVE_RMS_M_S2,
+    RESPONSE_FACTOR_LIMITS,
     HarmonicLoad,
     TransientLoad,
     apply_weighting,
@@ -19,6 +21,8 @@ from hsiloop.serviceability import (
     mass_only,
     mtvv,
     periodic_acceleration,
+    response_factor,
+    response_factor_limit,
     serviceability_check,
     transient_acceleration,
     transient_check,
@@ -170,6 +174,36 @@ def test_configuration_a_footfall_the_occupant_lowers_the_mtvv():
         transient_check(loop, load, limit=0.3, theta=theta[:1], measure="mtvv").occupied.median, rel=1e-12
     )
     assert "Wb-weighted MTVV" in check.text()
+
+
+def test_the_response_factor_at_resonance_is_the_weighted_closed_form_over_the_base_curve():
+    # R = |Wb(fn)| F / (2 zeta m) / sqrt(2) / 0.005 m/s^2 for a harmonic at an SDOF's resonance (P354's route).
+    loop = ClosedLoop(SDOF(m=M, c=C, k=K))
+    load = HarmonicLoad("h", FN, (2.0,))
+    expected = abs(weighting_response("Wb", FN)) * 2.0 / (2 * ZETA * M) / np.sqrt(2) / 0.005
+    check = serviceability_check(loop, load, limit=response_factor_limit("office"), measure="response_factor")
+    assert check.occupied.median == pytest.approx(expected, rel=1e-12)
+    assert check.occupied.limit == 4.0 and "response factor" in check.text() and "m/s" not in check.text()
+    # A transient's response factor is its Wb-weighted MTVV over the same 0.005 m/s^2.
+    force, rate = _footfall(500.0)
+    footfall = TransientLoad.from_array("footfall", force, rate)
+    r = transient_check(configuration_a(), footfall, limit=8.0, measure="response_factor").occupied.median
+    m = transient_check(configuration_a(), footfall, limit=0.04, measure="mtvv").occupied.median
+    assert r == pytest.approx(m / 0.005, rel=1e-12)
+    # The base curve is the vertical one: a horizontal weighting is refused.
+    with pytest.raises(HsiloopError, match="vertical weighting"):
+        serviceability_check(loop, load, limit=4.0, measure="response_factor", weighting="Wd")
+
+
+def test_the_shipped_floor_limits_are_the_published_mtvv_limits_over_the_base_curve():
+    # The recommended MTVV limits after BS 6472-1:2008 and SCI P354 [m/s^2], as tabulated in the source cited.
+    published = {"hospital": 0.005, "residential": 0.010, "office": 0.020, "workshop": 0.040}
+    assert {use: BASE_CURVE_RMS_M_S2 * response_factor_limit(use) for use in published} == pytest.approx(published)
+    assert set(RESPONSE_FACTOR_LIMITS) == set(published)
+    with pytest.raises(HsiloopError, match="use must be one of"):
+        response_factor_limit("hotel")
+    with pytest.raises(HsiloopError, match="finite"):
+        response_factor([0.01, -1.0])
 
 
 def test_an_unstable_draw_has_no_transient_response():

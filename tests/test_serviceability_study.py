@@ -41,6 +41,21 @@ n_draws = 100
 """
 
 
+RESPONSE_FACTOR = """
+[[serviceability]]
+name = "walking R"
+models = ["PI"]
+weight_n = 700.0
+factors = [0.4, 0.1, 0.1]
+pacing_hz = [1.6, 2.6]
+n_pacing = 21
+measure = "response_factor"
+floor_use = "office"
+mass_kg = 72.0
+n_draws = 300
+"""
+
+
 def _heel_drop(folder, rate_hz=1000.0):
     """A 50 ms, 1.5 kN half-sine (a heel drop), as two columns: time, force."""
     t = np.arange(0, 0.3, 1 / rate_hz)
@@ -54,7 +69,7 @@ def test_load_cases_run_from_the_command_line_checkpoint_and_resume(tmp_path):
 
     study = _study(tmp_path)
     _heel_drop(tmp_path)
-    study.write_text(study.read_text() + WALKING.format(limit=0.5) + HEEL_DROP)
+    study.write_text(study.read_text() + WALKING.format(limit=0.5) + HEEL_DROP + RESPONSE_FACTOR)
     out = tmp_path / "out"
     assert main(["serviceability", str(study), "--out", str(out), "--quiet", "--workers", "1"]) == 0
     summary = json.loads((out / "summary.json").read_text())
@@ -69,12 +84,20 @@ def test_load_cases_run_from_the_command_line_checkpoint_and_resume(tmp_path):
     # A PI person adds far more damping than a 72 kg mass would: the occupied response is the smaller.
     assert pi["occupied"]["median"] < 0.5 * pi["mass_only"]["median"]
     assert pi["occupied"]["verdict"] in ("meets", "exceeds", "cannot tell") and "walking" in pi["text"]
+    # The response factor is the Wb-weighted r.m.s. over 0.005 m/s^2, against the office's 4 (cited). Each case
+    # draws its own 300 posterior draws: the medians agree to their Monte Carlo error (95 % band ~5 % wide).
+    factor = cases["walking R"]
+    assert factor["limit"] == 4.0 and factor["measure"] == "response_factor" and "SCI P354" in factor["source"]
+    r = factor["models"]["PI"]["occupied"]
+    assert r["median"] == pytest.approx(pi["occupied"]["median"] / 0.005, rel=0.01)
+    assert r["interval_95"][0] > 4.0 and r["verdict"] == "exceeds"
     heel = cases["heel drop"]["models"]["PI"]
     assert heel["occupied"]["median"] > 0 and heel["mass_only"]["median"] > heel["occupied"]["median"]
     files = summary["studies"]["tiny"]["files"]["figures"]
     assert {"serviceability_walking", "serviceability_heel drop"} <= set(files)
     report = (out / "report.html").read_text()
-    assert "<h3>Serviceability</h3>" in report and "walking: Wb weighted_rms" in report
+    assert "<h3>Serviceability</h3>" in report and "walking: Wb weighted_rms [m/s^2]" in report
+    assert "walking R: Wb response_factor against 4" in report
     checkpoints = out / ".hsiloop" / "checkpoints" / "tiny"
     assert (checkpoints / "serviceability_walking.npz").exists() and (
         checkpoints / "serviceability_heel_drop.npz"
@@ -103,6 +126,50 @@ def test_bad_load_cases_are_one_line_naming_the_key(tmp_path, old, new, message)
     study.write_text(study.read_text() + WALKING.replace(old, new).format(limit=0.5))
     with pytest.raises(HsiloopError, match=message):
         load_study(study)
+
+
+@pytest.mark.parametrize(
+    "old, new, message",
+    [
+        ('floor_use = "office"', "limit_m_s2 = 0.02", r"limit_m_s2.*is an acceleration"),
+        ('floor_use = "office"', 'floor_use = "office"\nlimit_response_factor = 8.0', r"floor_use.*expected one of"),
+        ('floor_use = "office"', 'floor_use = "hotel"', r"floor_use.*expected one of 'hospital', 'residential'"),
+        ('floor_use = "office"', 'floor_use = "office"\nweighting = "Wd"', r"weighting.*vertical weighting"),
+        ('measure = "response_factor"', 'measure = "weighted_rms"', r"floor_use.*is a response factor's limit"),
+        ('floor_use = "office"\n', "", r"floor_use.*expected one of floor_use or limit_response_factor"),
+    ],
+)
+def test_bad_response_factor_cases_are_one_line_naming_the_key(tmp_path, old, new, message):
+    from hsiloop.study import load_study
+
+    study = _study(tmp_path)
+    study.write_text(study.read_text() + RESPONSE_FACTOR.replace(old, new))
+    with pytest.raises(HsiloopError, match=message):
+        load_study(study)
+
+
+def test_a_response_factor_limit_of_another_guide_is_the_studys():
+    from hsiloop.serviceability import RESPONSE_FACTOR_LIMITS
+    from hsiloop.study.config import ServiceabilitySpec
+
+    spec = ServiceabilitySpec(
+        name="w",
+        models=("PI",),
+        weight_n=700.0,
+        factors=(0.4,),
+        pacing_hz=(2.0,),
+        measure="response_factor",
+        limit_response_factor=8.0,
+        source="CCIP-016, general office",
+    )
+    assert spec.limit == 8.0 and spec.cited_source == "CCIP-016, general office"
+    used = ServiceabilitySpec(**{**spec.__dict__, "limit_response_factor": None, "floor_use": "residential"})
+    assert used.limit == 2.0 and "CCIP-016" in used.cited_source and "SCI P354" in used.cited_source
+    # The study file's choices are the shipped table's uses.
+    from typing import get_args, get_type_hints
+
+    literal = get_args(get_type_hints(ServiceabilitySpec, include_extras=True)["floor_use"])[0]
+    assert set(get_args(literal)) == set(RESPONSE_FACTOR_LIMITS)
 
 
 @pytest.mark.parametrize(

@@ -20,8 +20,10 @@ only when that probability is clearly below or above the chosen risk, and
 masses only (:func:`mass_only`) goes beside it: what the occupants' damping
 changes.
 
-Limits are the user's (a guide's, cited in the report): the guides' tables of
-limits and response factors are not shipped yet.
+The response factor (``measure="response_factor"``, :mod:`.limits`) is the
+weighted r.m.s. (a transient's MTVV) over the base curve's 0.005 m/s^2; its
+limits by floor use are shipped with their source. Other limits are the
+user's (a guide's, cited in the report).
 """
 
 from __future__ import annotations
@@ -34,6 +36,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..errors import HsiloopError
 from ..models import ClosedLoop, Mass, TransferModel
+from .limits import response_factor
 from .loads import HarmonicLoad, TransientLoad
 from .measures import mtvv, vdv
 from .response import transient_acceleration
@@ -42,20 +45,24 @@ from .weighting import WEIGHTINGS, weighting_response
 __all__ = [
     "MEASURES",
     "TRANSIENT_MEASURES",
+    "VERTICAL_WEIGHTINGS",
     "Exceedance",
     "LoadResponse",
     "ServiceabilityCheck",
     "exceedance",
     "load_response",
     "mass_only",
+    "measure_unit",
     "serviceability_check",
     "transient_check",
 ]
 
 #: The response measures of a periodic load's check.
-MEASURES = ("peak", "rms", "weighted_rms")
+MEASURES = ("peak", "rms", "weighted_rms", "response_factor")
 #: The response measures of a transient load's check, each of the weighted acceleration (ISO 2631-1).
-TRANSIENT_MEASURES = ("peak", "mtvv", "vdv")
+TRANSIENT_MEASURES = ("peak", "mtvv", "vdv", "response_factor")
+#: The weightings of vertical vibration, which the response factor's base curve is for.
+VERTICAL_WEIGHTINGS = ("Wb", "Wk")
 
 
 @dataclass(frozen=True)
@@ -86,8 +93,8 @@ class LoadResponse:
 
         Parameters
         ----------
-        name : {"peak", "rms", "weighted_rms"}
-            The measure.
+        name : {"peak", "rms", "weighted_rms", "response_factor"}
+            The measure (the response factor is the weighted r.m.s. over 0.005 m/s^2, dimensionless).
 
         Returns
         -------
@@ -95,6 +102,8 @@ class LoadResponse:
         """
         if name not in MEASURES:
             raise HsiloopError(f"LoadResponse: measure must be one of {', '.join(MEASURES)}, received {name!r}")
+        if name == "response_factor":
+            return response_factor(self.weighted_rms_m_s2)
         return {"peak": self.peak_m_s2, "rms": self.rms_m_s2, "weighted_rms": self.weighted_rms_m_s2}[name]
 
 
@@ -267,8 +276,10 @@ class ServiceabilityCheck:
         -------
         str
         """
-        unit = "m/s^1.75" if self.measure == "vdv" else "m/s^2"
-        label = {"mtvv": "MTVV", "vdv": "VDV", "rms": "r.m.s."}.get(self.measure, self.measure)
+        unit = measure_unit(self.measure)
+        label = {"mtvv": "MTVV", "vdv": "VDV", "rms": "r.m.s.", "response_factor": "response factor"}.get(
+            self.measure, self.measure
+        )
         if self.measure == "weighted_rms":
             what = f"{self.weighting}-weighted r.m.s."
         elif isinstance(self.load, TransientLoad) and self.weighting is not None:
@@ -278,7 +289,7 @@ class ServiceabilityCheck:
 
         def line(label: str, e: Exceedance) -> str:
             return (
-                f"{label}: {what} {e.median:.3g} {unit} (95 % {e.lower:.3g} to {e.upper:.3g}), "
+                f"{label}: {what} {e.median:.3g}{unit and ' ' + unit} (95 % {e.lower:.3g} to {e.upper:.3g}), "
                 f"P(> {e.limit:.3g}) = {100 * e.probability:.1f} % ± {100 * e.standard_error:.1f}: {e.verdict}"
             )
 
@@ -288,6 +299,21 @@ class ServiceabilityCheck:
         if self.load.source:
             parts.append(f"load factors: {self.load.source}")
         return "; ".join(parts)
+
+
+def measure_unit(measure: str) -> str:
+    """The unit of a measure's values and limit ("" for the response factor).
+
+    Parameters
+    ----------
+    measure : str
+        One of :data:`MEASURES` or :data:`TRANSIENT_MEASURES`.
+
+    Returns
+    -------
+    str
+    """
+    return {"vdv": "m/s^1.75", "response_factor": ""}.get(measure, "m/s^2")
 
 
 def mass_only(
@@ -347,10 +373,11 @@ def serviceability_check(
         Posterior draws (default: the model's stored values, one "draw").
     pacing_hz : array_like, optional
         Pacing frequencies to search (each draw's worst).
-    measure : {"peak", "rms", "weighted_rms"}
-        The measure checked.
+    measure : {"peak", "rms", "weighted_rms", "response_factor"}
+        The measure checked (the response factor's limit is dimensionless, e.g.
+        :func:`~.limits.response_factor_limit`).
     weighting : {"Wb", "Wk", "Wd"}
-        The weighting of the weighted r.m.s.
+        The weighting of the weighted r.m.s. (Wb for the response factor).
     masses_kg : sequence of float, optional
         The occupants' masses, for the mass-only comparison (``model`` must then be a closed loop).
     risk : float
@@ -395,8 +422,8 @@ def transient_check(
         The limit of ``measure`` [m/s^2, m/s^1.75 for the VDV].
     theta : array_like, shape (n_draws, n_params), optional
         Posterior draws (default: the model's stored values).
-    measure : {"mtvv", "vdv", "peak"}
-        The measure of the weighted acceleration.
+    measure : {"mtvv", "vdv", "peak", "response_factor"}
+        The measure of the weighted acceleration (the response factor: the MTVV over 0.005 m/s^2).
     weighting : {"Wb", "Wk", "Wd"} or None
         The frequency weighting (None: the unweighted acceleration).
     masses_kg : sequence of float, optional
@@ -426,7 +453,10 @@ def transient_check(
         )
         if measure == "peak":
             return np.max(np.abs(a), axis=1)
-        return np.atleast_1d(mtvv(a, rate) if measure == "mtvv" else vdv(a, rate))
+        if measure == "vdv":
+            return np.atleast_1d(vdv(a, rate))
+        value = np.atleast_1d(mtvv(a, rate))
+        return response_factor(value) if measure == "response_factor" else value
 
     return _checked("transient_check", model, theta, masses_kg, values, load, measure, weighting, limit, risk)
 
@@ -444,6 +474,11 @@ def _checked(
     risk: float,
 ) -> ServiceabilityCheck:
     """The occupied model's measure against the limit, and the occupants-as-masses model's beside it."""
+    if measure == "response_factor" and weighting not in VERTICAL_WEIGHTINGS:
+        raise HsiloopError(
+            f"{caller}: the response factor needs a vertical weighting ({', '.join(VERTICAL_WEIGHTINGS)}): its "
+            f"base curve is the vertical one; received {weighting!r}"
+        )
     beside = None
     if masses_kg is not None:
         if not isinstance(model, ClosedLoop):

@@ -731,9 +731,15 @@ class ServiceabilitySpec:
         The load case ("walking at resonance").
     models : tuple of str
         The calibrated candidates whose occupied structure is checked.
-    limit_m_s2 : float
-        The limit of ``measure`` [m/s^2; m/s^1.75 for the VDV]: the applicable guide's, which the
-        user states (hsiloop ships no guide's limits it cannot verify).
+    limit_m_s2 : float, optional
+        The limit of an acceleration ``measure`` [m/s^2; m/s^1.75 for the VDV]: the applicable guide's,
+        which the user states and cites in ``source``.
+    limit_response_factor : float, optional
+        The limit of the response factor (``measure = "response_factor"``), dimensionless: another guide's
+        multiplying factor.
+    floor_use : {"hospital", "residential", "office", "workshop"}, optional
+        For the response factor, the floor's use: its multiplying factor is the limit
+        (:data:`hsiloop.serviceability.RESPONSE_FACTOR_LIMITS`, cited in the report).
     load : {"harmonic", "transient"}
         A periodic force (``weight_n``, ``factors``, ``pacing_hz``) or a force time history
         (``force_file``).
@@ -752,9 +758,10 @@ class ServiceabilitySpec:
         (time [s], force [N], evenly spaced); a header line and ``#`` comments are skipped.
     sampling_rate_hz : float, optional
         The force file's rate (a one-column file needs it).
-    measure : {"peak", "rms", "weighted_rms", "mtvv", "vdv"}
+    measure : {"peak", "rms", "weighted_rms", "mtvv", "vdv", "response_factor"}
         What is checked: a harmonic load's peak, r.m.s. or weighted r.m.s. acceleration; a transient
-        load's weighted peak, MTVV or VDV.
+        load's weighted peak, MTVV or VDV; either's response factor (the weighted r.m.s., a transient's
+        MTVV, over the base curve's 0.005 m/s^2; a vertical weighting, Wb or Wk).
     weighting : {"Wb", "Wk", "Wd"}, optional
         ISO 2631-1 / BS 6841 weighting of a weighted measure (none: unweighted transient measures).
     risk : float
@@ -772,7 +779,9 @@ class ServiceabilitySpec:
 
     name: str
     models: Annotated[tuple[str, ...], Field(min_length=1)]
-    limit_m_s2: _Positive
+    limit_m_s2: _Positive | None = None
+    limit_response_factor: _Positive | None = None
+    floor_use: Literal["hospital", "residential", "office", "workshop"] | None = None
     load: LoadKind = "harmonic"
     weight_n: _Positive | None = None
     factors: tuple[Annotated[float, Field(ge=0)], ...] = ()
@@ -781,7 +790,7 @@ class ServiceabilitySpec:
     n_pacing: Annotated[int, Field(ge=2, le=2001)] = 41
     force_file: str | None = None
     sampling_rate_hz: _Positive | None = None
-    measure: Literal["peak", "rms", "weighted_rms", "mtvv", "vdv"] = "weighted_rms"
+    measure: Literal["peak", "rms", "weighted_rms", "mtvv", "vdv", "response_factor"] = "weighted_rms"
     weighting: Literal["Wb", "Wk", "Wd"] | None = "Wb"
     risk: Annotated[float, Field(gt=0, lt=1)] = 0.05
     mass_kg: _Positive | None = None
@@ -791,6 +800,26 @@ class ServiceabilitySpec:
 
     def __post_init__(self) -> None:
         check_settings(self)
+
+    @property
+    def limit(self) -> float:
+        """The limit of the measure: ``limit_m_s2``, ``limit_response_factor`` or the floor use's factor."""
+        if self.floor_use is not None:
+            from ..serviceability.limits import response_factor_limit
+
+            return response_factor_limit(self.floor_use)
+        value = self.limit_response_factor if self.measure == "response_factor" else self.limit_m_s2
+        assert value is not None  # the relations above require it
+        return float(value)
+
+    @property
+    def cited_source(self) -> str:
+        """``source``, with the shipped limits' own source where the floor use gave the limit."""
+        if self.floor_use is None:
+            return self.source
+        from ..serviceability.limits import RESPONSE_FACTOR_SOURCE
+
+        return "; ".join(s for s in (self.source, f"{self.floor_use}: {RESPONSE_FACTOR_SOURCE}") if s)
 
     @classmethod
     def relation_error(cls, values: Mapping[str, Any]) -> tuple[str, str] | None:
@@ -808,6 +837,25 @@ class ServiceabilitySpec:
         """
         load = values.get("load", "harmonic")
         measure = values.get("measure", "weighted_rms")
+        limits = [k for k in ("limit_m_s2", "limit_response_factor", "floor_use") if values.get(k) is not None]
+        if measure == "response_factor":
+            if "limit_m_s2" in limits:
+                return (
+                    "limit_m_s2",
+                    "is an acceleration; a response factor's limit is limit_response_factor or floor_use",
+                )
+            if len(limits) != 1:
+                return "floor_use", f"expected one of floor_use or limit_response_factor, received {len(limits)}"
+            if values.get("weighting", "Wb") not in ("Wb", "Wk"):
+                return (
+                    "weighting",
+                    f"expected a vertical weighting for the response factor, 'Wb' or 'Wk', received {values.get('weighting')!r}",
+                )
+        elif limits != ["limit_m_s2"]:
+            other = next((k for k in limits if k != "limit_m_s2"), None)
+            if other is not None:
+                return other, f"is a response factor's limit; measure {measure!r} needs limit_m_s2"
+            return "limit_m_s2", f"is needed by measure {measure!r}, received none"
         if load == "harmonic":
             for key in ("weight_n", "factors", "pacing_hz"):
                 if not values.get(key):
@@ -818,18 +866,21 @@ class ServiceabilitySpec:
             phases = values.get("phases_rad", ())
             if phases and len(phases) != len(values["factors"]):
                 return "phases_rad", f"expected one phase per factor ({len(values['factors'])}), received {len(phases)}"
-            if measure not in ("peak", "rms", "weighted_rms"):
+            if measure not in ("peak", "rms", "weighted_rms", "response_factor"):
                 return (
                     "measure",
-                    f"expected one of 'peak', 'rms', 'weighted_rms' for a harmonic load, received {measure!r}",
+                    f"expected one of 'peak', 'rms', 'weighted_rms', 'response_factor' for a harmonic load, received {measure!r}",
                 )
             if measure == "weighted_rms" and values.get("weighting", "Wb") is None:
                 return "weighting", "is needed by a weighted r.m.s., received none"
         else:
             if not values.get("force_file"):
                 return "force_file", "is needed by a transient load, received none"
-            if measure not in ("peak", "mtvv", "vdv"):
-                return "measure", f"expected one of 'peak', 'mtvv', 'vdv' for a transient load, received {measure!r}"
+            if measure not in ("peak", "mtvv", "vdv", "response_factor"):
+                return (
+                    "measure",
+                    f"expected one of 'peak', 'mtvv', 'vdv', 'response_factor' for a transient load, received {measure!r}",
+                )
         return None
 
 
@@ -1156,7 +1207,7 @@ def _serviceability(w: Where, value: Any, models: tuple[ModelSpec, ...], base: P
     out = []
     for i, entry in enumerate(value):
         e = w / i
-        entry = e.table(entry, keys, ("name", "models", "limit_m_s2"))
+        entry = e.table(entry, keys, ("name", "models"))
         values = validate_settings(ServiceabilitySpec, entry, error=lambda path, message: e.at(path).error(message))  # noqa: B023
         for j, m in enumerate(values["models"]):
             (e / "models" / j).string(m, names)

@@ -15,6 +15,7 @@ from ..inference.plots import geweke_plot, pair_plot, plain, png, predictive_plo
 from ..inference.tables import distribution_parameters
 from ..io import atomic_write_bytes, atomic_write_text
 from ..models import ClosedLoop
+from ..serviceability import measure_unit
 from .config import POSTERIOR_FILE_DRAWS
 from .pipeline import StudyResult
 from .schema import file_name
@@ -449,8 +450,9 @@ def _serviceability_figure(name: str, case: ServiceabilityCase) -> bytes | None:
             ax.plot([e.median], [i + offset], "o", color=color, ms=5)
     ax.axvline(case.limit, color="k", ls="--", lw=1, label="limit")
     ax.set_yticks(range(len(rows)), [plain(m) for m, _ in rows[::-1]])
-    unit = "m/s^1.75" if case.measure == "vdv" else "m/s^2"
-    ax.set_xlabel(plain(f"{case.weighting or ''} {case.measure} [{unit}]".strip()))
+    unit = measure_unit(case.measure or "")
+    label = f"{case.weighting or ''} {case.measure}" + (f" [{unit}]" if unit else "")
+    ax.set_xlabel(plain(label.strip()))
     ax.set_title(plain(f"{name}: median and 95 % interval over posterior draws"), fontsize=9)
     ax.grid(alpha=0.3, axis="x")
     ax.legend(fontsize=8, loc="best")

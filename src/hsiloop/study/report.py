@@ -6,6 +6,7 @@ import html
 from pathlib import Path
 from urllib.parse import quote
 
+from ..serviceability import measure_unit
 from .outputs import StudyFiles, Table
 from .summary_types import Exceedance, ModelSummary, RunSummary, ServiceabilityCase, StudySummary
 from .verdict import condition_verdict
@@ -68,8 +69,8 @@ def _serviceability_section(cases: dict[str, ServiceabilityCase], out_dir: Path,
         ),
     ]
     for name, case in cases.items():
-        unit = "m/s^1.75" if case.measure == "vdv" else "m/s^2"
-        what = f"{case.weighting or ''} {case.measure or ''}".strip()
+        unit = measure_unit(case.measure or "")
+        what = f"{case.weighting or ''} {case.measure or ''}".strip() + (f" [{unit}]" if unit else "")
         rows = "".join(
             f"<tr><td>{_esc(model)}</td>{cells(m.occupied)}{cells(m.mass_only)}</tr>"
             for model, m in case.models.items()
@@ -80,7 +81,7 @@ def _serviceability_section(cases: dict[str, ServiceabilityCase], out_dir: Path,
         )
         out += [
             (
-                f"<table><caption>{_esc(name)}: {_esc(what)} [{unit}] against {case.limit:.3g}"
+                f"<table><caption>{_esc(name)}: {_esc(what)} against {case.limit:.3g}"
                 f"{' (' + _esc(case.source) + ')' if case.source else ''}</caption><thead><tr><th>model</th>"
                 "<th>occupied</th><th>P(exceed)</th><th>verdict</th><th>mass only</th><th>P(exceed)</th>"
                 f"<th>verdict</th></tr></thead><tbody>{rows}</tbody></table>"

@@ -27,8 +27,8 @@ class ServiceabilityResult:
         By model: the occupied structure and, where the occupant's mass is known, the mass-only one.
     failures : dict of str to str
         Models whose calibration failed or whose check could not be made, with the reason.
-    limit_m_s2 : float
-        The limit checked.
+    limit : float
+        The limit checked, in the measure's unit (:func:`~hsiloop.serviceability.measure_unit`).
     source : str
         Where the load and the limit come from.
     """
@@ -36,7 +36,7 @@ class ServiceabilityResult:
     name: str
     checks: dict[str, ServiceabilityCheck]
     failures: dict[str, str]
-    limit_m_s2: float
+    limit: float
     source: str
 
 
@@ -97,7 +97,7 @@ def run_serviceability(
                 checks[name] = transient_check(
                     result.model,
                     load,
-                    limit=spec.limit_m_s2,
+                    limit=spec.limit,
                     theta=draws,
                     measure=spec.measure,
                     weighting=spec.weighting,
@@ -109,7 +109,7 @@ def run_serviceability(
                 checks[name] = serviceability_check(
                     result.model,
                     load,
-                    limit=spec.limit_m_s2,
+                    limit=spec.limit,
                     theta=draws,
                     pacing_hz=np.linspace(pacing[0], pacing[1], spec.n_pacing) if len(pacing) == 2 else None,
                     measure=spec.measure,
@@ -119,4 +119,4 @@ def run_serviceability(
                 )
         except HsiloopError as exc:
             failures[name] = str(exc)
-    return ServiceabilityResult(spec.name, checks, failures, spec.limit_m_s2, spec.source)
+    return ServiceabilityResult(spec.name, checks, failures, spec.limit, spec.cited_source)

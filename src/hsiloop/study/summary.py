@@ -78,7 +78,7 @@ __all__ = [
 #: 4: per study ``serviceability`` (the ``[[serviceability]]`` load cases), when the study has any.
 #: 5: written from the typed summary (:mod:`.summary_types`); a selection's ``other_normalisation`` is left out,
 #: not null, where a prior mass is unknown.
-SCHEMA_VERSION = 6
+SCHEMA_VERSION = 7
 
 
 def _hdi(x: NDArray, prob: float = 0.95) -> tuple[float, float]:
@@ -370,7 +370,7 @@ def serviceability_summary(result) -> ServiceabilityCase:
     """
     first = next(iter(result.checks.values()), None)
     return ServiceabilityCase(
-        limit=float(result.limit_m_s2),
+        limit=float(result.limit),
         source=result.source,
         measure=None if first is None else first.measure,
         weighting=None if first is None else first.weighting,

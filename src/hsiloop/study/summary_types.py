@@ -894,7 +894,7 @@ class ServiceabilityCase(_Frozen):
     source : str
         Where the limit came from.
     measure : str or None
-        The measure (peak, rms, weighted_rms, mtvv, vdv).
+        The measure (peak, rms, weighted_rms, mtvv, vdv, response_factor).
     weighting : str or None
         The ISO 2631-1 weighting.
     models : dict of str to ServiceabilityModel
