@@ -11,14 +11,19 @@ replicates whose 95 % HPD intervals of the occupied mode's frequency and damping
 truth (issue 10, section 5: at least 88 %), and the failed fits.
 
     python benchmarks/occupant_recovery.py [--replicates 20] [--occupants PI PID body mass] [--test frequency_drift=0]
-                                           [--between-hits gain_and_drift]
+                                           [--between-hits gain_and_drift] [--noise-floor 1e-3] [--out DIR]
+
+With ``--out`` each replicate is cached as JSON (a stopped run continues) and the table is printed from
+whatever is there.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import time
 from dataclasses import replace
+from pathlib import Path
 
 import arviz as az
 import numpy as np
@@ -102,21 +107,41 @@ def main() -> None:
         help="override a measured-like setting, e.g. frequency_drift=0",
     )
     parser.add_argument("--between-hits", default=SETTINGS.between_hits, choices=["gain", "gain_and_drift", "none"])
+    parser.add_argument("--noise-floor", type=float, default=SETTINGS.noise_floor)
+    parser.add_argument("--max-iterations", type=int, default=None, help="the cap on iterations per chain")
+    parser.add_argument("--out", default=None, help="a folder caching each replicate (JSON)")
     args = parser.parse_args()
-    settings = replace(SETTINGS, between_hits=args.between_hits)
+    settings = replace(
+        SETTINGS, between_hits=args.between_hits, noise_floor=args.noise_floor, max_iterations=args.max_iterations
+    )
     TEST_OVERRIDES.update({k: float(v) for k, v in (item.split("=", 1) for item in args.test)})
-    print("| generating occupant | frequency covered | damping covered | failed fits | not converged | time [s] |")
-    print("|---|---|---|---|---|---|")
+    out = Path(args.out) if args.out else None
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+    rows = {}
     for kind in args.occupants:
-        start = time.perf_counter()
-        results = [replicate(kind, 100 + r, settings) for r in range(args.replicates)]
-        failed = sum(1 for _, _, note in results if note and note != "not converged")
-        unconverged = sum(1 for _, _, note in results if note == "not converged")
-        f = np.mean([r[0] for r in results])
-        z = np.mean([r[1] for r in results])
-        print(
-            f"| {kind} | {f:.2f} | {z:.2f} | {failed} | {unconverged} | {time.perf_counter() - start:.0f} |", flush=True
-        )
+        results = []
+        for r in range(args.replicates):
+            path = None if out is None else out / f"{kind}_{100 + r}.json"
+            if path is not None and path.exists():
+                results.append(json.loads(path.read_text()))
+                continue
+            start = time.perf_counter()
+            f_ok, z_ok, note = replicate(kind, 100 + r, settings)
+            entry = {"frequency": f_ok, "damping": z_ok, "note": note, "seconds": time.perf_counter() - start}
+            if path is not None:
+                path.write_text(json.dumps(entry))
+            print(f"{kind} seed {100 + r}: {entry}", flush=True)
+            results.append(entry)
+        rows[kind] = results
+    print("\n| generating occupant | replicates | frequency covered | damping covered | failed fits | not converged |")
+    print("|---|---|---|---|---|---|")
+    for kind, results in rows.items():
+        failed = sum(1 for e in results if e["note"] and e["note"] != "not converged")
+        unconverged = sum(1 for e in results if e["note"] == "not converged")
+        f = np.mean([e["frequency"] for e in results])
+        z = np.mean([e["damping"] for e in results])
+        print(f"| {kind} | {len(results)} | {f:.2f} | {z:.2f} | {failed} | {unconverged} |", flush=True)
 
 
 if __name__ == "__main__":
