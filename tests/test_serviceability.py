@@ -92,6 +92,21 @@ def test_rms_vdv_and_mtvv_of_a_sinusoid_are_the_closed_forms():
     assert running_rms(a, rate).shape == (t.size - 999,)
 
 
+def test_the_mtvv_of_many_histories_is_the_largest_running_rms_block_by_block(monkeypatch):
+    # Decaying bursts of different lengths (the largest window late in some), in blocks of two rows.
+    from hsiloop.serviceability import measures
+
+    rng = np.random.default_rng(4)
+    a = rng.standard_normal((3, 5, 4000)) * np.exp(-np.arange(4000) / rng.uniform(300, 3000, (3, 5, 1)))
+    a[0, 0, 3000:3400] += 5.0
+    expected = np.max(running_rms(a, 400.0), axis=-1)
+    monkeypatch.setattr(measures, "_BLOCK_SAMPLES", 8000)
+    assert mtvv(a, 400.0).shape == (3, 5)
+    np.testing.assert_array_equal(mtvv(a, 400.0), expected)  # the same sums, the root taken once
+    with pytest.raises(HsiloopError, match="window must fit"):
+        mtvv(a[..., :100], 400.0)
+
+
 def test_weighting_a_time_history_scales_a_sinusoid_by_the_response():
     rate = 400.0
     t = np.arange(int(rate * 20)) / rate

@@ -206,6 +206,20 @@ def test_the_shipped_floor_limits_are_the_published_mtvv_limits_over_the_base_cu
         response_factor([0.01, -1.0])
 
 
+def test_the_transient_blocks_are_the_whole_histories_in_order():
+    from hsiloop.serviceability import transient_blocks
+
+    force, rate = _footfall(500.0)
+    loop = configuration_a()
+    theta = loop.values * (1 + 0.02 * np.random.default_rng(2).standard_normal((150, loop.n_params)))
+    whole = transient_acceleration(loop, force, rate, theta=theta, weighting="Wb")
+    blocks, n_draws, n_samples, single = transient_blocks(loop, force, rate, theta=theta, weighting="Wb")
+    parts = list(blocks)
+    assert (n_draws, n_samples, single) == (150, whole.shape[1], False) and len(parts) == 3  # blocks of 64
+    np.testing.assert_array_equal(np.concatenate([a for _, a in parts]), whole)
+    assert [(rows.start, rows.stop) for rows, _ in parts] == [(0, 64), (64, 128), (128, 150)]
+
+
 def test_an_unstable_draw_has_no_transient_response():
     loop = configuration_a()
     theta = loop.values.copy()

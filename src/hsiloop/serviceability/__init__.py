@@ -34,7 +34,7 @@ from .limits import (
 )
 from .loads import HarmonicLoad, TransientLoad
 from .measures import mtvv, rms, running_rms, vdv
-from .response import harmonic_acceleration, periodic_acceleration, transient_acceleration
+from .response import harmonic_acceleration, periodic_acceleration, transient_acceleration, transient_blocks
 from .weighting import WEIGHTINGS, Weighting, apply_weighting, weighting_response
 
 __all__ = [
@@ -65,6 +65,7 @@ __all__ = [
     "running_rms",
     "serviceability_check",
     "transient_acceleration",
+    "transient_blocks",
     "transient_check",
     "vdv",
     "weighting_response",

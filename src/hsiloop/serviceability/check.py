@@ -39,7 +39,7 @@ from ..models import ClosedLoop, Mass, TransferModel
 from .limits import response_factor
 from .loads import HarmonicLoad, TransientLoad
 from .measures import mtvv, vdv
-from .response import transient_acceleration
+from .response import transient_blocks
 from .weighting import WEIGHTINGS, weighting_response
 
 __all__ = [
@@ -448,15 +448,17 @@ def transient_check(
     rate = load.sampling_rate_hz
 
     def values(m: TransferModel, draws: ArrayLike | None) -> NDArray[np.float64]:
-        a = np.atleast_2d(
-            transient_acceleration(m, load.force_n, rate, theta=draws, ring_down_s=ring_down_s, weighting=weighting)
+        # A block of draws' histories at a time: together they can be gigabytes (minutes of ring-down).
+        blocks, n_draws, _, _ = transient_blocks(
+            m, load.force_n, rate, theta=draws, ring_down_s=ring_down_s, weighting=weighting
         )
-        if measure == "peak":
-            return np.max(np.abs(a), axis=1)
-        if measure == "vdv":
-            return np.atleast_1d(vdv(a, rate))
-        value = np.atleast_1d(mtvv(a, rate))
-        return response_factor(value) if measure == "response_factor" else value
+        out = np.empty(n_draws)
+        for rows, a in blocks:
+            if measure == "peak":
+                out[rows] = np.max(np.abs(a), axis=1)
+            else:
+                out[rows] = vdv(a, rate) if measure == "vdv" else mtvv(a, rate)
+        return response_factor(out) if measure == "response_factor" else out
 
     return _checked("transient_check", model, theta, masses_kg, values, load, measure, weighting, limit, risk)
 

@@ -9,6 +9,9 @@ from ..errors import HsiloopError
 
 __all__ = ["mtvv", "rms", "running_rms", "vdv"]
 
+#: Samples per block of histories in :func:`mtvv` (8 MB of doubles: the cumulative sums stay in cache-sized pieces).
+_BLOCK_SAMPLES = 1 << 20
+
 
 def _check(a: ArrayLike, rate: float) -> NDArray[np.float64]:
     x = np.asarray(a, dtype=float)
@@ -86,8 +89,29 @@ def mtvv(acceleration: ArrayLike, sampling_rate_hz: float, *, integration_time_s
     -------
     ndarray
         The MTVV of each history [m/s^2], shape (...).
+
+    Notes
+    -----
+    The same window sums as :func:`running_rms`, with the square root taken
+    once, of the largest, and a block of histories at a time: the running
+    r.m.s. of a thousand minutes-long ring-downs is gigabytes of temporaries.
     """
-    return np.max(running_rms(acceleration, sampling_rate_hz, integration_time_s=integration_time_s), axis=-1)
+    a = _check(acceleration, sampling_rate_hz)
+    window = round(integration_time_s * sampling_rate_hz)
+    n = a.shape[-1]
+    if not 1 <= window <= n:
+        raise HsiloopError(
+            f"mtvv: the {integration_time_s:g} s window must fit the record ({n / sampling_rate_hz:g} s)"
+        )
+    flat = a.reshape(-1, n)
+    largest = np.empty(flat.shape[0])
+    rows = max(1, _BLOCK_SAMPLES // n)
+    for start in range(0, flat.shape[0], rows):
+        c = np.cumsum(np.square(flat[start : start + rows]), axis=1)
+        sums = c[:, window - 1 :]
+        sums[:, 1:] -= c[:, : n - window]
+        largest[start : start + rows] = np.max(sums, axis=1)
+    return np.sqrt(np.maximum(largest, 0.0) / window).reshape(a.shape[:-1])
 
 
 def vdv(acceleration: ArrayLike, sampling_rate_hz: float) -> NDArray[np.float64]:

@@ -7,7 +7,7 @@ structure (``ModalStructure.accelerance``), given as a function of s.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -17,7 +17,7 @@ from ..errors import HsiloopError
 from ..models import TransferModel
 from .weighting import weighting_response
 
-__all__ = ["harmonic_acceleration", "periodic_acceleration", "transient_acceleration"]
+__all__ = ["harmonic_acceleration", "periodic_acceleration", "transient_acceleration", "transient_blocks"]
 
 Accelerance = Callable[[NDArray[np.complex128]], NDArray[np.complex128]]
 
@@ -124,6 +124,44 @@ def transient_acceleration(
     ndarray, shape (n_draws, n_samples + n_ring_down), or (n_samples + n_ring_down,) for one vector
         The acceleration [m/s^2] from the force's first sample on.
     """
+    blocks, n_draws, keep, single = transient_blocks(
+        model, force_n, sampling_rate_hz, theta=theta, ring_down_s=ring_down_s, weighting=weighting
+    )
+    out = np.empty((n_draws, keep))
+    for rows, history in blocks:
+        out[rows] = history
+    return out[0] if single else out
+
+
+def transient_blocks(
+    model: TransferModel,
+    force_n: ArrayLike,
+    sampling_rate_hz: float,
+    *,
+    theta: ArrayLike | None = None,
+    ring_down_s: float | None = None,
+    weighting: str | None = None,
+) -> tuple[Iterator[tuple[slice, NDArray[np.float64]]], int, int, bool]:
+    """:func:`transient_acceleration` a block of draws at a time, for measures that need no more at once.
+
+    A thousand draws of a lightly damped structure ring down for minutes: their
+    histories together are gigabytes, one block a few tens of megabytes.
+
+    Parameters
+    ----------
+    model, force_n, sampling_rate_hz, theta, ring_down_s, weighting
+        As :func:`transient_acceleration`; the input is checked before this returns.
+
+    Returns
+    -------
+    blocks : iterator of (slice, ndarray of shape (n_block, n_samples + n_ring_down))
+        The draws' rows and their histories [m/s^2], in order.
+    n_draws : int
+    n_samples : int
+        Samples per history (the force's and the ring-down's).
+    single : bool
+        Whether ``theta`` was one vector.
+    """
     force = np.asarray(force_n, dtype=float)
     if force.ndim != 1 or force.size < 4 or not np.all(np.isfinite(force)):
         raise HsiloopError("transient_acceleration: expected a finite force of four samples or more")
@@ -151,8 +189,11 @@ def transient_acceleration(
     if weighting is not None:
         spectrum = spectrum * weighting_response(weighting, frequency)
     s = 2j * np.pi * frequency
-    out = np.empty((batch.shape[0], keep))
-    for start in range(0, batch.shape[0], _TRANSIENT_BLOCK):
-        h = np.atleast_2d(model.evaluate(s, batch[start : start + _TRANSIENT_BLOCK], check=False))
-        out[start : start + _TRANSIENT_BLOCK] = np.fft.irfft(h * spectrum[None, :], n_fft, axis=1)[:, :keep]
-    return out[0] if single else out
+
+    def blocks() -> Iterator[tuple[slice, NDArray[np.float64]]]:
+        for start in range(0, batch.shape[0], _TRANSIENT_BLOCK):
+            rows = slice(start, min(start + _TRANSIENT_BLOCK, batch.shape[0]))
+            h = np.atleast_2d(model.evaluate(s, batch[rows], check=False))
+            yield rows, np.fft.irfft(h * spectrum[None, :], n_fft, axis=1)[:, :keep]
+
+    return blocks(), batch.shape[0], keep, single
