@@ -220,6 +220,36 @@ def test_the_transient_blocks_are_the_whole_histories_in_order():
     assert [(rows.start, rows.stop) for rows, _ in parts] == [(0, 64), (64, 128), (128, 150)]
 
 
+@pytest.mark.parametrize("contact_ratio", [0.25, 1 / 3, 0.5, 2 / 3, 0.8, 1.0])
+def test_the_jumping_load_is_the_fourier_series_of_its_half_sine_pulse_train(contact_ratio):
+    # The pulse train itself (mean force = weight), sampled over one period, against the series' terms by FFT.
+    weight, f, n = 700.0, 2.5, 1 << 14
+    t = np.arange(n) / (n * f)
+    t_p = contact_ratio / f
+    pulses = np.where(t < t_p, weight * np.pi / (2 * contact_ratio) * np.sin(np.pi * t / t_p), 0.0)
+    spectrum = np.fft.rfft(pulses) / n
+    load = HarmonicLoad.jumping("jump", weight_n=weight, frequency_hz=f, contact_ratio=contact_ratio, n_harmonics=6)
+    assert spectrum[0].real == pytest.approx(weight, rel=1e-6)  # the mean is the weight
+    # Each harmonic's amplitude and phase: the sampled pulse's DFT to O(1/n^2) (its kinks), phases where it is not 0.
+    np.testing.assert_allclose(load.amplitudes_n, 2 * np.abs(spectrum[1:7]), rtol=0, atol=1e-4 * weight)
+    series = weight + load.force(t)
+    direct = weight + sum(2 * np.real(spectrum[k] * np.exp(2j * np.pi * k * f * t)) for k in range(1, 7))
+    np.testing.assert_allclose(series, direct, rtol=0, atol=1e-3 * weight)
+    assert "half-sine pulses" in load.source
+
+
+def test_the_jumping_factors_of_two_thirds_contact_are_the_closed_form():
+    from hsiloop.serviceability import half_sine_pulse_factors
+
+    # |2 cos(n pi a) / (1 - (2 n a)^2)| at a = 2/3: 9/7, 9/55, 2/15 (the low-impact jumping factors).
+    factors, _ = half_sine_pulse_factors(2 / 3, 3)
+    np.testing.assert_allclose(factors, [9 / 7, 9 / 55, 2 / 15], rtol=1e-12)
+    # At 2 n a = 1 the limit pi / 2, and the force is a continuous contact at a = 1.
+    assert half_sine_pulse_factors(0.5, 1)[0][0] == pytest.approx(np.pi / 2, rel=1e-12)
+    with pytest.raises(HsiloopError, match="contact_ratio must be in"):
+        half_sine_pulse_factors(1.5, 3)
+
+
 def test_an_unstable_draw_has_no_transient_response():
     loop = configuration_a()
     theta = loop.values.copy()

@@ -56,6 +56,21 @@ n_draws = 300
 """
 
 
+JUMPING = """
+[[serviceability]]
+name = "jumping"
+models = ["PI"]
+weight_n = 700.0
+contact_ratio = 0.5
+n_harmonics = 3
+pacing_hz = [1.5, 2.8]
+measure = "weighted_rms"
+limit_m_s2 = 0.5
+n_draws = 200
+source = "contact ratio of high-impact jumping (test)"
+"""
+
+
 def _heel_drop(folder, rate_hz=1000.0):
     """A 50 ms, 1.5 kN half-sine (a heel drop), as two columns: time, force."""
     t = np.arange(0, 0.3, 1 / rate_hz)
@@ -69,7 +84,7 @@ def test_load_cases_run_from_the_command_line_checkpoint_and_resume(tmp_path):
 
     study = _study(tmp_path)
     _heel_drop(tmp_path)
-    study.write_text(study.read_text() + WALKING.format(limit=0.5) + HEEL_DROP + RESPONSE_FACTOR)
+    study.write_text(study.read_text() + WALKING.format(limit=0.5) + HEEL_DROP + RESPONSE_FACTOR + JUMPING)
     out = tmp_path / "out"
     assert main(["serviceability", str(study), "--out", str(out), "--quiet", "--workers", "1"]) == 0
     summary = json.loads((out / "summary.json").read_text())
@@ -91,6 +106,10 @@ def test_load_cases_run_from_the_command_line_checkpoint_and_resume(tmp_path):
     r = factor["models"]["PI"]["occupied"]
     assert r["median"] == pytest.approx(pi["occupied"]["median"] / 0.005, rel=0.01)
     assert r["interval_95"][0] > 4.0 and r["verdict"] == "exceeds"
+    # Jumping at contact ratio 0.5: harmonic 1's factor pi / 2 against walking's 0.4, the response the larger.
+    jumping = cases["jumping"]
+    assert "half-sine pulses, contact ratio 0.5" in jumping["source"] and "(test)" in jumping["source"]
+    assert jumping["models"]["PI"]["occupied"]["median"] > pi["occupied"]["median"]
     heel = cases["heel drop"]["models"]["PI"]
     assert heel["occupied"]["median"] > 0 and heel["mass_only"]["median"] > heel["occupied"]["median"]
     files = summary["studies"]["tiny"]["files"]["figures"]
@@ -140,10 +159,27 @@ def test_bad_load_cases_are_one_line_naming_the_key(tmp_path, old, new, message)
     ],
 )
 def test_bad_response_factor_cases_are_one_line_naming_the_key(tmp_path, old, new, message):
+    _bad_case(tmp_path, RESPONSE_FACTOR.replace(old, new), message)
+
+
+@pytest.mark.parametrize(
+    "old, new, message",
+    [
+        ("n_harmonics = 3", "n_harmonics = 3\nfactors = [0.4]", r"contact_ratio.*factors or contact_ratio, not both"),
+        ("n_harmonics = 3", "n_harmonics = 3\nphases_rad = [0.1, 0.2, 0.3]", r"phases_rad.*follow from contact_ratio"),
+        ("contact_ratio = 0.5", "contact_ratio = 1.5", r"contact_ratio.*1"),
+        ("contact_ratio = 0.5\n", "", r"factors.*is needed by a harmonic load"),
+    ],
+)
+def test_bad_jumping_cases_are_one_line_naming_the_key(tmp_path, old, new, message):
+    _bad_case(tmp_path, JUMPING.replace(old, new), message)
+
+
+def _bad_case(tmp_path, case, message):
     from hsiloop.study import load_study
 
     study = _study(tmp_path)
-    study.write_text(study.read_text() + RESPONSE_FACTOR.replace(old, new))
+    study.write_text(study.read_text() + case)
     with pytest.raises(HsiloopError, match=message):
         load_study(study)
 

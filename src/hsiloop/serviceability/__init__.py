@@ -5,10 +5,11 @@ MTVV and VDV; the response factor against the base curve and its limits by floor
 the steady-state, periodic and transient responses of any accelerance; periodic loads as Fourier series
 (:class:`HarmonicLoad`, the factors the user's) and transient ones (:class:`TransientLoad`); and the check
 of a load case over posterior draws against a limit, with the probability of exceeding it and the
-occupants-as-masses case beside it (:func:`serviceability_check`, :func:`transient_check`). The study
+occupants-as-masses case beside it (:func:`serviceability_check`, :func:`transient_check`). Jumping is
+shipped as the half-sine pulse train's harmonics (:meth:`HarmonicLoad.jumping`), a derivation. The study
 file's ``[[serviceability]]`` and ``hsiloop serviceability`` run it on calibrated models. Not shipped: the
-guides' load factors (UK NA to BS EN 1991-2, IStructE 2008), which could not be checked here against the
-published documents; a study gives its own and cites them.
+guides' tabulated load factors and crowd rules (UK NA to BS EN 1991-2, IStructE 2008), which could not be
+checked here against the published documents; a study gives its own and cites them.
 """
 
 from .check import (
@@ -32,7 +33,7 @@ from .limits import (
     response_factor,
     response_factor_limit,
 )
-from .loads import HarmonicLoad, TransientLoad
+from .loads import HarmonicLoad, TransientLoad, half_sine_pulse_factors, jumping_source
 from .measures import mtvv, rms, running_rms, vdv
 from .response import harmonic_acceleration, periodic_acceleration, transient_acceleration, transient_blocks
 from .weighting import WEIGHTINGS, Weighting, apply_weighting, weighting_response
@@ -53,7 +54,9 @@ __all__ = [
     "Weighting",
     "apply_weighting",
     "exceedance",
+    "half_sine_pulse_factors",
     "harmonic_acceleration",
+    "jumping_source",
     "load_response",
     "mass_only",
     "measure_unit",

@@ -6,9 +6,20 @@ and ``alpha_k`` the dynamic load factor of harmonic ``k``. The design guides
 give the factors (and, for crowds, how they are reduced for coordination):
 the UK National Annex to BS EN 1991-2 for walking and jogging, the IStructE
 (2008) grandstand guidance for jumping and bobbing. Those tables are not
-shipped yet (their numbers could not be checked against the published
+shipped (their curves and tables could not be checked against the published
 documents here); a user gives the factors of the guide that applies, with
 its name in ``source``, and every check reports it.
+
+One load model is shipped because it is a derivation, not a table: jumping
+as a train of half-sine pulses (Bachmann and Ammann, *Vibrations in
+structures induced by man and machines*, IABSE 1987; the model behind the
+jumping loads of BS 6399-1 and of the grandstand guidance). Each jump presses
+on the floor for a share ``a`` of the period (the contact ratio) with
+``G k_p sin(pi t / t_p)``, ``k_p = pi / (2 a)`` so that the mean force is the
+weight; its harmonics have the factors ``|2 cos(n pi a) / (1 - (2 n a)^2)|``
+(:func:`half_sine_pulse_factors`, checked against the FFT of the pulse train).
+The contact ratio is the user's (and the guide's) choice; a crowd's loss of
+coordination is not in it.
 """
 
 from __future__ import annotations
@@ -21,7 +32,65 @@ from numpy.typing import NDArray
 
 from ..errors import HsiloopError
 
-__all__ = ["HarmonicLoad", "TransientLoad"]
+__all__ = ["HarmonicLoad", "TransientLoad", "half_sine_pulse_factors", "jumping_source"]
+
+
+def jumping_source(contact_ratio: float) -> str:
+    """The jumping load model's citation, as loads and reports give it.
+
+    Parameters
+    ----------
+    contact_ratio : float
+        The half-sine pulse train's contact ratio.
+
+    Returns
+    -------
+    str
+    """
+    return f"half-sine pulses, contact ratio {float(contact_ratio):g} (Bachmann and Ammann 1987)"
+
+
+def half_sine_pulse_factors(contact_ratio: float, n_harmonics: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Dynamic load factors and phases of a train of half-sine pulses of mean 1 (a person jumping).
+
+    Parameters
+    ----------
+    contact_ratio : float
+        The share of each period in contact with the floor, 0 < a <= 1
+        (t_p / T_p; with 1 the force never leaves the floor).
+    n_harmonics : int
+        Harmonics returned, 1 or more.
+
+    Returns
+    -------
+    factors : ndarray, shape (n_harmonics,)
+        Harmonic n's amplitude over the weight, ``|2 cos(n pi a) / (1 - (2 n a)^2)|`` (pi / 2 where
+        ``2 n a = 1``).
+    phases_rad : ndarray, shape (n_harmonics,)
+        Their phases in the sine series of :class:`HarmonicLoad`, with the pulse starting at t = 0.
+
+    Examples
+    --------
+    >>> factors, _ = half_sine_pulse_factors(0.5, 3)
+    >>> [round(float(f), 4) for f in factors]
+    [1.5708, 0.6667, 0.0]
+    """
+    a = float(contact_ratio)
+    if not (np.isfinite(a) and 0.0 < a <= 1.0):
+        raise HsiloopError(f"half_sine_pulse_factors: contact_ratio must be in (0, 1], received {contact_ratio!r}")
+    if not (isinstance(n_harmonics, (int, np.integer)) and n_harmonics >= 1):
+        raise HsiloopError(f"half_sine_pulse_factors: n_harmonics must be an integer >= 1, received {n_harmonics!r}")
+    n = np.arange(1, int(n_harmonics) + 1, dtype=float)
+    # The pulse's complex Fourier coefficient over the weight: c_n = k_p w (1 + e^(-i 2 pi n a)) / (w^2 - b^2)
+    # with w = pi / a, b = 2 pi n; where b = w (2 n a = 1) its limit, k_p a / (2 i).
+    k_p, w, b = np.pi / (2 * a), np.pi / a, 2 * np.pi * n
+    resonant = np.isclose(2 * n * a, 1.0, rtol=0.0, atol=1e-12)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        c = np.where(resonant, k_p * a / 2j, k_p * w * (1 + np.exp(-1j * b * a)) / (w**2 - b**2))
+    # 2 Re(c_n e^(i 2 pi n f t)) = 2 |c_n| sin(2 pi n f t + arg c_n + pi / 2).
+    factors = 2 * np.abs(c)
+    phases = np.where(factors > 1e-12, np.angle(c) + np.pi / 2, 0.0)
+    return factors, np.mod(phases + np.pi, 2 * np.pi) - np.pi
 
 
 @dataclass(frozen=True)
@@ -116,6 +185,55 @@ class HarmonicLoad:
             tuple(float(a) * float(weight_n) for a in factors),
             tuple(float(p) for p in phases_rad),
             source,
+        )
+
+    @classmethod
+    def jumping(
+        cls,
+        name: str,
+        *,
+        weight_n: float,
+        frequency_hz: float,
+        contact_ratio: float,
+        n_harmonics: int = 3,
+        source: str = "",
+    ) -> HarmonicLoad:
+        """A person jumping: the half-sine pulse train's harmonics (:func:`half_sine_pulse_factors`).
+
+        Parameters
+        ----------
+        name : str
+            The load case.
+        weight_n : float
+            The person's weight G [N].
+        frequency_hz : float
+            The jumping frequency [Hz].
+        contact_ratio : float
+            The share of each period on the floor (e.g. the guide's for the activity).
+        n_harmonics : int
+            Harmonics kept.
+        source : str
+            Where the contact ratio comes from; the model's own source is added.
+
+        Returns
+        -------
+        HarmonicLoad
+
+        Examples
+        --------
+        >>> load = HarmonicLoad.jumping("jumping", weight_n=700.0, frequency_hz=2.0, contact_ratio=0.5)
+        >>> [round(a, 1) for a in load.amplitudes_n]
+        [1099.6, 466.7, 0.0]
+        """
+        factors, phases = half_sine_pulse_factors(contact_ratio, n_harmonics)
+        model = jumping_source(contact_ratio)
+        return cls.from_factors(
+            name,
+            weight_n=weight_n,
+            frequency_hz=frequency_hz,
+            factors=tuple(factors),
+            phases_rad=tuple(phases),
+            source="; ".join(s for s in (source, model) if s),
         )
 
     @property

@@ -747,6 +747,11 @@ class ServiceabilitySpec:
         A harmonic load's person weight G [N]: harmonic k's amplitude is ``factors[k] * G``.
     factors : tuple of float
         A harmonic load's dynamic load factors, one per harmonic (the guide's; cite it in ``source``).
+    contact_ratio : float, optional
+        Instead of ``factors``, a person jumping: the share of each period on the floor of a half-sine
+        pulse train (:meth:`~hsiloop.serviceability.HarmonicLoad.jumping`), whose harmonics follow.
+    n_harmonics : int
+        The jumping load's harmonics kept.
     phases_rad : tuple of float
         Their phases [rad] (empty: all zero).
     pacing_hz : tuple of float
@@ -785,6 +790,8 @@ class ServiceabilitySpec:
     load: LoadKind = "harmonic"
     weight_n: _Positive | None = None
     factors: tuple[Annotated[float, Field(ge=0)], ...] = ()
+    contact_ratio: Annotated[float, Field(gt=0, le=1)] | None = None
+    n_harmonics: Annotated[int, Field(ge=1, le=50)] = 3
     phases_rad: tuple[float, ...] = ()
     pacing_hz: Annotated[tuple[_Positive, ...], Field(max_length=2)] = ()
     n_pacing: Annotated[int, Field(ge=2, le=2001)] = 41
@@ -814,12 +821,16 @@ class ServiceabilitySpec:
 
     @property
     def cited_source(self) -> str:
-        """``source``, with the shipped limits' own source where the floor use gave the limit."""
-        if self.floor_use is None:
-            return self.source
+        """``source``, with the shipped models' own: the jumping load's, the floor use's limit."""
         from ..serviceability.limits import RESPONSE_FACTOR_SOURCE
+        from ..serviceability.loads import jumping_source
 
-        return "; ".join(s for s in (self.source, f"{self.floor_use}: {RESPONSE_FACTOR_SOURCE}") if s)
+        parts = [self.source]
+        if self.contact_ratio is not None:
+            parts.append(jumping_source(self.contact_ratio))
+        if self.floor_use is not None:
+            parts.append(f"{self.floor_use}: {RESPONSE_FACTOR_SOURCE}")
+        return "; ".join(s for s in parts if s)
 
     @classmethod
     def relation_error(cls, values: Mapping[str, Any]) -> tuple[str, str] | None:
@@ -857,13 +868,28 @@ class ServiceabilitySpec:
                 return other, f"is a response factor's limit; measure {measure!r} needs limit_m_s2"
             return "limit_m_s2", f"is needed by measure {measure!r}, received none"
         if load == "harmonic":
-            for key in ("weight_n", "factors", "pacing_hz"):
+            if values.get("contact_ratio") is not None and values.get("factors"):
+                return (
+                    "contact_ratio",
+                    "gives the jumping load's factors itself; give factors or contact_ratio, not both",
+                )
+            needed = (
+                ("weight_n", "pacing_hz")
+                if values.get("contact_ratio") is not None
+                else ("weight_n", "factors", "pacing_hz")
+            )
+            for key in needed:
                 if not values.get(key):
-                    return key, "is needed by a harmonic load (weight_n, factors, pacing_hz), received none"
+                    return (
+                        key,
+                        "is needed by a harmonic load (weight_n, factors or contact_ratio, pacing_hz), received none",
+                    )
             pacing = values["pacing_hz"]
             if len(pacing) == 2 and not pacing[0] < pacing[1]:
                 return "pacing_hz", f"expected one frequency or [low, high] with low < high, received {list(pacing)}"
             phases = values.get("phases_rad", ())
+            if phases and values.get("contact_ratio") is not None:
+                return "phases_rad", "follow from contact_ratio for a jumping load; give none"
             if phases and len(phases) != len(values["factors"]):
                 return "phases_rad", f"expected one phase per factor ({len(values['factors'])}), received {len(phases)}"
             if measure not in ("peak", "rms", "weighted_rms", "response_factor"):

@@ -45,6 +45,15 @@ def _load(spec: ServiceabilitySpec) -> HarmonicLoad | TransientLoad:
         return TransientLoad.from_array(
             spec.name, np.asarray(spec.force_n), float(spec.sampling_rate_hz or 0.0), source=spec.source
         )
+    if spec.contact_ratio is not None:
+        return HarmonicLoad.jumping(
+            spec.name,
+            weight_n=float(spec.weight_n or 0.0),
+            frequency_hz=spec.pacing_hz[0],
+            contact_ratio=spec.contact_ratio,
+            n_harmonics=spec.n_harmonics,
+            source=spec.source,
+        )
     return HarmonicLoad.from_factors(
         spec.name,
         weight_n=float(spec.weight_n or 0.0),
