@@ -68,7 +68,7 @@ def replicate(index: int, n_persons: int) -> dict:
     )
     prior = structure_prior_from(empty).merged(thesis_priors("table_4_3", "occupant1", ["kp", "ti"]))
     truths = np.exp(MEAN + SD * rng.standard_normal((n_persons, 2)))
-    draws, noise, failed, unconverged = [], [], 0, 0
+    draws, noise, failed, unconverged, persons = [], [], 0, 0, []
     likelihood_settings = None
     for p, (kp, ti) in enumerate(truths):
         loop = ClosedLoop(structure, [PI(kp=float(kp), ti=float(ti))])
@@ -88,6 +88,17 @@ def replicate(index: int, n_persons: int) -> dict:
         samples = result.samples()
         columns = [result.names.index(f"occupant1.{k}") for k in ("kp", "ti")]
         draws.append(samples[:, columns])
+        # Each person's truth and posterior in the population's space (log kp, log ti), to read a miss by.
+        logs = np.log(samples[:, columns])
+        persons.append(
+            {
+                "truth_log": np.log([kp, ti]).tolist(),
+                "mean_log": logs.mean(axis=0).tolist(),
+                "sd_log": logs.std(axis=0).tolist(),
+                "interval_95_log": np.percentile(logs, [2.5, 97.5], axis=0).T.tolist(),
+                "converged": bool(result.convergence.converged),
+            }
+        )
         # The lab's error model (sigma and the between-hit scales), drawn jointly: a new pair's records share it.
         scales = result.hit_scales.reshape(-1, result.hit_scales.shape[2])
         noise.append(np.column_stack([samples[:, -1], scales]))
@@ -126,6 +137,9 @@ def replicate(index: int, n_persons: int) -> dict:
     check = posterior_predictive(likelihood, samples, rng, n_draws=n, hit_scales=errors[:, 1:])
     return {
         "covered": covered,
+        "intervals": {name: {k: list(v) for k, v in kinds.items()} for name, kinds in intervals.items()},
+        "truth": {"mean": MEAN.tolist(), "sd": SD.tolist()},
+        "person_details": persons,
         "pair_coverage": float(check.coverage),
         "failed": failed,
         "unconverged": unconverged,
