@@ -68,7 +68,7 @@ def replicate(index: int, n_persons: int) -> dict:
     )
     prior = structure_prior_from(empty).merged(thesis_priors("table_4_3", "occupant1", ["kp", "ti"]))
     truths = np.exp(MEAN + SD * rng.standard_normal((n_persons, 2)))
-    draws, noise, failed, unconverged, persons = [], [], 0, 0, []
+    draws, noise, failed, unconverged, persons, priors = [], [], 0, 0, [], []
     likelihood_settings = None
     for p, (kp, ti) in enumerate(truths):
         loop = ClosedLoop(structure, [PI(kp=float(kp), ti=float(ti))])
@@ -88,6 +88,7 @@ def replicate(index: int, n_persons: int) -> dict:
         samples = result.samples()
         columns = [result.names.index(f"occupant1.{k}") for k in ("kp", "ti")]
         draws.append(samples[:, columns])
+        priors.append(result.prior.marginal_log_density(["occupant1.kp", "occupant1.ti"]))
         # Each person's truth and posterior in the population's space (log kp, log ti), to read a miss by.
         logs = np.log(samples[:, columns])
         persons.append(
@@ -103,13 +104,21 @@ def replicate(index: int, n_persons: int) -> dict:
         scales = result.hit_scales.reshape(-1, result.hit_scales.shape[2])
         noise.append(np.column_stack([samples[:, -1], scales]))
         likelihood_settings = result.likelihood
-    population = fit_population(PI(), draws, rng=rng)
+    # Each person's box prior (flat in kp and ti, so proportional to theta in log space) divided out of the
+    # posterior; the earlier reading, the posteriors taken as the likelihoods, is kept beside it.
+    population = fit_population(PI(), draws, rng=rng, prior_log_density=priors)
+    naive = fit_population(PI(), draws, rng=np.random.default_rng(19_000 + index))
+
+    def coverage(fitted) -> dict[str, bool]:
+        iv = fitted.intervals()
+        return {
+            f"{kind} {name}": bool(iv[name][kind][0] <= truth <= iv[name][kind][1])
+            for j, name in enumerate(("kp", "ti"))
+            for kind, truth in (("mean", MEAN[j]), ("sd", SD[j]))
+        }
+
     intervals = population.intervals()
-    covered = {
-        f"{kind} {name}": bool(intervals[name][kind][0] <= truth <= intervals[name][kind][1])
-        for j, name in enumerate(("kp", "ti"))
-        for kind, truth in (("mean", MEAN[j]), ("sd", SD[j]))
-    }
+    covered, covered_naive = coverage(population), coverage(naive)
     # A pair of two new persons from the true population, on the structure together, predicted from the fitted one.
     pair = np.exp(MEAN + SD * rng.standard_normal((2, 2)))
     loop = ClosedLoop(
@@ -137,6 +146,7 @@ def replicate(index: int, n_persons: int) -> dict:
     check = posterior_predictive(likelihood, samples, rng, n_draws=n, hit_scales=errors[:, 1:])
     return {
         "covered": covered,
+        "covered_posterior_as_likelihood": covered_naive,
         "intervals": {name: {k: list(v) for k, v in kinds.items()} for name, kinds in intervals.items()},
         "truth": {"mean": MEAN.tolist(), "sd": SD.tolist()},
         "person_details": persons,
@@ -183,11 +193,17 @@ def main() -> None:
         print("no replicates yet")
         return
     keys = list(results[0]["covered"])
+    # Replicates run before the box prior was divided out (no "covered_posterior_as_likelihood") are that reading.
+    divided = [r for r in results if "covered_posterior_as_likelihood" in r]
+    as_likelihood = [r.get("covered_posterior_as_likelihood", r["covered"]) for r in results]
     print(f"\n{len(results)} replicates of {results[0]['persons']} persons each\n")
-    print("| quantity (transformed space) | 95 % interval contains the truth |")
-    print("|---|---|")
+    print("| quantity (transformed space) | prior divided out | posteriors as likelihoods |")
+    print("|---|---|---|")
     for key in keys:
-        print(f"| population {key} | {np.mean([r['covered'][key] for r in results]):.2f} |")
+        print(
+            f"| population {key} | {sum(r['covered'][key] for r in divided)}/{len(divided)} | "
+            f"{sum(c[key] for c in as_likelihood)}/{len(as_likelihood)} |"
+        )
     pair = [r["pair_coverage"] for r in results]
     print(
         f"\npair predicted from the population: {np.mean(pair):.2f} of its records' points inside the 95 % band "

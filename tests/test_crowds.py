@@ -212,6 +212,34 @@ def test_the_population_intervals_cover_the_known_population_over_replicates():
     assert np.all(hits / 25 >= 0.88), hits / 25
 
 
+def test_a_prior_flat_in_theta_is_divided_out_of_the_people_posteriors():
+    """People calibrated under boxes flat in kp and ti: in log space each posterior is the likelihood times theta,
+    N(centre + S 1, S) for a normal likelihood N(centre, S). Taken as the likelihood, the population mean is
+    biased by about S (0.09 in log ti here); divided out, it covers the truth as the flat-in-log case does."""
+    from hsiloop.crowds import fit_population
+
+    mu, tau = np.array([np.log(35.0), np.log(0.04)]), np.array([0.25, 0.3])
+    sd = np.array([0.1, 0.3])
+    hits, shifts = np.zeros(2), []
+    for rep in range(25):
+        rng = np.random.default_rng(4000 + rep)
+        phi = mu + tau * rng.standard_normal((10, 2))
+        people = [np.exp(rng.normal(p + sd * rng.standard_normal(2) + sd**2, sd, (2000, 2))) for p in phi]
+        flat = fit_population(
+            PI(), people, rng=rng, n_iterations=1500, burn_in=500, prior_log_density=lambda t: np.zeros(len(t))
+        )
+        naive = fit_population(PI(), people, rng=rng, n_iterations=1500, burn_in=500)
+        for j, name in enumerate(flat.names):
+            lo, hi = flat.intervals()[name]["mean"]
+            hits[j] += lo <= mu[j] <= hi
+        shifts.append(np.median(naive.mean_draws, axis=0) - np.median(flat.mean_draws, axis=0))
+    # The shift is S 1 to the draws' Monte Carlo error (2000 draws a person), and the intervals cover.
+    np.testing.assert_allclose(np.mean(shifts, axis=0), sd**2, rtol=0.1)
+    assert np.all(hits / 25 >= 0.88), hits / 25
+    with pytest.raises(HsiloopError, match="fewer than 50 effective draws"):
+        fit_population(PI(), people, rng=rng, prior_log_density=lambda t: 50.0 * np.log(t[:, 1]))
+
+
 def test_crowds_drawn_from_a_population_give_bands_of_modes():
     from hsiloop.crowds import fit_population, predict_crowd
 

@@ -172,6 +172,40 @@ def test_joint_prior_derived_constraint_and_stability():
     assert 0.4 < stable_fraction < 0.6 and err < 0.01
 
 
+def test_the_marginal_of_an_occupant_is_its_blocks_and_derived_priors_alone():
+    from hsiloop.inference import MultivariateNormal
+
+    gamma = Gamma(8.143, 1.429)
+    names = ("structure.m", "structure.k", "occupant1.m", "occupant1.k", "sigma")
+    prior = JointPrior(
+        names,
+        {
+            ("structure.m", "structure.k"): MultivariateNormal(np.array([350.0, 4e5]), np.diag([25.0, 1e8])),
+            "occupant1.m": Normal(72, 1),
+            "occupant1.k": Uniform(100, 1e5),
+            "sigma": InverseGamma(3.0, 1.0),
+        },
+        derived=[natural_frequency_prior("occupant1.k", "occupant1.m", gamma)],
+    )
+    marginal = prior.marginal_log_density(["occupant1.m", "occupant1.k"])
+    theta = np.array([[72.0, 2000.0], [70.0, 5e4]])
+    expected = Normal(72, 1).log_pdf(theta[:, :1]) + Uniform(100, 1e5).log_pdf(theta[:, 1:])
+    expected = expected + gamma.log_pdf(np.sqrt(theta[:, 1] / theta[:, 0]))
+    np.testing.assert_allclose(marginal(theta), expected, rtol=1e-12)
+    # The joint is the marginal plus the rest: the difference does not depend on the occupant's values.
+    full = np.array([[350.0, 4e5, *theta[0], 0.1], [350.0, 4e5, *theta[1], 0.1]])
+    diff = prior.log_density(full) - marginal(theta)
+    assert diff[0] == pytest.approx(diff[1], rel=1e-12)
+    # A block over the structure and the occupant ties them: no marginal.
+    tied = JointPrior(
+        ("structure.k", "occupant1.k"),
+        {("structure.k", "occupant1.k"): MultivariateNormal(np.zeros(2), np.eye(2))},
+    )
+    assert tied.marginal_log_density(["occupant1.k"]) is None
+    with pytest.raises(HsiloopError, match="unknown parameter"):
+        prior.marginal_log_density(["occupant2.k"])
+
+
 def test_derived_natural_frequency_prior():
     names = ("occupant1.m", "occupant1.k")
     gamma = Gamma(8.143, 1.429)

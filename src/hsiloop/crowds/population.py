@@ -4,14 +4,22 @@ Each person i has occupant parameters theta_i; in a transformed space
 (log for parameters every draw has positive, else as they are) phi_i =
 g(theta_i) is drawn from the population N(mu, diag(tau^2)). The first stage is
 each person's calibration (their posterior draws); the second approximates
-each posterior in the transformed space by a normal N(m_i, S_i) (its draws'
-mean and covariance: valid where the calibration's prior is locally flat, as
-Table 4.3's wide boxes are) and samples
+each person's likelihood in the transformed space by a normal N(m_i, S_i) and
+samples
 
     m_i | phi_i ~ N(phi_i, S_i),   phi_i ~ N(mu, diag(tau^2)),
     mu flat,   tau_d ~ Uniform(0, 10)  (Gelman 2006: for five or more people)
 
-by Gibbs sampling, every conditional exact and vectorised over chains:
+The likelihood is the posterior over the prior the person was calibrated
+under (Lunn et al. 2013's two stages): with ``prior_log_density``, m_i and S_i
+are the mean and covariance of the draws weighted by 1 / prior in the
+transformed space. A box that is flat in theta is not flat in log theta (its
+density there is proportional to theta): taking such a posterior as the
+likelihood shifts each person by about S_i towards larger values. Without
+``prior_log_density`` the draws' own moments are used, as for a prior flat
+in the transformed space.
+
+The second stage is sampled by Gibbs sampling, every conditional exact and vectorised over chains:
 phi_i normal, mu normal, tau_d^2 inverse-gamma truncated at 10^2. The draws of
 (mu, tau) carry the population's own uncertainty into every unseen person
 and crowd drawn from it.
@@ -22,7 +30,7 @@ closed-form; a PPL (PyMC, NumPyro) would be a heavy dependency for it.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -103,6 +111,7 @@ def fit_population(
     n_chains: int = 8,
     n_iterations: int = 3000,
     burn_in: int = 1000,
+    prior_log_density: Callable[[NDArray], NDArray] | Sequence[Callable[[NDArray], NDArray]] | None = None,
 ) -> Population:
     """Infer a population from several people's posterior draws of one occupant model's parameters.
 
@@ -115,6 +124,11 @@ def fit_population(
     rng : numpy.random.Generator
     n_chains, n_iterations, burn_in : int
         The Gibbs sampler's chains and length; draws after ``burn_in`` are kept.
+    prior_log_density : callable or sequence of callables, optional
+        The log density (up to a constant) of the prior the people were calibrated under, at an
+        array of occupant parameters (n, n_params) -> (n,), one for all or one per person
+        (``JointPrior.marginal_log_density``): divided out of each posterior (above). For Table 4.3's
+        uniform boxes a constant, e.g. ``lambda theta: np.zeros(len(theta))``.
 
     Returns
     -------
@@ -141,8 +155,30 @@ def fit_population(
     log_scale = tuple(bool(all(np.all(d[:, j] > 0) for d in draws)) for j in range(len(names)))
     logs = np.array(log_scale)
     phi_draws = [np.where(logs, np.log(np.where(logs, d, 1.0)), d) for d in draws]
-    m = np.array([p.mean(axis=0) for p in phi_draws])  # (n, p)
-    s = np.array([np.atleast_2d(np.cov(p, rowvar=False)) for p in phi_draws])  # (n, p, p)
+    weights = [np.ones(d.shape[0]) for d in draws]
+    priors = [prior_log_density] * len(draws) if callable(prior_log_density) else prior_log_density
+    if priors is not None:
+        if len(priors) != len(draws):
+            raise HsiloopError(
+                f"fit_population: prior_log_density must be one callable or one per person ({len(draws)}), "
+                f"received {len(priors)}"
+            )
+        # The posterior over the prior in the transformed space: log pi_phi = log pi_theta + sum of the log columns.
+        for i, (d, p, prior) in enumerate(zip(draws, phi_draws, priors)):
+            log_prior = np.asarray(prior(d), dtype=float).reshape(-1) + p[:, logs].sum(axis=1)
+            if log_prior.shape != (d.shape[0],) or not np.all(np.isfinite(log_prior)):
+                raise HsiloopError(
+                    f"fit_population: prior_log_density must be finite at person {i}'s draws, one value per draw"
+                )
+            w = np.exp(-(log_prior - log_prior.min()))
+            weights[i] = w / w.sum()
+            if 1.0 / np.sum(weights[i] ** 2) < 50:
+                raise HsiloopError(
+                    f"fit_population: person {i}'s draws carry fewer than 50 effective draws once the prior is "
+                    "divided out; the prior is too informative for this two-stage approximation"
+                )
+    m = np.array([np.average(p, axis=0, weights=w) for p, w in zip(phi_draws, weights)])  # (n, p)
+    s = np.array([np.atleast_2d(np.cov(p, rowvar=False, aweights=w)) for p, w in zip(phi_draws, weights)])
     s_inv = np.linalg.inv(s)
     n, dim = m.shape
     # Start every chain at the people's means and their spread.

@@ -378,6 +378,53 @@ class JointPrior:
         theta = self._check(theta)
         return self._extra_log_density(theta, self.block_log_density(theta))
 
+    def marginal_log_density(self, names: Sequence[str]) -> Callable[[NDArray], NDArray] | None:
+        """The log density of the prior of ``names`` alone, where it factorises from the other parameters.
+
+        The blocks and derived priors over ``names`` only; constraints and the
+        stability condition (indicators) are left out, so it is the marginal up
+        to a constant inside their support.
+
+        Parameters
+        ----------
+        names : sequence of str
+            Parameters of this prior (e.g. one occupant's).
+
+        Returns
+        -------
+        callable or None
+            ``f(theta)`` for an array (n, len(names)) in the order of ``names``; None where a block or
+            a derived prior ties them to other parameters.
+        """
+        names = tuple(names)
+        unknown = [n for n in names if n not in self.names]
+        if unknown:
+            raise HsiloopError(f"JointPrior.marginal_log_density: unknown parameter(s) {', '.join(unknown)}")
+        wanted, position = set(names), {n: i for i, n in enumerate(names)}
+        blocks = []
+        for cols, dist in self._columns:
+            keys = [self.names[c] for c in cols]
+            if set(keys) <= wanted:
+                blocks.append(([position[k] for k in keys], dist))
+            elif set(keys) & wanted:
+                return None
+        derived = [d for d in self.derived if set(d.parameters) <= wanted]
+        if any(set(d.parameters) & wanted and not set(d.parameters) <= wanted for d in self.derived):
+            return None
+
+        def log_density(theta: NDArray) -> NDArray:
+            theta = np.atleast_2d(np.asarray(theta, dtype=float))
+            out = np.zeros(theta.shape[0])
+            for cols, dist in blocks:
+                out += dist.log_pdf(theta[:, cols])
+            named = {n: theta[:, i] for i, n in enumerate(names)}
+            with np.errstate(invalid="ignore", divide="ignore"):
+                for d in derived:
+                    out += d.distribution.log_pdf(np.asarray(d.function(named), dtype=float))
+            return out
+
+        return log_density
+
     def sample_blocks(self, rng: np.random.Generator, n: int) -> NDArray:
         """Draws from the product of the block distributions alone."""
         theta = np.empty((n, self.dim))

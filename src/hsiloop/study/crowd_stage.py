@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import logging
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -15,6 +17,8 @@ from .config import CrowdSpec
 from .prepare import PreparedStudy, build_occupant
 
 __all__ = ["CrowdResult", "crowd_structure", "run_crowd"]
+
+logger = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -80,6 +84,12 @@ def _occupant_draws(prepared: PreparedStudy, name: str, result: UpdateResult) ->
     return result.samples()[:, columns]
 
 
+def _occupant_prior(prepared: PreparedStudy, name: str, result: UpdateResult) -> Callable[[NDArray], NDArray] | None:
+    """The log density of the prior a candidate's occupant was calibrated under, or None (see fit_population)."""
+    prefix = prepared.models[name].spec.occupant_name + "."
+    return result.prior.marginal_log_density([n for n in result.names if n.startswith(prefix)])
+
+
 def run_crowd(prepared: PreparedStudy, inputs: dict, seed: int) -> CrowdResult:
     """Predict the crowd of ``[crowd]`` from the calibrated models in ``inputs`` (their stage values).
 
@@ -119,8 +129,20 @@ def run_crowd(prepared: PreparedStudy, inputs: dict, seed: int) -> CrowdResult:
             return np.tile(draws[picks[draw]], (n, 1))
     else:
         kind = build_occupant(prepared.models[spec.population[0]].spec.occupant)
+        # Each person's calibration prior is divided out of their posterior (Lunn et al.'s two stages), where
+        # it factorises from the structure's; else the posteriors are taken as the likelihoods.
+        found = [_occupant_prior(prepared, n, inputs[f"model/{n}"]) for n in spec.population]
+        priors = [p for p in found if p is not None]
+        if len(priors) < len(found):
+            logger.warning(
+                "crowd: a person's occupant prior is tied to other parameters; the population takes their "
+                "posteriors as likelihoods"
+            )
         population = fit_population(
-            kind, [_occupant_draws(prepared, n, inputs[f"model/{n}"]) for n in spec.population], rng=rng
+            kind,
+            [_occupant_draws(prepared, n, inputs[f"model/{n}"]) for n in spec.population],
+            rng=rng,
+            prior_log_density=priors if len(priors) == len(found) else None,
         )
         who = f"people of the population fitted to {', '.join(spec.population)}, one population draw per crowd"
 
