@@ -11,7 +11,7 @@ replicates whose 95 % HPD intervals of the occupied mode's frequency and damping
 truth (issue 10, section 5: at least 88 %), and the failed fits.
 
     python benchmarks/occupant_recovery.py [--replicates 20] [--occupants PI PID body mass] [--test frequency_drift=0]
-                                           [--between-hits gain_and_drift] [--noise-floor 1e-3] [--out DIR]
+                                           [--between-hits gain_and_drift] [--noise-floor 1e-3] [--out DIR] [--jobs 2]
 
 With ``--out`` each replicate is cached as JSON (a stopped run continues) and the table is printed from
 whatever is there.
@@ -21,9 +21,15 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import time
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import replace
+from functools import partial
 from pathlib import Path
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")  # one replicate per core: BLAS threads would only contend
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import arviz as az
 import numpy as np
@@ -95,6 +101,19 @@ def replicate(kind: str, seed: int, settings: UpdateSettings = SETTINGS) -> tupl
     return bool(f_lo <= f_true <= f_hi), bool(z_lo <= z_true <= z_hi), note
 
 
+def _run(job: tuple[str, int], *, settings: UpdateSettings, out: Path | None, overrides: dict) -> dict:
+    """One replicate, cached in ``out`` when given."""
+    kind, seed = job
+    TEST_OVERRIDES.update(overrides)  # worker processes do not inherit main()'s assignments under spawn
+    start = time.perf_counter()
+    f_ok, z_ok, note = replicate(kind, seed, settings)
+    entry = {"frequency": f_ok, "damping": z_ok, "note": note, "seconds": time.perf_counter() - start}
+    if out is not None:
+        (out / f"{kind}_{seed}.json").write_text(json.dumps(entry))
+    print(f"{kind} seed {seed}: {entry}", flush=True)
+    return entry
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--replicates", type=int, default=20)
@@ -110,6 +129,7 @@ def main() -> None:
     parser.add_argument("--noise-floor", type=float, default=SETTINGS.noise_floor)
     parser.add_argument("--max-iterations", type=int, default=None, help="the cap on iterations per chain")
     parser.add_argument("--out", default=None, help="a folder caching each replicate (JSON)")
+    parser.add_argument("--jobs", type=int, default=1, help="replicates run at once, one process each")
     args = parser.parse_args()
     settings = replace(
         SETTINGS, between_hits=args.between_hits, noise_floor=args.noise_floor, max_iterations=args.max_iterations
@@ -118,22 +138,22 @@ def main() -> None:
     out = Path(args.out) if args.out else None
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
-    rows = {}
-    for kind in args.occupants:
-        results = []
-        for r in range(args.replicates):
-            path = None if out is None else out / f"{kind}_{100 + r}.json"
-            if path is not None and path.exists():
-                results.append(json.loads(path.read_text()))
-                continue
-            start = time.perf_counter()
-            f_ok, z_ok, note = replicate(kind, 100 + r, settings)
-            entry = {"frequency": f_ok, "damping": z_ok, "note": note, "seconds": time.perf_counter() - start}
-            if path is not None:
-                path.write_text(json.dumps(entry))
-            print(f"{kind} seed {100 + r}: {entry}", flush=True)
-            results.append(entry)
-        rows[kind] = results
+    jobs = [(kind, 100 + r) for kind in args.occupants for r in range(args.replicates)]
+    cached = {}
+    for kind, seed in jobs:
+        path = None if out is None else out / f"{kind}_{seed}.json"
+        if path is not None and path.exists():
+            cached[kind, seed] = json.loads(path.read_text())
+    todo = [j for j in jobs if j not in cached]
+    run = partial(_run, settings=settings, out=out, overrides=dict(TEST_OVERRIDES))
+    if args.jobs > 1 and len(todo) > 1:
+        with ProcessPoolExecutor(args.jobs) as pool:
+            for job, entry in zip(todo, pool.map(run, todo)):
+                cached[job] = entry
+    else:
+        for job in todo:
+            cached[job] = run(job)
+    rows = {kind: [cached[kind, seed] for k, seed in jobs if k == kind] for kind in args.occupants}
     print("\n| generating occupant | replicates | frequency covered | damping covered | failed fits | not converged |")
     print("|---|---|---|---|---|---|")
     for kind, results in rows.items():
