@@ -206,6 +206,33 @@ def test_the_shipped_floor_limits_are_the_published_mtvv_limits_over_the_base_cu
         response_factor([0.01, -1.0])
 
 
+def test_a_transient_checks_history_band_is_the_draws_quantiles_at_every_time():
+    from hsiloop.serviceability import HISTORY_AFTER_S
+
+    force, rate = _footfall(500.0)
+    loop = configuration_a()
+    theta = loop.values * (1 + 0.03 * np.random.default_rng(3).standard_normal((120, loop.n_params)))
+    load = TransientLoad.from_array("footfall", force, rate)
+    check = transient_check(loop, load, limit=0.5, theta=theta, measure="mtvv", masses_kg=[72.0])
+    a = transient_acceleration(loop, force, rate, theta=theta, weighting="Wb")
+    kept = len(force) + round(HISTORY_AFTER_S * rate)
+    stride = -(-kept // 1000)  # at most 1000 points kept: every stride-th sample
+    lo, mid, hi = np.percentile(a[:, :kept], [2.5, 50, 97.5], axis=0)[:, ::stride]
+    assert check.history is not None and len(check.history.time_s) == mid.size
+    # The same histories (the transient test above); the quantiles' interpolation rounds alike to 1e-15.
+    for got, expected in ((check.history.lower, lo), (check.history.median, mid), (check.history.upper, hi)):
+        np.testing.assert_allclose(got, expected, rtol=1e-12, atol=1e-15)
+    assert check.history.time_s[1] == pytest.approx(stride / rate)
+    # The mass-only band rings on: at the end of the window it is wider than the occupied one.
+    assert check.mass_only_history is not None
+    end = slice(-50, None)
+    width = np.subtract(check.mass_only_history.upper, check.mass_only_history.lower)[end].mean()
+    assert width > np.subtract(check.history.upper, check.history.lower)[end].mean()
+    # A periodic load's check has none.
+    periodic = serviceability_check(loop, HarmonicLoad("h", 2.0, (100.0,)), limit=1.0, theta=theta)
+    assert periodic.history is None
+
+
 def test_the_transient_blocks_are_the_whole_histories_in_order():
     from hsiloop.serviceability import transient_blocks
 

@@ -112,8 +112,13 @@ def test_load_cases_run_from_the_command_line_checkpoint_and_resume(tmp_path):
     assert jumping["models"]["PI"]["occupied"]["median"] > pi["occupied"]["median"]
     heel = cases["heel drop"]["models"]["PI"]
     assert heel["occupied"]["median"] > 0 and heel["mass_only"]["median"] > heel["occupied"]["median"]
+    history = heel["history"]  # the acceleration band over time, a transient case's only
+    assert len(history["time_s"]) == len(history["occupied"]["median"]) == len(history["mass_only"]["upper"])
+    assert all(lo <= mid <= hi for lo, mid, hi in zip(*(history["occupied"][k] for k in ("lower", "median", "upper"))))
+    assert "history" not in pi
     files = summary["studies"]["tiny"]["files"]["figures"]
-    assert {"serviceability_walking", "serviceability_heel drop"} <= set(files)
+    assert {"serviceability_walking", "serviceability_heel drop", "serviceability_history_heel drop"} <= set(files)
+    assert "serviceability_history_walking" not in files
     report = (out / "report.html").read_text()
     assert "<h3>Serviceability</h3>" in report and "walking: Wb weighted_rms [m/s^2]" in report
     assert "walking R: Wb response_factor against 4" in report

@@ -13,6 +13,7 @@ checked here against the published documents; a study gives its own and cites th
 """
 
 from .check import (
+    HISTORY_AFTER_S,
     MEASURES,
     TRANSIENT_MEASURES,
     VERTICAL_WEIGHTINGS,
@@ -35,11 +36,18 @@ from .limits import (
 )
 from .loads import HarmonicLoad, TransientLoad, half_sine_pulse_factors, jumping_source
 from .measures import mtvv, rms, running_rms, vdv
-from .response import harmonic_acceleration, periodic_acceleration, transient_acceleration, transient_blocks
+from .response import (
+    HistoryBand,
+    harmonic_acceleration,
+    periodic_acceleration,
+    transient_acceleration,
+    transient_blocks,
+)
 from .weighting import WEIGHTINGS, Weighting, apply_weighting, weighting_response
 
 __all__ = [
     "BASE_CURVE_RMS_M_S2",
+    "HISTORY_AFTER_S",
     "MEASURES",
     "RESPONSE_FACTOR_LIMITS",
     "RESPONSE_FACTOR_SOURCE",
@@ -48,6 +56,7 @@ __all__ = [
     "WEIGHTINGS",
     "Exceedance",
     "HarmonicLoad",
+    "HistoryBand",
     "LoadResponse",
     "ServiceabilityCheck",
     "TransientLoad",

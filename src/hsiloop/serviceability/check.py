@@ -39,10 +39,11 @@ from ..models import ClosedLoop, Mass, TransferModel
 from .limits import response_factor
 from .loads import HarmonicLoad, TransientLoad
 from .measures import mtvv, vdv
-from .response import transient_blocks
+from .response import HistoryBand, transient_blocks
 from .weighting import WEIGHTINGS, weighting_response
 
 __all__ = [
+    "HISTORY_AFTER_S",
     "MEASURES",
     "TRANSIENT_MEASURES",
     "VERTICAL_WEIGHTINGS",
@@ -63,6 +64,10 @@ MEASURES = ("peak", "rms", "weighted_rms", "response_factor")
 TRANSIENT_MEASURES = ("peak", "mtvv", "vdv", "response_factor")
 #: The weightings of vertical vibration, which the response factor's base curve is for.
 VERTICAL_WEIGHTINGS = ("Wb", "Wk")
+#: How long after a transient force its checks keep the draws' history band [s].
+HISTORY_AFTER_S = 3.0
+#: Points of a history band kept at most.
+_HISTORY_POINTS = 1000
 
 
 @dataclass(frozen=True)
@@ -261,6 +266,9 @@ class ServiceabilityCheck:
         The occupied model's distribution against the limit.
     mass_only : Exceedance or None
         The same load with the occupants as their masses.
+    history, mass_only_history : HistoryBand or None
+        A transient load's (weighted) acceleration over the draws, from the force's start to
+        :data:`HISTORY_AFTER_S` after its end: occupied, and with the occupants as masses.
     """
 
     load: HarmonicLoad | TransientLoad
@@ -268,6 +276,8 @@ class ServiceabilityCheck:
     weighting: str | None
     occupied: Exceedance
     mass_only: Exceedance | None
+    history: HistoryBand | None = None
+    mass_only_history: HistoryBand | None = None
 
     def text(self) -> str:
         """The check in words, as the report prints it.
@@ -388,9 +398,9 @@ def serviceability_check(
     ServiceabilityCheck
     """
 
-    def values(m: TransferModel, draws: ArrayLike | None) -> NDArray[np.float64]:
+    def values(m: TransferModel, draws: ArrayLike | None) -> tuple[NDArray[np.float64], None]:
         response = load_response(m, load, theta=draws, pacing_hz=pacing_hz, weighting=weighting, measure=measure)
-        return response.measure(measure)
+        return response.measure(measure), None
 
     return _checked("serviceability_check", model, theta, masses_kg, values, load, measure, weighting, limit, risk)
 
@@ -447,18 +457,24 @@ def transient_check(
         )
     rate = load.sampling_rate_hz
 
-    def values(m: TransferModel, draws: ArrayLike | None) -> NDArray[np.float64]:
+    def values(m: TransferModel, draws: ArrayLike | None) -> tuple[NDArray[np.float64], HistoryBand]:
         # A block of draws' histories at a time: together they can be gigabytes (minutes of ring-down).
-        blocks, n_draws, _, _ = transient_blocks(
+        blocks, n_draws, n_samples, _ = transient_blocks(
             m, load.force_n, rate, theta=draws, ring_down_s=ring_down_s, weighting=weighting
         )
-        out = np.empty(n_draws)
+        kept = min(n_samples, len(load.force_n) + round(HISTORY_AFTER_S * rate))
+        out, start = np.empty(n_draws), np.empty((n_draws, kept))
         for rows, a in blocks:
+            start[rows] = a[:, :kept]
             if measure == "peak":
                 out[rows] = np.max(np.abs(a), axis=1)
             else:
                 out[rows] = vdv(a, rate) if measure == "vdv" else mtvv(a, rate)
-        return response_factor(out) if measure == "response_factor" else out
+        # The band at every sample, then every k-th kept (at most _HISTORY_POINTS: a figure's, not a record's).
+        stride = max(1, -(-kept // _HISTORY_POINTS))
+        band = HistoryBand.of(start, rate)
+        band = HistoryBand(*(v[::stride] for v in (band.time_s, band.lower, band.median, band.upper)))
+        return (response_factor(out) if measure == "response_factor" else out), band
 
     return _checked("transient_check", model, theta, masses_kg, values, load, measure, weighting, limit, risk)
 
@@ -468,7 +484,7 @@ def _checked(
     model: TransferModel,
     theta: ArrayLike | None,
     masses_kg: Sequence[float] | None,
-    values: Callable[[TransferModel, ArrayLike | None], NDArray[np.float64]],
+    values: Callable[[TransferModel, ArrayLike | None], tuple[NDArray[np.float64], HistoryBand | None]],
     load: HarmonicLoad | TransientLoad,
     measure: str,
     weighting: str | None,
@@ -481,10 +497,14 @@ def _checked(
             f"{caller}: the response factor needs a vertical weighting ({', '.join(VERTICAL_WEIGHTINGS)}): its "
             f"base curve is the vertical one; received {weighting!r}"
         )
-    beside = None
+    beside, beside_history = None, None
     if masses_kg is not None:
         if not isinstance(model, ClosedLoop):
             raise HsiloopError(f"{caller}: the mass-only comparison needs an occupied ClosedLoop")
         bare, bare_theta = mass_only(model, masses_kg, theta)
-        beside = exceedance(values(bare, bare_theta), limit, risk=risk)
-    return ServiceabilityCheck(load, measure, weighting, exceedance(values(model, theta), limit, risk=risk), beside)
+        bare_values, beside_history = values(bare, bare_theta)
+        beside = exceedance(bare_values, limit, risk=risk)
+    occupied, history = values(model, theta)
+    return ServiceabilityCheck(
+        load, measure, weighting, exceedance(occupied, limit, risk=risk), beside, history, beside_history
+    )

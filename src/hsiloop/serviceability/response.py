@@ -8,6 +8,7 @@ structure (``ModalStructure.accelerance``), given as a function of s.
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -17,9 +18,54 @@ from ..errors import HsiloopError
 from ..models import TransferModel
 from .weighting import weighting_response
 
-__all__ = ["harmonic_acceleration", "periodic_acceleration", "transient_acceleration", "transient_blocks"]
+__all__ = [
+    "HistoryBand",
+    "harmonic_acceleration",
+    "periodic_acceleration",
+    "transient_acceleration",
+    "transient_blocks",
+]
 
 Accelerance = Callable[[NDArray[np.complex128]], NDArray[np.complex128]]
+
+
+@dataclass(frozen=True)
+class HistoryBand:
+    """An acceleration time history over posterior draws: its median and central interval at each time.
+
+    Parameters
+    ----------
+    time_s : tuple of float
+        Times from the force's first sample [s].
+    lower, median, upper : tuple of float
+        The draws' quantiles at each time [m/s^2] (2.5 %, 50 %, 97.5 % for a 95 % band).
+    """
+
+    time_s: tuple[float, ...]
+    lower: tuple[float, ...]
+    median: tuple[float, ...]
+    upper: tuple[float, ...]
+
+    @classmethod
+    def of(cls, histories: NDArray[np.float64], sampling_rate_hz: float, *, probability: float = 0.95) -> HistoryBand:
+        """The band of histories (n_draws, n_samples), sampled at ``sampling_rate_hz``.
+
+        Parameters
+        ----------
+        histories : ndarray, shape (n_draws, n_samples)
+        sampling_rate_hz : float
+        probability : float
+            The central interval's probability.
+
+        Returns
+        -------
+        HistoryBand
+        """
+        a = np.atleast_2d(np.asarray(histories, dtype=float))
+        q = 50 * (1 - probability), 50.0, 50 * (1 + probability)
+        lo, mid, hi = np.percentile(a, q, axis=0)
+        t = np.arange(a.shape[1]) / float(sampling_rate_hz)
+        return cls(tuple(t.tolist()), tuple(lo.tolist()), tuple(mid.tolist()), tuple(hi.tolist()))
 
 
 def harmonic_acceleration(

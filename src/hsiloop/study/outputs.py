@@ -431,6 +431,28 @@ def _crowd_modes_figure(crowd: CrowdSummary) -> bytes:
     return png(fig)
 
 
+def _serviceability_history_figure(name: str, case: ServiceabilityCase) -> bytes | None:
+    """A transient case's acceleration over time, each model's median and 95 % band, occupied and as mass only."""
+    rows = [(model, c.history) for model, c in case.models.items() if c.history is not None]
+    if not rows:
+        return None
+    fig, axes = subplots(len(rows), 1, figsize=(7.5, 2.2 * len(rows) + 0.6), dpi=100, squeeze=False, sharex=True)
+    for ax, (model, h) in zip(axes[:, 0], rows):
+        t = np.asarray(h.time_s)
+        for band, color, label in ((h.mass_only, "C3", "mass only"), (h.occupied, "C0", "occupied")):
+            if band is None:
+                continue
+            ax.fill_between(t, band.lower, band.upper, color=color, alpha=0.25, lw=0)
+            ax.plot(t, band.median, color=color, lw=1, label=f"{label} (median, 95 % band)")
+        ax.set_ylabel(plain(f"{case.weighting or ''} a [m/s^2]".strip()))
+        ax.set_title(plain(f"{name}: {model}"), fontsize=9)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8, loc="upper right")
+    axes[-1, 0].set_xlabel("time from the force's start [s]")
+    fig.tight_layout()
+    return png(fig)
+
+
 def _serviceability_figure(name: str, case: ServiceabilityCase) -> bytes | None:
     """Each model's measure (median and 95 % interval), occupied and as mass only, against the limit."""
     rows = list(case.models.items())
@@ -562,6 +584,7 @@ def write_study_outputs(result: StudyResult, summary: StudySummary, folder: Path
         figures["crowd_frf"] = _crowd_frf_figure(summary.crowd)
     for name, case in (summary.serviceability or {}).items():
         figures[f"serviceability_{name}"] = _serviceability_figure(name, case)
+        figures[f"serviceability_history_{name}"] = _serviceability_history_figure(name, case)
     for key, data in figures.items():
         if data is None:
             continue

@@ -51,7 +51,7 @@ from ..inference.tmcmc import TMCMCResult
 from ..inference.update import restore_update_result
 from ..io.checkpoint import read_checkpoint, write_checkpoint
 from ..models import ClosedLoop, TransferModel
-from ..serviceability import Exceedance, HarmonicLoad, ServiceabilityCheck, TransientLoad
+from ..serviceability import Exceedance, HarmonicLoad, HistoryBand, ServiceabilityCheck, TransientLoad
 from .config import GroupSpec
 from .crowd_stage import CrowdResult, run_crowd
 from .prepare import PreparedStudy, build_occupant
@@ -321,7 +321,7 @@ class GroupPrediction:
 _REGISTRY[GroupPrediction.__name__] = GroupPrediction
 
 _REGISTRY[CrowdResult.__name__] = CrowdResult
-for _cls in (ServiceabilityResult, ServiceabilityCheck, Exceedance, HarmonicLoad, TransientLoad):
+for _cls in (ServiceabilityResult, ServiceabilityCheck, Exceedance, HarmonicLoad, TransientLoad, HistoryBand):
     _REGISTRY[_cls.__name__] = _cls
 
 

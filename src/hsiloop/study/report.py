@@ -87,6 +87,11 @@ def _serviceability_section(cases: dict[str, ServiceabilityCase], out_dir: Path,
                 f"<th>verdict</th></tr></thead><tbody>{rows}</tbody></table>"
             ),
             _figure(out_dir, figures.get(f"serviceability_{name}"), f"{name}: the measure against its limit"),
+            _figure(
+                out_dir,
+                figures.get(f"serviceability_history_{name}"),
+                f"{name}: the acceleration over time, median and 95 % band over the draws",
+            ),
         ]
     return out
 

@@ -33,6 +33,7 @@ from .summary_types import (
     Exceedance,
     FailedModel,
     GroupSummary,
+    HistoryBandEntry,
     Interpretation,
     ModelSummary,
     ModeSummary,
@@ -54,6 +55,7 @@ from .summary_types import (
     ServiceabilityModel,
     StructureSummary,
     StudySummary,
+    TransientHistory,
     ValueWithError,
     VerdictSummary,
 )
@@ -356,6 +358,21 @@ def _exceedance_entry(e) -> Exceedance:
     )
 
 
+def _history_entry(check) -> TransientHistory | None:
+    """A transient check's history bands as ``summary.json`` holds them (None for a periodic load)."""
+    if check.history is None:
+        return None
+
+    def band(b) -> HistoryBandEntry:
+        return HistoryBandEntry(lower=b.lower, median=b.median, upper=b.upper)
+
+    return TransientHistory(
+        time_s=check.history.time_s,
+        occupied=band(check.history),
+        mass_only=None if check.mass_only_history is None else band(check.mass_only_history),
+    )
+
+
 def serviceability_summary(result) -> ServiceabilityCase:
     """One load case as ``summary.json`` holds it: per model, the occupied and mass-only checks.
 
@@ -379,6 +396,7 @@ def serviceability_summary(result) -> ServiceabilityCase:
                 occupied=_exceedance_entry(c.occupied),
                 mass_only=None if c.mass_only is None else _exceedance_entry(c.mass_only),
                 text=c.text(),
+                history=_history_entry(c),
             )
             for name, c in result.checks.items()
         },

@@ -32,6 +32,7 @@ __all__ = [
     "Exceedance",
     "FailedModel",
     "GroupSummary",
+    "HistoryBandEntry",
     "Interpretation",
     "ModeSummary",
     "ModelSummary",
@@ -55,6 +56,7 @@ __all__ = [
     "StructureSummary",
     "StudyFilesEntry",
     "StudySummary",
+    "TransientHistory",
     "ValueWithError",
     "VerdictSummary",
 ]
@@ -866,6 +868,38 @@ class Exceedance(_Frozen):
     verdict: Literal["meets", "exceeds", "cannot tell"]
 
 
+class HistoryBandEntry(_Frozen):
+    """A time history's median and 95 % band over posterior draws.
+
+    Parameters
+    ----------
+    lower, median, upper : tuple of float
+        The draws' 2.5 %, 50 % and 97.5 % quantiles at each time [m/s^2].
+    """
+
+    lower: tuple[float, ...]
+    median: tuple[float, ...]
+    upper: tuple[float, ...]
+
+
+class TransientHistory(_Frozen):
+    """A transient load case's (weighted) acceleration over the draws, occupied and as mass only.
+
+    Parameters
+    ----------
+    time_s : tuple of float
+        Times from the force's start [s].
+    occupied : HistoryBandEntry
+        The occupied structure's band.
+    mass_only : HistoryBandEntry or None
+        The occupant as its mass (None where no mass is known).
+    """
+
+    time_s: tuple[float, ...]
+    occupied: HistoryBandEntry
+    mass_only: HistoryBandEntry | None
+
+
 class ServiceabilityModel(_Frozen):
     """One model's check of a load case, occupied and with the occupant as mass only.
 
@@ -877,11 +911,14 @@ class ServiceabilityModel(_Frozen):
         The occupant as its mass (None where no mass is known).
     text : str
         The check as a sentence.
+    history : TransientHistory or None
+        A transient load's acceleration band over time (None for a periodic load).
     """
 
     occupied: Exceedance
     mass_only: Exceedance | None
     text: str
+    history: TransientHistory | None = _optional()
 
 
 class ServiceabilityCase(_Frozen):
