@@ -39,6 +39,13 @@ def test_a_harmonic_at_resonance_gives_f_over_2_zeta_m():
     # |H(i omega_n)| = omega_n^2 / (c omega_n) = 1 / (2 zeta m), exactly.
     assert r.peak_m_s2[0] == pytest.approx(100.0 / (2 * ZETA * M), rel=1e-12)
     assert r.rms_m_s2[0] == pytest.approx(100.0 / (2 * ZETA * M) / np.sqrt(2), rel=1e-12)
+    # Per harmonic: the amplitude of each, |H(i 2 pi k f)| F_k, whose squares sum to twice the r.m.s.'s.
+    loop = ClosedLoop(SDOF(m=M, c=C, k=K))
+    two = load_response(loop, HarmonicLoad("h2", FN / 2, (50.0, 100.0)))
+    h = np.abs(loop.evaluate(2j * np.pi * np.array([FN / 2, FN])))
+    np.testing.assert_allclose(two.harmonic_amplitudes_m_s2[0], h * [50.0, 100.0], rtol=1e-12)
+    assert two.harmonic_amplitudes_m_s2[0, 1] == pytest.approx(100.0 / (2 * ZETA * M), rel=1e-12)
+    assert two.rms_m_s2[0] == pytest.approx(np.sqrt(0.5 * np.sum(two.harmonic_amplitudes_m_s2[0] ** 2)), rel=1e-12)
 
 
 def test_peak_and_rms_match_the_fft_solution_of_one_period():

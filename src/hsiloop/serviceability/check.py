@@ -84,6 +84,9 @@ class LoadResponse:
         Peak, r.m.s. and weighted r.m.s. acceleration [m/s^2].
     weighting : str
         The weighting of ``weighted_rms_m_s2``.
+    harmonic_amplitudes_m_s2 : ndarray, shape (n_draws, n_harmonics)
+        The steady-state acceleration amplitude of each harmonic [m/s^2] (unweighted), at each draw's
+        pacing frequency: |H(i 2 pi k f)| F_k.
     """
 
     load: HarmonicLoad
@@ -92,6 +95,7 @@ class LoadResponse:
     rms_m_s2: NDArray[np.float64]
     weighted_rms_m_s2: NDArray[np.float64]
     weighting: str
+    harmonic_amplitudes_m_s2: NDArray[np.float64]
 
     def measure(self, name: str) -> NDArray[np.float64]:
         """One measure's values, by name (:data:`MEASURES`).
@@ -167,7 +171,9 @@ def load_response(
     else:  # the search is by an r.m.s.: the peak is needed at each draw's worst pacing frequency only
         best = np.argmax(rms if measure == "rms" else weighted, axis=1)
         peak_best = _peaks(amplitude[rows, best][:, None, :], phase[rows, best][:, None, :])[:, 0]
-    return LoadResponse(load, frequencies[best], peak_best, rms[rows, best], weighted[rows, best], weighting)
+    return LoadResponse(
+        load, frequencies[best], peak_best, rms[rows, best], weighted[rows, best], weighting, amplitude[rows, best]
+    )
 
 
 def _peaks(amplitude: NDArray[np.float64], phase: NDArray[np.float64]) -> NDArray[np.float64]:
