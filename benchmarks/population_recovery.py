@@ -157,6 +157,26 @@ def replicate(index: int, n_persons: int) -> dict:
     }
 
 
+def _oracle(result: dict, n_draws: int = 100_000) -> dict[str, bool]:
+    """Whether the population's 95 % intervals from the persons' true (log) parameters hold the truth.
+
+    The exact posterior of the normal population with a flat mean and uniform spreads given the
+    persons' values themselves: tau^2 ~ InvGamma((n - 2) / 2, S / 2), mu | tau ~ N(mean, tau^2 / n).
+    """
+    phi = np.array([p["truth_log"] for p in result["person_details"]])
+    n = phi.shape[0]
+    rng = np.random.default_rng(0)
+    out = {}
+    for j, name in enumerate(("kp", "ti")):
+        ss = np.sum((phi[:, j] - phi[:, j].mean()) ** 2)
+        tau = np.sqrt((ss / 2) / rng.gamma((n - 2) / 2, size=n_draws))
+        mu = phi[:, j].mean() + tau / np.sqrt(n) * rng.standard_normal(n_draws)
+        for kind, draws, truth in (("mean", mu, MEAN[j]), ("sd", tau, SD[j])):
+            lo, hi = np.percentile(draws, [2.5, 97.5])
+            out[f"{kind} {name}"] = bool(lo <= truth <= hi)
+    return out
+
+
 def _path(out: Path, index: int) -> Path:
     return out / f"replicate_{index:03d}.json"
 
@@ -204,6 +224,16 @@ def main() -> None:
             f"| population {key} | {sum(r['covered'][key] for r in divided)}/{len(divided)} | "
             f"{sum(c[key] for c in as_likelihood)}/{len(as_likelihood)} |"
         )
+    # The oracle: the same population model given each person's true parameters (no calibration at all). Its
+    # misses are the sampling of ten persons; where it misses too, the calibrated persons are not the cause.
+    detailed = [r for r in results if "person_details" in r]
+    if detailed:
+        oracle = [_oracle(r) for r in detailed]
+        print("\n| quantity | oracle covers (true persons known) | calibrated agrees with the oracle |")
+        print("|---|---|---|")
+        for key in keys:
+            agree = sum(o[key] == r["covered"][key] for o, r in zip(oracle, detailed))
+            print(f"| population {key} | {sum(o[key] for o in oracle)}/{len(oracle)} | {agree}/{len(oracle)} |")
     pair = [r["pair_coverage"] for r in results]
     print(
         f"\npair predicted from the population: {np.mean(pair):.2f} of its records' points inside the 95 % band "
