@@ -144,12 +144,7 @@ def test_load_cases_run_from_the_command_line_checkpoint_and_resume(tmp_path):
     ],
 )
 def test_bad_load_cases_are_one_line_naming_the_key(tmp_path, old, new, message):
-    from hsiloop.study import load_study
-
-    study = _study(tmp_path)
-    study.write_text(study.read_text() + WALKING.replace(old, new).format(limit=0.5))
-    with pytest.raises(HsiloopError, match=message):
-        load_study(study)
+    _bad_case(tmp_path, WALKING.replace(old, new).format(limit=0.5), message)
 
 
 @pytest.mark.parametrize(

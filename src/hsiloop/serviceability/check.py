@@ -476,10 +476,9 @@ def transient_check(
                 out[rows] = np.max(np.abs(a), axis=1)
             else:
                 out[rows] = vdv(a, rate) if measure == "vdv" else mtvv(a, rate)
-        # The band at every sample, then every k-th kept (at most _HISTORY_POINTS: a figure's, not a record's).
+        # Every k-th sample's band (at most _HISTORY_POINTS: a figure's, not a record's).
         stride = max(1, -(-kept // _HISTORY_POINTS))
-        band = HistoryBand.of(start, rate)
-        band = HistoryBand(*(v[::stride] for v in (band.time_s, band.lower, band.median, band.upper)))
+        band = HistoryBand.of(start[:, ::stride], rate / stride)
         return (response_factor(out) if measure == "response_factor" else out), band
 
     return _checked("transient_check", model, theta, masses_kg, values, load, measure, weighting, limit, risk)
