@@ -85,19 +85,22 @@ def _observations(model, seed: int):
     return obs[0], obs[1:4], obs[4:]
 
 
-def _mode_covered(result, occupant, seed: int) -> list[bool]:
-    """Whether the 95 % HPD intervals of the occupied mode's frequency and damping ratio hold the truth (issue 10, §5)."""
+def mode_intervals(result, occupant, seed: int) -> dict:
+    """The 95 % HPD intervals of the occupied mode's frequency and damping ratio, the truth, and whether they hold it.
+
+    Issue 10, section 5: the generating occupant's own fit, tracked from the empty mode on 2000 of its draws.
+    """
     truth = track_modes(ClosedLoop(SDOF(**CONFIGURATION_A_STRUCTURE), [occupant]))
     samples = result.model_samples()
     draws = samples[np.random.default_rng(seed).choice(samples.shape[0], min(2000, samples.shape[0]), replace=False)]
     tracked = track_modes(result.model, draws, check=False)
-    out = []
-    for values, true in (
-        (tracked.occupied.natural_frequency_hz[:, 0], truth.occupied.natural_frequency_hz[0]),
-        (tracked.occupied.damping_ratio[:, 0], truth.occupied.damping_ratio[0]),
+    out: dict = {}
+    for name, values, true in (
+        ("frequency", tracked.occupied.natural_frequency_hz[:, 0], truth.occupied.natural_frequency_hz[0]),
+        ("damping", tracked.occupied.damping_ratio[:, 0], truth.occupied.damping_ratio[0]),
     ):
         lo, hi = az.hdi(values[np.isfinite(values)], hdi_prob=0.95)
-        out.append(bool(lo <= float(true) <= hi))
+        out |= {name: bool(lo <= float(true) <= hi), f"{name}_true": float(true), f"{name}_hdi": [float(lo), float(hi)]}
     return out
 
 
@@ -126,7 +129,8 @@ def dataset(generator: str, seed: int, settings: UpdateSettings = SETTINGS) -> d
                 label=name,
             )
             z = model_evidence(r, seed, methods=("vegas",), neval=10_000, n_repeats=10)["vegas"]
-            covered = _mode_covered(r, GENERATORS[generator], seed) if name == generator else None
+            mode = mode_intervals(r, GENERATORS[generator], seed) if name == generator else None
+            covered = None if mode is None else [mode["frequency"], mode["damping"]]
             out["candidates"][name] = {
                 "status": "ok",
                 "converged": bool(r.convergence.converged),
@@ -215,7 +219,7 @@ def main() -> None:
     parser.add_argument("--replicates", type=int, default=20)
     parser.add_argument("--generators", nargs="+", default=list(GENERATORS), choices=list(GENERATORS))
     parser.add_argument("--jobs", type=int, default=2)
-    parser.add_argument("--out", default="benchmarks/model_selection_results")
+    parser.add_argument("--out", default="benchmarks/results/model_selection")
     parser.add_argument("--report-only", action="store_true", help="print the matrices of the cached results")
     parser.add_argument(
         "--between-hits",

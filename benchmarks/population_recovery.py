@@ -10,7 +10,10 @@ sd contain the truth (issue 14: >= 88 % over >= 20 replicates), and predicts a p
 population, both on the structure at once (eq. 4.2), against the pair's own records: the share of their points inside
 the 95 % band (configuration B's groups score 0.8 and more in the demo).
 
-    python benchmarks/population_recovery.py [--replicates 20] [--persons 10] [--jobs 1] [--out DIR] [--report-only]
+    python benchmarks/population_recovery.py [--replicates 20] [--start 0] [--persons 10] [--jobs 1] [--out DIR]
+        [--report-only]
+
+Replicate r uses seed 9000 + r, so ``--start 20 --replicates 10`` runs replicates 20-29, the same on every machine.
 
 A replicate is eleven calibrations of minutes each (about 30 minutes on one core): see benchmarks/README.md for
 how far it has been run.
@@ -186,6 +189,7 @@ def _run(index: int, out: Path, n_persons: int) -> str:
     start = time.perf_counter()
     result = replicate(index, n_persons)
     result["seconds"] = time.perf_counter() - start
+    result["replicate"] = index
     _path(out, index).write_text(json.dumps(result, indent=1))
     return f"replicate {index}: {result}"
 
@@ -193,14 +197,16 @@ def _run(index: int, out: Path, n_persons: int) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--replicates", type=int, default=20)
+    parser.add_argument("--start", type=int, default=0, help="first replicate's index")
     parser.add_argument("--persons", type=int, default=10)
-    parser.add_argument("--out", default="population-recovery")
+    parser.add_argument("--out", default="benchmarks/results/population_recovery")
     parser.add_argument("--report-only", action="store_true")
     parser.add_argument("--jobs", type=int, default=1, help="replicates run at once, one process each")
     args = parser.parse_args()
     out = Path(args.out)
-    out.mkdir(exist_ok=True)
-    todo = [] if args.report_only else [r for r in range(args.replicates) if not _path(out, r).exists()]
+    out.mkdir(parents=True, exist_ok=True)
+    wanted = range(args.start, args.start + args.replicates)
+    todo = [] if args.report_only else [r for r in wanted if not _path(out, r).exists()]
     if args.jobs > 1 and len(todo) > 1:
         with ProcessPoolExecutor(args.jobs) as pool:
             for line in pool.map(_run, todo, [out] * len(todo), [args.persons] * len(todo)):
