@@ -154,6 +154,7 @@ def replicate(index: int, n_persons: int) -> dict:
         "truth": {"mean": MEAN.tolist(), "sd": SD.tolist()},
         "person_details": persons,
         "pair_coverage": float(check.coverage),
+        "pair_truth_log": np.log(pair).tolist(),
         "failed": failed,
         "unconverged": unconverged,
         "persons": n_persons,
