@@ -18,7 +18,9 @@ held-out log score of D3 and PSIS-LOO on D1 + D2.
 Each criterion selects the candidate with the highest value; a replicate counts as recovered when
 the generating model is selected, or when the selected model is a simpler one nested in it and tied
 with it (|2 ln K| < 2 for the evidence; an elpd difference within two standard errors for the
-scores). A failed fit counts as a rejection of that candidate. Results are cached per dataset (JSON)
+scores). A fifth criterion reads the two together, as the study's verdict does: the evidence winner
+when the held-out score does not reject it, "cannot tell" when it does (a verdict that declines is
+counted apart from a wrong one). A failed fit counts as a rejection of that candidate. Results are cached per dataset (JSON)
 in ``--out``, so a run can be stopped and continued; the matrices are printed from whatever is there.
 
     python benchmarks/model_selection.py [--replicates 20] [--generators PI PID body body2 mass] [--jobs 2]
@@ -72,7 +74,15 @@ NESTED = {"PID": ("PI", "PD"), "body2": ("body", "mass"), "body": ("mass",)}
 SETTINGS = UpdateSettings(
     n_tmcmc=1000, n_chains=16, n_iterations=3000, burn_in=1500, max_iterations=12_000, noise_floor=1e-3
 )
-CRITERIA = ("evidence (renormalised)", "evidence (thesis)", "held-out D3 log score", "PSIS-LOO")
+CRITERIA = (
+    "evidence (renormalised)",
+    "evidence (thesis)",
+    "held-out D3 log score",
+    "PSIS-LOO",
+    "evidence and prediction together",
+)
+#: What the combined criterion selects when evidence and prediction name different models.
+CANNOT_TELL = "cannot tell"
 
 
 #: Overrides of the measured-like test (``--test frequency_drift=0``).
@@ -155,9 +165,22 @@ def _score(entry: dict, kind: str) -> PredictiveScore:
 
 
 def selected(data: dict, criterion: str) -> tuple[str, bool]:
-    """The candidate a criterion selects, and whether that recovers the generator (or a tied nested model)."""
+    """The candidate a criterion selects, and whether that recovers the generator (or a tied nested model).
+
+    ``"evidence and prediction together"`` is the reading of the study's verdict: the evidence winner (the
+    thesis' normalisation) when its held-out D3 score is within two paired standard errors of the best,
+    otherwise :data:`CANNOT_TELL` (evidence and prediction disagree), which is never a recovery.
+    """
     ok = {n: c for n, c in data["candidates"].items() if c["status"] == "ok"}
     truth = data["generator"]
+    if criterion == "evidence and prediction together":
+        best, recovered = selected(data, "evidence (thesis)")
+        predicted, _ = selected(data, "held-out D3 log score")
+        if predicted != best:
+            diff, se = score_difference(_score(ok[predicted], "heldout"), _score(ok[best], "heldout"))
+            if diff >= 2.0 * se:
+                return CANNOT_TELL, False
+        return best, recovered
     if criterion.startswith("evidence"):
         key = "log_z" if "renormalised" in criterion else "log_z_thesis"
         best = max(ok, key=lambda n: ok[n][key])
@@ -175,8 +198,8 @@ def selected(data: dict, criterion: str) -> tuple[str, bool]:
 def report(results: list[dict]) -> None:
     """Print the confusion matrix and recovery rate of every criterion, and the failures."""
     generators = [g for g in GENERATORS if any(r["generator"] == g for r in results)]
-    names = list(CANDIDATES)
     for criterion in CRITERIA:
+        names = list(CANDIDATES) + ([CANNOT_TELL] if criterion == "evidence and prediction together" else [])
         print(f"\n{criterion}: rows generating, columns selected (recovered: selected, or a tied nested model)\n")
         print("| generating | " + " | ".join(names) + " | recovered |")
         print("|---|" + "---|" * (len(names) + 1))
@@ -196,7 +219,7 @@ def report(results: list[dict]) -> None:
     print("\nfailed fits and unconverged chains per candidate (all replicates)\n")
     print("| candidate | failed | not converged |")
     print("|---|---|---|")
-    for n in names:
+    for n in CANDIDATES:
         entries = [r["candidates"][n] for r in results if n in r["candidates"]]
         print(
             f"| {n} | {sum(e['status'] == 'failed' for e in entries)} | "
