@@ -52,6 +52,7 @@ from hsiloop.inference.scores import PredictiveScore, score_difference
 from hsiloop.inference.tables import PriorSpec
 from hsiloop.measurements import estimate_frf, measured_like, simulate_hits
 from hsiloop.models import track_modes
+from hsiloop.study.verdict import TIE_N_SE, TIE_TWO_LN_K
 
 GENERATORS = {
     "PI": PI(kp=33.7, ti=0.036),
@@ -178,20 +179,20 @@ def selected(data: dict, criterion: str) -> tuple[str, bool]:
         predicted, _ = selected(data, "held-out D3 log score")
         if predicted != best:
             diff, se = score_difference(_score(ok[predicted], "heldout"), _score(ok[best], "heldout"))
-            if diff >= 2.0 * se:
+            if diff >= TIE_N_SE * se:
                 return CANNOT_TELL, False
         return best, recovered
     if criterion.startswith("evidence"):
         key = "log_z" if "renormalised" in criterion else "log_z_thesis"
         best = max(ok, key=lambda n: ok[n][key])
-        tied = truth in ok and 2.0 * (ok[best][key] - ok[truth][key]) < 2.0
+        tied = truth in ok and 2.0 * (ok[best][key] - ok[truth][key]) < TIE_TWO_LN_K
     else:
         kind = "heldout" if "D3" in criterion else "loo"
         best = max(ok, key=lambda n: sum(ok[n][kind]))
         tied = False
         if truth in ok and best != truth:
             diff, se = score_difference(_score(ok[best], kind), _score(ok[truth], kind))
-            tied = diff < 2.0 * se
+            tied = diff < TIE_N_SE * se
     return best, best == truth or (best in NESTED.get(truth, ()) and tied)
 
 
