@@ -96,12 +96,25 @@ def _drift_column(likelihood, model_theta):
     return likelihood._layout((up - down) / 2e-6)[0]
 
 
+def _lab_drifted(model, theta, s, delta, eps):
+    """H at ``s`` with the virtual lab's own drift of a hit (``_drifted``: numpy's roots and poly of the polynomials)."""
+    from hsiloop.measurements.virtual_lab import _drifted
+
+    num, den = _drifted(*model.polynomials(theta), 1.0 + delta, 1.0 + eps)
+    return np.polyval(num, s) / np.polyval(den, s)
+
+
 def _decay_column(likelihood, model_theta):
-    """d/d Delta of the transformed H(s + Delta), by a central difference of another step (1e-4 rad/s)."""
+    """d/d of the transformed drifted H in the decay drift, by a central difference of another step.
+
+    ``decay_form="shift"``: H(s + Delta), step 1e-4 rad/s. ``"scale"``: the virtual lab's root scaling, step 1e-4.
+    """
     s = likelihood.observation_s
-    up = likelihood._transform(likelihood.model.evaluate(s + 1e-4, model_theta[None], check=False))
-    down = likelihood._transform(likelihood.model.evaluate(s - 1e-4, model_theta[None], check=False))
-    return likelihood._layout((up - down) / 2e-4)[0]
+    if likelihood.decay_form == "shift":
+        up, down = (likelihood.model.evaluate(s + h, model_theta[None], check=False) for h in (1e-4, -1e-4))
+    else:
+        up, down = (_lab_drifted(likelihood.model, model_theta, s, 0.0, h)[None] for h in (1e-4, -1e-4))
+    return likelihood._layout((likelihood._transform(up) - likelihood._transform(down)) / 2e-4)[0]
 
 
 def _dense(likelihood, theta, tau, kappa=0.0, nu=0.0):
@@ -242,8 +255,9 @@ def test_drift_draws_follow_a_drifting_structure(two_hits):
 DECAY = TruncatedNormal(0.0, 0.05, 0.0, 0.5)
 
 
+@pytest.mark.parametrize("decay_form", ["scale", "shift"])
 @pytest.mark.parametrize("error", ["magnitude", "complex"])
-def test_gain_frequency_and_decay_drift_likelihood_is_the_dense_gaussian(two_hits, error):
+def test_gain_frequency_and_decay_drift_likelihood_is_the_dense_gaussian(two_hits, error, decay_form):
     likelihood = FRFLikelihood(
         configuration_a(None),
         two_hits,
@@ -253,6 +267,7 @@ def test_gain_frequency_and_decay_drift_likelihood_is_the_dense_gaussian(two_hit
         frequency_drift=DRIFT,
         decay_drift=DECAY,
         drift_expansion="first_order",
+        decay_form=decay_form,
     )
     assert likelihood.effects == ("gain_scatter", "frequency_drift", "decay_drift")
     theta = np.array([350.8 * 1.01, 28.9, 383e3 * 1.01, 2e-4])
@@ -317,19 +332,23 @@ def test_a_free_gain_profiles_each_hit_s_gain_out_of_the_residuals(two_hits, err
         free(np.column_stack([theta, [[1e-3]]]))
 
 
-def _exact_drift_marginal(model, observation, theta, sigma, tau, kappa, nu):
+def _exact_drift_marginal(model, observation, theta, sigma, tau, kappa, nu, decay_form="shift"):
     """log p(y | theta) of one hit with its drifts integrated on an adaptive grid, its gain exactly.
 
-    The exact model (1 + g) H(s / (1 + delta) + Delta) with g ~ N(0, tau), delta ~ N(0, kappa),
-    Delta ~ N(0, nu): given the drifts the gain is linear, so y ~ N(t, sigma^2 I + tau^2 t t^T);
-    the drifts by a 61 x 61 grid of +-7 local standard deviations about their mode.
+    The exact model (1 + g) H_drifted(s) with g ~ N(0, tau), delta ~ N(0, kappa), the decay drift ~ N(0, nu):
+    H(s / (1 + delta) + Delta) (``"shift"``) or the virtual lab's own drifted polynomials (``"scale"``). Given
+    the drifts the gain is linear, so y ~ N(t, sigma^2 I + tau^2 t t^T); the drifts by a 61 x 61 grid of +-7
+    local standard deviations about their mode.
     """
     from scipy.optimize import minimize
 
     y = np.abs(observation.values)
 
     def log_joint(z):
-        t = np.abs(model.evaluate(observation.s / (1 + z[0] * kappa) + z[1] * nu, theta))
+        if decay_form == "shift":
+            t = np.abs(model.evaluate(observation.s / (1 + z[0] * kappa) + z[1] * nu, theta))
+        else:
+            t = np.abs(_lab_drifted(model, theta, observation.s, z[0] * kappa, z[1] * nu))
         cov = sigma**2 * np.eye(t.size) + tau**2 * np.outer(t, t)
         return multivariate_normal(t, cov).logpdf(y) - 0.5 * z @ z - np.log(2 * np.pi)
 
@@ -363,12 +382,15 @@ def _exact_drift_marginal(model, observation, theta, sigma, tau, kappa, nu):
     return top + np.log(np.exp(values - top).sum() * (grid[1] - grid[0]) ** 2 * sd[0] * sd[1])
 
 
-@pytest.mark.parametrize("damping", [12.7, 28.0])
-def test_recentred_drifts_match_the_exact_integral_where_first_order_misses(damping):
+@pytest.mark.parametrize(
+    ("damping", "decay_form"), [(12.7, "shift"), (28.0, "shift"), (12.7, "scale"), (28.0, "scale")]
+)
+def test_recentred_drifts_match_the_exact_integral_where_first_order_misses(damping, decay_form):
     # A measured-like hit on configuration A's lightly damped structure, with a 1 s window: at 4e-6
-    # noise, a 0.1 % frequency and 0.01 rad/s decay drift are far from linear. The exact integral
-    # above is what the likelihood approximates; first order misses it by 1.3-2 nats, the
-    # recentred form (exact at each hit's likely drifts) must come within 0.01.
+    # noise, a 0.1 % frequency and a 0.01 rad/s (shift) or 25 % (scale, of the 0.02-0.04 rad/s decay
+    # rate) decay drift are far from linear. The exact integral above is what the likelihood
+    # approximates; first order misses it by more than a nat, the recentred form (exact at each
+    # hit's likely drifts) must come within 0.01.
     hit = simulate_hits(configuration_a(None), 100, n_hits=2, test=measured_like())[1]  # drifted by -0.17 %
     observation = estimate_frf([hit], exponential_tau_s=1.0, force_window_s=0.2).select_peak(25)
     model = configuration_a(None)
@@ -376,15 +398,23 @@ def test_recentred_drifts_match_the_exact_integral_where_first_order_misses(damp
     priors = {
         "gain_scatter": PRIOR,
         "frequency_drift": TruncatedNormal(0.0, 0.005, 0.0, 0.05),
-        "decay_drift": TruncatedNormal(0.0, 0.05, 0.0, 0.5),
+        "decay_drift": TruncatedNormal(0.0, 0.05, 0.0, 0.5)
+        if decay_form == "shift"
+        else TruncatedNormal(0.0, 0.1, 0.0, 0.9),
     }
-    scales = np.array([[0.05, 0.001, 0.01]])
+    scales = np.array([[0.05, 0.001, 0.01 if decay_form == "shift" else 0.25]])
     sigma = 4e-6
-    exact = _exact_drift_marginal(model, observation, theta, sigma, *scales[0])
+    exact = _exact_drift_marginal(model, observation, theta, sigma, *scales[0], decay_form=decay_form)
     errors = {}
     for expansion in ("first_order", "recentred"):
         likelihood = FRFLikelihood(
-            model, [observation], "magnitude", correlated=False, drift_expansion=expansion, **priors
+            model,
+            [observation],
+            "magnitude",
+            correlated=False,
+            drift_expansion=expansion,
+            decay_form=decay_form,
+            **priors,
         )
         row = np.r_[theta, sigma][None, :]
         errors[expansion] = float(likelihood.conditional(row, scales)[0]) - exact
@@ -421,13 +451,29 @@ def test_the_benchmarks_runaway_point_is_not_a_likelihood_peak():
     from hsiloop.inference import UpdateSettings
     from hsiloop.inference.update import _likelihoods
 
-    settings = UpdateSettings(between_hits="gain_and_drift", noise_floor=1e-3)
-    # calibrate's own calibration likelihood (D1 + D2, its between-hit priors from the settings)
-    likelihood = _likelihoods(
-        ClosedLoop(SDOF(), [PI()]), records[0], records[1:4], records[4:], settings, "magnitude", True
-    )[1]
     runaway = np.array([445.2771, 108.04179, 446401.1, 4.663844, 1.2481357e-3, 7.508732e-6])
     near_truth = np.array([350.1, 29.36, 380757.7, 33.63, 0.0328, 6e-6])
+    settings = UpdateSettings(between_hits="gain_and_drift", noise_floor=1e-3)
+    # calibrate's own calibration likelihood today (D1 + D2, its between-hit priors from the settings): the
+    # point is no peak of it either.
+    today = _likelihoods(
+        ClosedLoop(SDOF(), [PI()]), records[0], records[1:4], records[4:], settings, "magnitude", True
+    )[1]
+    assert today.decay_form == "scale"
+    value = today(np.vstack([runaway, near_truth]))
+    assert np.isfinite(value).all() and value[0] < value[1] - 1e5
+    # The one the benchmark ran then (a decay shift in rad/s), against which the digits below were computed.
+    likelihood = FRFLikelihood(
+        ClosedLoop(SDOF(), [PI()]),
+        records[:4],
+        "magnitude",
+        require_stable=False,
+        gain_scatter=PRIOR,
+        frequency_drift=TruncatedNormal(0.0, 0.005, 0.0, 0.05),
+        decay_drift=TruncatedNormal(0.0, 0.05, 0.0, 0.5),
+        decay_form="shift",
+        noise_floor=1e-3,
+    )
     value = likelihood(np.vstack([runaway, near_truth]))
     assert np.isfinite(value).all() and value[0] < value[1] - 1e5
     # The total at given scales against the dense per-hit Gaussians evaluated with mpmath at 60 digits at this
@@ -489,3 +535,39 @@ def test_the_hits_effects_integral_holds_its_digits_against_50_digit_arithmetic(
     # value by about that share. The expanded form gave +5.2e5 (exact -1.19e6) in the second case and -1.7e20
     # (exact -1.08e6) in the third.
     assert ours == pytest.approx(float(exact), rel=1e-8, abs=1e-6)
+
+
+@pytest.mark.parametrize("occupant", ["PI", "PID", "body", "body2", "mass", "configuration B"])
+def test_the_scaled_decay_drift_is_the_virtual_labs_own(occupant):
+    # decay_form="scale" evaluates the model from its roots with their real parts scaled; the virtual lab
+    # drifts a hit by numpy's roots and poly of the polynomials. The two must agree to rounding (relative
+    # 1e-12: roots of polynomials of degree <= 8 in double precision, well conditioned here), and with no
+    # drift the roots must give the model's own FRF.
+    from hsiloop import PI, PID, SDOF, ClosedLoop, Mass, SDOFBody, TwoDOFBody
+    from hsiloop.configurations import CONFIGURATION_A_STRUCTURE
+
+    occupants = {
+        "PI": PI(kp=33.7, ti=0.036),
+        "PID": PID(kp=250.0, td=0.07, ti=0.02),
+        "body": SDOFBody.from_modal(75.0, 5.0, 0.4),
+        "body2": TwoDOFBody(m1=62.0, c1=2300.0, k1=1.1e5, m2=19.0, c2=145.0, k2=1.43e4),
+        "mass": Mass(m=75.0),
+    }
+    if occupant == "configuration B":
+        model = configuration_b(["P1", "P2"])
+    else:
+        model = ClosedLoop(SDOF(**CONFIGURATION_A_STRUCTURE), [occupants[occupant]])
+    hit = simulate_hits(model, 3, n_hits=1, test=measured_like())[0]
+    observation = estimate_frf([hit], exponential_tau_s=1.0, force_window_s=0.2).select_peak(25)
+    likelihood = FRFLikelihood(model, [observation], "complex", decay_drift=TruncatedNormal(0.0, 0.1, 0.0, 0.9))
+    theta = np.asarray(model.values)
+    s, zero = observation.s, np.zeros(observation.s.size)
+    np.testing.assert_allclose(likelihood._drifted(theta[None], s, zero, zero)[0], model.evaluate(s, theta), rtol=1e-12)
+    for delta, eps in ((0.003, 0.05), (-0.002, -0.3)):
+        lab = _lab_drifted(model, theta, s, delta, eps)
+        shared = likelihood._drifted(theta[None], s, zero + delta, zero + eps)[0]
+        own = likelihood._drifted(theta[None], s, np.full((1, s.size), delta), np.full((1, s.size), eps))[0]
+        np.testing.assert_allclose(shared, lab, rtol=1e-12)
+        np.testing.assert_allclose(own, lab, rtol=1e-12)
+    with pytest.raises(HsiloopError, match="decay_form must be 'scale' or 'shift'"):
+        FRFLikelihood(model, [observation], decay_form="relative")

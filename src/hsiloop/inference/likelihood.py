@@ -14,13 +14,16 @@ from scipy.stats import qmc
 from ..errors import HsiloopError
 from ..measurements.frf import Observation
 from ..models import TransferModel
+from ..polynomial import poly_roots
 from .distributions import Univariate
 
-__all__ = ["DriftExpansion", "ErrorForm", "FRFLikelihood"]
+__all__ = ["DecayForm", "DriftExpansion", "ErrorForm", "FRFLikelihood"]
 
 ErrorForm = Literal["magnitude", "log_magnitude", "complex"]
 #: How a hit's drifts enter (see :class:`FRFLikelihood`, ``drift_expansion``).
 DriftExpansion = Literal["recentred", "first_order"]
+#: What a hit's decay drift moves (see :class:`FRFLikelihood`, ``decay_form``).
+DecayForm = Literal["scale", "shift"]
 
 _LOG_2PI = np.log(2.0 * np.pi)
 
@@ -86,7 +89,25 @@ class FRFLikelihood:
         quasi-random points of their priors' quantiles. Where that
         linearisation is made is ``drift_expansion``.
     decay_drift : Univariate, optional
-        Also model a drift of every hit's decay rates (damping), as ``frequency_drift`` does for frequencies [rad/s].
+        Also model a drift of every hit's decay rates (damping), as
+        ``frequency_drift`` does for frequencies; what the drift is depends on
+        ``decay_form``.
+    decay_form : {"scale", "shift"}
+        ``"scale"`` (default): hit h's poles and zeros have their decay rates
+        (real parts) scaled by 1 + epsilon_h, their frequencies (imaginary
+        parts) kept: every mode's damping ratio by about the same factor, and
+        the drift a fraction. The model is evaluated from its roots,
+        c prod(s - z_eps) / prod(s - p_eps) (c the ratio of the leading
+        coefficients, which the drift keeps). ``"shift"``: hit h's FRF is
+        H(s + Delta_h), every root's decay rate raised by the same Delta_h
+        [rad/s]. One shift cannot serve both a structure's lightly damped mode
+        and an occupant's heavily damped poles: a standing body's poles
+        (decay rate 12 rad/s beside the occupied mode's 2.9) then move four
+        times less than a relative scatter moves them, and on measured-like
+        records drifting by 5 % in damping the shift left a misfit of 5-8 (in
+        units of the noise variance, whitened) per hit of a body's loop, which
+        the body's parameters absorbed (its occupied damping's intervals came
+        out half as wide as its error; 0 for a PI's, 1 for a PID's loop).
     drift_expansion : {"recentred", "first_order"}
         ``"first_order"``: the drifts linearised at zero. That holds while a
         drift is small against the peak's half-power width; on records as
@@ -162,6 +183,7 @@ class FRFLikelihood:
         *,
         free_gain: bool = False,
         drift_expansion: DriftExpansion = "recentred",
+        decay_form: DecayForm = "scale",
         noise_floor: float = NOISE_FLOOR,
     ) -> None:
         obs = [observations] if isinstance(observations, Observation) else list(observations)
@@ -189,6 +211,9 @@ class FRFLikelihood:
                 f"FRFLikelihood: drift_expansion must be 'recentred' or 'first_order', received {drift_expansion!r}"
             )
         self.drift_expansion = drift_expansion
+        if decay_form not in ("scale", "shift"):
+            raise HsiloopError(f"FRFLikelihood: decay_form must be 'scale' or 'shift', received {decay_form!r}")
+        self.decay_form = decay_form
         if not (np.isfinite(noise_floor) and 0 <= noise_floor <= 0.1):
             raise HsiloopError(f"FRFLikelihood: noise_floor must be a number in [0, 0.1], received {noise_floor!r}")
         self.noise_floor = float(noise_floor)
@@ -361,44 +386,111 @@ class FRFLikelihood:
         window's included), its rounding error ~1e-11.
         """
         step = 1e-5
-        up, down = self._at(theta_model, [self._s / (1.0 + step), self._s / (1.0 - step)])
+        zero = np.zeros(self._s.size)
+        up, down = self._at(theta_model, [(zero + step, zero), (zero - step, zero)])
         return (up - down) / (2.0 * step)
 
     def _decay_columns(self, theta_model: NDArray) -> NDArray:
-        """e_h of every hit, (n, n_points): d/d Delta of the transformed H(s + Delta) at Delta = 0 [per rad/s].
+        """e_h of every hit, (n, n_points): d/d epsilon (or Delta) of the transformed drifted H at zero.
 
-        H(s + Delta) has every pole's (and zero's) decay rate raised by
-        Delta: the damping moves, the frequencies stay. A central difference
-        of step 1e-5 of the smallest |s|.
+        See ``decay_form``: the damping moves, the frequencies stay. A
+        central difference of :meth:`_decay_step`.
         """
-        step = 1e-5 * float(np.min(np.abs(self._s)))
-        up, down = self._at(theta_model, [self._s + step, self._s - step])
+        step = self._decay_step()
+        zero = np.zeros(self._s.size)
+        up, down = self._at(theta_model, [(zero, zero + step), (zero, zero - step)])
         return (up - down) / (2.0 * step)
 
-    def _at(self, theta_model: NDArray, points: list[NDArray]) -> list[NDArray]:
-        """The transformed model at several sets of Laplace points, from one evaluation (one composition per draw)."""
-        values = self.model.evaluate(np.concatenate(points), theta_model, check=False)
-        return [self._transform(v) for v in np.split(values, np.cumsum([p.size for p in points])[:-1], axis=1)]
+    def _decay_step(self) -> float:
+        """The central differences' step in the decay drift: 1e-5 (a fraction), or 1e-5 of the smallest |s| [rad/s]."""
+        return 1e-5 if self.decay_form == "scale" else 1e-5 * float(np.min(np.abs(self._s)))
+
+    def _at(self, theta_model: NDArray, drifts: list[tuple[NDArray, NDArray]]) -> list[NDArray]:
+        """The transformed model at the observation points under several (delta, decay drift) pairs, one per point each.
+
+        One evaluation for all (one composition, or one set of roots, per draw).
+        """
+        delta = np.concatenate([d for d, _ in drifts])
+        decay = np.concatenate([b for _, b in drifts])
+        s = np.tile(self._s, len(drifts))
+        values = self._drifted(theta_model, s, delta, decay)
+        return [self._transform(v) for v in np.split(values, len(drifts), axis=1)]
+
+    def _drifted(self, theta_model: NDArray, s: NDArray, delta: NDArray, decay: NDArray) -> NDArray:
+        """The model at points ``s`` under frequency drifts ``delta`` and decay drifts ``decay``, (n, n_points) complex.
+
+        ``s`` is (n_points,); ``delta`` and ``decay`` are (n_points,) (shared by
+        the draws) or (n, n_points) (each draw's own).
+        """
+        delta, decay = np.asarray(delta, dtype=float), np.asarray(decay, dtype=float)
+        shared = delta.ndim == 1 and decay.ndim == 1
+        if self.decay_form == "shift":
+            points = s / (1.0 + delta) + decay
+            if shared:
+                return self.model.evaluate(points, theta_model, check=False)
+            return self.model.evaluate_rows(np.broadcast_to(points, (theta_model.shape[0], s.size)), theta_model)
+        lead, zeros, poles = self._roots(theta_model)
+        x = s / (1.0 + delta)  # (P,) or (n, P)
+        factor = 1.0 + decay
+        with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
+            value = lead[:, None] * self._root_product(x, zeros, factor) / self._root_product(x, poles, factor)
+        return value
+
+    @staticmethod
+    def _root_product(x: NDArray, roots: NDArray, factor: NDArray) -> NDArray:
+        """prod_r (x - (Re r * factor + i Im r)) per draw and point, roots (n, R) (nan: a lower degree's missing root).
+
+        A loop over the few roots (at most the model's degree), each a product over every draw and point:
+        an (n, P, R) array of terms was 3/4 of a likelihood evaluation.
+        """
+        n = roots.shape[0]
+        out = np.ones(np.broadcast_shapes((n, 1), np.shape(x), np.shape(factor)), dtype=np.complex128)
+        for r in range(roots.shape[1]):
+            root = roots[:, r : r + 1]
+            term = x - (root.real * factor + 1j * root.imag)
+            missing = np.isnan(root[:, 0])
+            if np.any(missing):
+                term = np.array(np.broadcast_to(term, out.shape))
+                term[missing] = 1.0
+            out *= term
+        return out
+
+    def _roots(self, theta_model: NDArray) -> tuple[NDArray, NDArray, NDArray]:
+        """Per draw the ratio of the leading coefficients, the zeros and the poles (nan-padded), after common s cancels."""
+        r = self.model.rational(theta_model, check=False).cancel_common_s()
+        n = theta_model.shape[0]
+        num = np.array(np.broadcast_to(r.full_numerator(), (n, r.full_numerator().shape[1])))
+        den = np.array(np.broadcast_to(r.full_denominator(), (n, r.full_denominator().shape[1])))
+
+        def leading(c: NDArray) -> NDArray:
+            nonzero = c != 0
+            first = np.argmax(nonzero, axis=1)
+            return np.where(nonzero.any(axis=1), c[np.arange(n), first], np.nan)
+
+        with np.errstate(invalid="ignore", divide="ignore"):
+            lead = leading(num) / leading(den)
+        return lead, poly_roots(num), poly_roots(den)
 
     def _drift_terms(self, theta_model: NDArray, predicted: NDArray) -> dict[str, NDArray]:
         """The transformed model's first and second derivatives in the drifts modelled, (n, n_points) each.
 
         Keys ``"f"`` and ``"ff"`` for the frequency drift delta (H(s / (1 + delta))),
-        ``"d"`` and ``"dd"`` for the decay drift Delta (H(s + Delta)), ``"fd"`` the
+        ``"d"`` and ``"dd"`` for the decay drift (``decay_form``), ``"fd"`` the
         cross derivative when both are modelled. Central differences of the
         steps of :meth:`_drift_columns` and :meth:`_decay_columns`; the cross term
         from the diagonal points (+a, +b) and (-a, -b), two evaluations.
         """
         out: dict[str, NDArray] = {}
-        a, b = 1e-5, 1e-5 * float(np.min(np.abs(self._s)))
+        a, b = 1e-5, self._decay_step()
         frequency, decay = "frequency_drift" in self.effects, "decay_drift" in self.effects
+        zero = np.zeros(self._s.size)
         points = []
         if frequency:
-            points += [self._s / (1.0 + a), self._s / (1.0 - a)]
+            points += [(zero + a, zero), (zero - a, zero)]
         if decay:
-            points += [self._s + b, self._s - b]
+            points += [(zero, zero + b), (zero, zero - b)]
         if frequency and decay:
-            points += [self._s / (1.0 + a) + b, self._s / (1.0 - a) - b]
+            points += [(zero + a, zero + b), (zero - a, zero - b)]
         values = iter(self._at(theta_model, points))
         if frequency:
             up, down = next(values), next(values)
@@ -448,26 +540,27 @@ class FRFLikelihood:
     def _exact_at(self, theta_model: NDArray, effects: list[NDArray]) -> tuple[NDArray, list[NDArray]]:
         """The transformed model with each hit's effects applied exactly, and its derivatives in them (as :meth:`_expanded`).
 
-        Each draw and hit is evaluated at its own points s / (1 + delta) + Delta; the drift derivatives
+        Each draw and hit is evaluated under its own drifts (:meth:`_drifted`); the drift derivatives
         are central differences there (the steps of :meth:`_drift_terms`); the gain enters exactly.
         """
         value = dict(zip(self.effects, effects))
         delta = value.get("frequency_drift", np.zeros_like(effects[0]))
         big = value.get("decay_drift", np.zeros_like(effects[0]))
-        s = self._s_per_residual()
-
-        def points(d: NDArray, b: NDArray) -> NDArray:
-            p = s[None, :] / (1.0 + d) + b
-            return p[:, : p.shape[1] // 2] if self.error == "complex" else p  # [re..., im...]: half gives both
-
-        a, step = 1e-5, 1e-5 * float(np.min(np.abs(self._s)))
-        sets = [points(delta, big)]
+        if self.error == "complex":  # [re..., im...]: the first half's points give both
+            delta, big = delta[:, : delta.shape[1] // 2], big[:, : big.shape[1] // 2]
+        a, step = 1e-5, self._decay_step()
+        sets = [(delta, big)]
         if "frequency_drift" in value:
-            sets += [points(delta + a, big), points(delta - a, big)]
+            sets += [(delta + a, big), (delta - a, big)]
         if "decay_drift" in value:
-            sets += [points(delta, big + step), points(delta, big - step)]
-        # All of a draw's points in one evaluation (one composition per draw).
-        values = self.model.evaluate_rows(np.concatenate(sets, axis=1), theta_model)
+            sets += [(delta, big + step), (delta, big - step)]
+        # All of a draw's points in one evaluation (one composition, or one set of roots, per draw).
+        values = self._drifted(
+            theta_model,
+            np.tile(self._s, len(sets)),
+            np.concatenate([d for d, _ in sets], axis=1),
+            np.concatenate([b for _, b in sets], axis=1),
+        )
         t = iter(self._transform(v) for v in np.split(values, len(sets), axis=1))
         base = next(t)
         columns: dict[str, NDArray] = {}
@@ -484,10 +577,6 @@ class FRFLikelihood:
         columns = {name: (1.0 + gamma) * c for name, c in columns.items()}
         columns["gain_scatter"] = base
         return (1.0 + gamma) * base, [columns[name] for name in self.effects]
-
-    def _s_per_residual(self) -> NDArray:
-        """Each residual's Laplace point (complex errors: the points twice, [re..., im...])."""
-        return np.concatenate([self._s, self._s]) if self.error == "complex" else self._s
 
     def _per_point(self, per_hit: NDArray) -> NDArray:
         """Values per draw and hit, (n, n_hits), spread over each hit's residual columns, (n, n_points)."""

@@ -81,10 +81,11 @@ class UpdateSettings:
     ``"gain_and_drift"``: as ``"gain"``, and every hit's frequencies scaled
     by its own 1 + delta, delta ~ Normal(0, kappa) (``frequency_drift``,
     kappa half-normal with scale ``frequency_drift_scale``), and its decay
-    rates raised by its own Delta ~ Normal(0, nu) rad/s (``decay_drift``, nu
-    half-normal with scale ``decay_drift_scale_rad_s``: the damping's
-    scatter between hits); both drifts enter to first order (see
-    :class:`FRFLikelihood`).
+    rates (every pole's and zero's real part) scaled by its own
+    1 + epsilon, epsilon ~ Normal(0, nu) (``decay_drift``, nu half-normal
+    with scale ``decay_drift_scale``: the damping's scatter between hits,
+    a fraction, as the frequency drift is); see :class:`FRFLikelihood`
+    (``decay_form="scale"``) for how the drifts enter.
 
     Parameters
     ----------
@@ -110,8 +111,12 @@ class UpdateSettings:
         The model of the variability between hits (above).
     gain_scatter_scale, frequency_drift_scale : float
         Scales of the half-normal priors of tau and kappa (fractions).
-    decay_drift_scale_rad_s : float
-        Scale of the half-normal prior of nu [rad/s].
+    decay_drift_scale : float
+        Scale of the half-normal prior of nu (a fraction of each decay rate).
+        It replaces a scale in rad/s (0.05) of a shift common to every root,
+        which cannot serve both a lightly damped empty floor (decay rate
+        0.04 rad/s) and a floor with a standing body (2.9 rad/s for the
+        occupied mode, 12 rad/s for the body's own poles).
     noise_floor : float
         Independent error added to the records' error correlation (:class:`FRFLikelihood`): 1e-4 to
         1e-3 for records cut while still ringing.
@@ -135,7 +140,7 @@ class UpdateSettings:
     between_hits: BetweenHits = "gain"
     gain_scatter_scale: Annotated[float, Field(gt=0, le=0.5)] = 0.1
     frequency_drift_scale: Annotated[float, Field(gt=0, le=0.05)] = 0.005
-    decay_drift_scale_rad_s: Annotated[float, Field(gt=0, le=1.0)] = 0.05
+    decay_drift_scale: Annotated[float, Field(gt=0, le=0.5)] = 0.1
     noise_floor: Annotated[float, Field(ge=0, le=0.1)] = 1e-10
     max_iterations: Annotated[int | None, Field(ge=1)] = None
     max_kept: Annotated[int, Field(ge=200)] = 2000  # the diagnostics need 200 draws per chain
@@ -745,7 +750,8 @@ def _likelihoods(
     frequency_drift = decay_drift = None
     if settings.between_hits == "gain_and_drift":
         frequency_drift = TruncatedNormal(0.0, settings.frequency_drift_scale, 0.0, 10 * settings.frequency_drift_scale)
-        decay_drift = TruncatedNormal(0.0, settings.decay_drift_scale_rad_s, 0.0, 10 * settings.decay_drift_scale_rad_s)
+        # At most 0.9: a hit's decay rates scaled by 1 + epsilon must stay positive.
+        decay_drift = TruncatedNormal(0.0, settings.decay_drift_scale, 0.0, min(10 * settings.decay_drift_scale, 0.9))
     # With the stability constraint in the prior the likelihood need not test it again. With a
     # between-hit model D1's gain is its own, not the structure's: the fit matches D1's shape.
     floor = settings.noise_floor

@@ -488,6 +488,7 @@ def predict_group(
         gain_scatter=first.gain_scatter if taus else None,
         frequency_drift=first.frequency_drift if taus else None,
         decay_drift=first.decay_drift if taus else None,
+        decay_form=first.decay_form,
         noise_floor=first.noise_floor,
     )
     # The members' scales are those of one condition's hits: their mean per draw is the group's.

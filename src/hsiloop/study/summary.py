@@ -274,9 +274,9 @@ def between_hits_note(mode: str) -> str:
     if mode == "gain_and_drift":
         return (
             "each hit has a gain of its own, Normal(1, gain_scatter^2), its frequencies scaled by 1 + delta, "
-            "delta ~ Normal(0, frequency_drift^2), and its decay rates raised by Delta ~ Normal(0, decay_drift^2) "
-            "rad/s (both drifts to first order), independent between hits; the effects and their three scales "
-            "(half-normal priors) are integrated out; D1's and D2's hits calibrate together, so the posterior "
+            "delta ~ Normal(0, frequency_drift^2), and its decay rates scaled by 1 + epsilon, epsilon ~ "
+            "Normal(0, decay_drift^2), independent between hits; the effects and their three scales (half-normal "
+            "priors) are integrated out; D1's and D2's hits calibrate together, so the posterior "
             "describes the structure's typical (population) value and D3 is predicted as a new hit"
         )
     if mode == "gain":
