@@ -1,4 +1,6 @@
-"""The gain-and-drift likelihood's cost: drifts linearised at zero against recentred, side by side in one run.
+"""The gain-and-drift likelihood's cost: drifts linearised at zero against recentred, and a decay drift that
+scales every root's decay rate (evaluated from the roots) against one that shifts them all (H(s + Delta)),
+side by side in one run.
 
 A PI-occupied configuration A, four measured-like hits (D1 + D2 of the model-selection benchmark's first
 replicate), 2000 draws near the truth; the median of five evaluations of each form.
@@ -26,14 +28,25 @@ def main() -> None:
     priors = {
         "gain_scatter": TruncatedNormal(0.0, 0.1, 0.0, 0.5),
         "frequency_drift": TruncatedNormal(0.0, 0.005, 0.0, 0.05),
-        "decay_drift": TruncatedNormal(0.0, 0.05, 0.0, 0.5),
     }
+    decay = {"scale": TruncatedNormal(0.0, 0.1, 0.0, 0.9), "shift": TruncatedNormal(0.0, 0.05, 0.0, 0.5)}
     rng = np.random.default_rng(0)
     theta = np.array([350.8, 28.9, 383e3, 33.7, 0.036, 1e-5]) * (1 + 1e-3 * rng.standard_normal((2000, 6)))
     times = {}
-    for expansion in ("first_order", "recentred"):
+    for expansion, form in (
+        ("first_order", "scale"),
+        ("recentred", "scale"),
+        ("first_order", "shift"),
+        ("recentred", "shift"),
+    ):
         likelihood = FRFLikelihood(
-            ClosedLoop(SDOF(), [PI()]), observations, "magnitude", drift_expansion=expansion, **priors
+            ClosedLoop(SDOF(), [PI()]),
+            observations,
+            "magnitude",
+            drift_expansion=expansion,
+            decay_drift=decay[form],
+            decay_form=form,
+            **priors,
         )
         likelihood(theta[:10])  # warm-up
         runs = []
@@ -41,12 +54,15 @@ def main() -> None:
             start = time.perf_counter()
             likelihood(theta)
             runs.append(time.perf_counter() - start)
-        times[expansion] = float(np.median(runs))
-    print("| drifts | 2000 draws [s] |")
-    print("|---|---|")
-    for expansion, seconds in times.items():
-        print(f"| {expansion} | {seconds:.3f} |")
-    print(f"ratio recentred / first order: {times['recentred'] / times['first_order']:.2f}")
+        times[expansion, form] = float(np.median(runs))
+    print("| drifts | decay drift | 2000 draws [s] |")
+    print("|---|---|---|")
+    for (expansion, form), seconds in times.items():
+        print(f"| {expansion} | {form} | {seconds:.3f} |")
+    for form in ("scale", "shift"):
+        ratio = times["recentred", form] / times["first_order", form]
+        print(f"ratio recentred / first order ({form}): {ratio:.2f}")
+    print(f"ratio scale / shift (recentred): {times['recentred', 'scale'] / times['recentred', 'shift']:.2f}")
 
 
 if __name__ == "__main__":
