@@ -16,7 +16,9 @@ model-selection benchmark's settings and its gain-and-drift between-hit model. C
 
 Each replicate is cached as JSON in ``--out`` (by default ``benchmarks/results/occupant_recovery``, kept in
 the repository so that a run spread over several sessions adds up); a stopped run continues, and the table
-is printed from whatever is there. Seed s's records are the same on every machine.
+is printed from whatever is there (``--report``: the table only, nothing run; it lists the seeds missed and
+the rms standardised error, the interval's centre minus the truth over its half-width / 1.96, which is
+about 1 for intervals placed and sized right). Seed s's records are the same on every machine.
 """
 
 from __future__ import annotations
@@ -132,6 +134,7 @@ def main() -> None:
     parser.add_argument("--max-iterations", type=int, default=SETTINGS.max_iterations, help="the cap per chain")
     parser.add_argument("--out", default="benchmarks/results/occupant_recovery", help="each replicate's JSON")
     parser.add_argument("--jobs", type=int, default=1, help="replicates run at once, one process each")
+    parser.add_argument("--report", action="store_true", help="print the table of the replicates cached; run none")
     args = parser.parse_args()
     settings = replace(
         SETTINGS, between_hits=args.between_hits, noise_floor=args.noise_floor, max_iterations=args.max_iterations
@@ -146,7 +149,7 @@ def main() -> None:
             if _path(out, kind, seed).exists():
                 cached[kind, seed] = json.loads(_path(out, kind, seed).read_text())
     todo = [(seed, tuple(k for k in args.occupants if (k, seed) not in cached)) for seed in seeds]
-    todo = [job for job in todo if job[1]]
+    todo = [job for job in todo if job[1] and not args.report]
     run = partial(_run_seed, settings=settings, out=out, overrides=dict(TEST_OVERRIDES))
     if args.jobs > 1 and len(todo) > 1:
         with ProcessPoolExecutor(args.jobs) as pool:
@@ -155,16 +158,41 @@ def main() -> None:
     else:
         for job in todo:
             cached.update({(e["kind"], e["seed"]): e for e in run(job)})
-    jobs = [(kind, seed) for kind in args.occupants for seed in seeds]
-    rows = {kind: [cached[kind, seed] for k, seed in jobs if k == kind] for kind in args.occupants}
-    print("\n| generating occupant | replicates | frequency covered | damping covered | failed fits | not converged |")
-    print("|---|---|---|---|---|---|")
+    rows = {kind: [cached[kind, seed] for seed in seeds if (kind, seed) in cached] for kind in args.occupants}
+    _print_table(rows)
+
+
+def _standardised_error(entry: dict, name: str) -> float:
+    """The interval's centre minus the truth, over its half-width / 1.96 (a normal posterior's z)."""
+    low, high = entry[f"{name}_hdi"]
+    return (0.5 * (low + high) - entry[f"{name}_true"]) / (0.5 * (high - low) / 1.96)
+
+
+def _print_table(rows: dict[str, list[dict]]) -> None:
+    """The coverage table of the replicates given, with the seeds missed and the rms standardised errors."""
+    print(
+        "\n| generating occupant | replicates | frequency covered | damping covered | failed fits | not converged "
+        "| rms z frequency, damping |"
+    )
+    print("|---|---|---|---|---|---|---|")
     for kind, results in rows.items():
+        if not results:
+            continue
         failed = sum(1 for e in results if e["note"] and e["note"] != "not converged")
         unconverged = sum(1 for e in results if e["note"] == "not converged")
-        f = np.mean([e["frequency"] for e in results])
-        z = np.mean([e["damping"] for e in results])
-        print(f"| {kind} | {len(results)} | {f:.2f} | {z:.2f} | {failed} | {unconverged} |", flush=True)
+        cells = []
+        for name in ("frequency", "damping"):
+            missed = [str(e["seed"]) for e in results if not e[name]]
+            cells.append(f"{len(results) - len(missed)}" + (f" (misses {', '.join(missed)})" if missed else ""))
+        rms = [
+            float(np.sqrt(np.mean([_standardised_error(e, name) ** 2 for e in results if f"{name}_hdi" in e])))
+            for name in ("frequency", "damping")
+        ]
+        print(
+            f"| {kind} | {len(results)} | {cells[0]} | {cells[1]} | {failed} | {unconverged} "
+            f"| {rms[0]:.2f}, {rms[1]:.2f} |",
+            flush=True,
+        )
 
 
 if __name__ == "__main__":
