@@ -530,15 +530,18 @@ def test_ctrl_c_on_a_two_worker_run_is_one_line_keeps_completed_stages_and_leave
     from .test_study import _children_of, _command_line
 
     workers = [p for p in _children_of(proc.pid) if "spawn_main" in _command_line(p)]
-    assert len(workers) == 2
+    assert len(workers) == 2, f"workers found when the first model finished: {workers}"
     os.killpg(proc.pid, signal.SIGINT)
     signalled = time.monotonic()
     _, err = proc.communicate(timeout=60)
-    assert time.monotonic() - signalled < 2.0
-    assert proc.returncode == 130 and len(err.strip().splitlines()) == 1 and "--resume" in err
+    stopped_s = time.monotonic() - signalled
+    # A running stage has minutes of sampling left: 2 s means the parent stopped it rather than waited.
+    assert stopped_s < 2.0, f"the run took {stopped_s:.2f} s to stop after SIGINT"
+    assert proc.returncode == 130 and len(err.strip().splitlines()) == 1 and "--resume" in err, (proc.returncode, err)
     assert done <= {p.name for p in checkpoints.iterdir()}
     time.sleep(1.5)
-    assert [w for w in workers if "spawn_main" in _command_line(w)] == []  # no worker left behind
+    left = [w for w in workers if "spawn_main" in _command_line(w)]
+    assert left == [], f"workers left behind 1.5 s after the run stopped: {left}"
 
 
 def test_a_changed_priors_file_changes_the_structures_fingerprint(tmp_path):
