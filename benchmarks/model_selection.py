@@ -21,7 +21,8 @@ with it (|2 ln K| < 2 for the evidence; an elpd difference within two standard e
 scores). A fifth criterion reads the two together, as the study's verdict does: the evidence winner
 when the held-out score does not reject it, "cannot tell" when it does (a verdict that declines is
 counted apart from a wrong one). A failed fit counts as a rejection of that candidate. Results are cached per dataset (JSON)
-in ``--out``, so a run can be stopped and continued; the matrices are printed from whatever is there.
+in ``--out``, and each finished candidate of a dataset under way in ``--out/partial``, so a run can be stopped and
+continued; the matrices are printed from whatever is there.
 
     python benchmarks/model_selection.py [--replicates 20] [--generators PI PID body body2 mass] [--jobs 2]
 """
@@ -115,8 +116,13 @@ def mode_intervals(result, occupant, seed: int) -> dict:
     return out
 
 
-def dataset(generator: str, seed: int, settings: UpdateSettings = SETTINGS) -> dict:
-    """Every candidate fitted to one replicate of one generating occupant: its scores, evidence and status."""
+def dataset(generator: str, seed: int, settings: UpdateSettings = SETTINGS, *, partial: Path | None = None) -> dict:
+    """Every candidate fitted to one replicate of one generating occupant: its scores, evidence and status.
+
+    With ``partial`` (a folder), each candidate's entry is kept there as it finishes and read back by a later
+    call, so that a dataset stopped half-way (a dataset is up to an hour of one core) loses one candidate at
+    most; the empty structure is recalibrated then (the same seed, the same posterior).
+    """
     structure = SDOF(**CONFIGURATION_A_STRUCTURE)
     empty = calibrate(
         ClosedLoop(SDOF()),
@@ -129,6 +135,10 @@ def dataset(generator: str, seed: int, settings: UpdateSettings = SETTINGS) -> d
     records = _observations(ClosedLoop(structure, [GENERATORS[generator]]), seed + 10_000)
     out: dict = {"generator": generator, "seed": seed, "candidates": {}}
     for name, (kind, prior) in CANDIDATES.items():
+        kept = None if partial is None else partial / f"{generator}_{seed}_{name}.json"
+        if kept is not None and kept.exists():
+            out["candidates"][name] = json.loads(kept.read_text())
+            continue
         start = time.perf_counter()
         try:
             r = calibrate(
@@ -157,6 +167,9 @@ def dataset(generator: str, seed: int, settings: UpdateSettings = SETTINGS) -> d
             }
         except HsiloopError as exc:
             out["candidates"][name] = {"status": "failed", "reason": str(exc), "seconds": time.perf_counter() - start}
+        if kept is not None:
+            kept.parent.mkdir(parents=True, exist_ok=True)
+            kept.write_text(json.dumps(out["candidates"][name]))
     return out
 
 
@@ -232,9 +245,12 @@ def _run(job: tuple[str, int, str, dict]) -> str:
     generator, seed, path, overrides = job
     TEST_OVERRIDES.update(overrides["test"])  # worker processes do not inherit main()'s assignments under spawn
     start = time.perf_counter()
-    data = dataset(generator, seed, replace(SETTINGS, between_hits=overrides["between_hits"]))
-    data["seconds"] = time.perf_counter() - start
+    partial = Path(path).parent / "partial"
+    data = dataset(generator, seed, replace(SETTINGS, between_hits=overrides["between_hits"]), partial=partial)
+    data["seconds"] = time.perf_counter() - start  # of this call: a resumed dataset's cached candidates cost none
     Path(path).write_text(json.dumps(data))
+    for name in CANDIDATES:  # the whole dataset is kept now
+        (partial / f"{generator}_{seed}_{name}.json").unlink(missing_ok=True)
     return f"{generator} seed {seed}: {data['seconds']:.0f} s"
 
 
