@@ -120,7 +120,7 @@ def dataset(generator: str, seed: int, settings: UpdateSettings = SETTINGS, *, p
     """Every candidate fitted to one replicate of one generating occupant: its scores, evidence and status.
 
     With ``partial`` (a folder), each candidate's entry is kept there as it finishes and read back by a later
-    call, so that a dataset stopped half-way (a dataset is up to an hour of one core) loses one candidate at
+    call, so that a dataset stopped half-way (a dataset is one to two hours of one core) loses one candidate at
     most; the empty structure is recalibrated then (the same seed, the same posterior).
     """
     structure = SDOF(**CONFIGURATION_A_STRUCTURE)
