@@ -116,6 +116,11 @@ def mode_intervals(result, occupant, seed: int) -> dict:
     return out
 
 
+def _partial_path(partial: Path, generator: str, seed: int, candidate: str) -> Path:
+    """Where one finished candidate of a dataset under way is kept."""
+    return partial / f"{generator}_{seed}_{candidate}.json"
+
+
 def dataset(generator: str, seed: int, settings: UpdateSettings = SETTINGS, *, partial: Path | None = None) -> dict:
     """Every candidate fitted to one replicate of one generating occupant: its scores, evidence and status.
 
@@ -135,7 +140,7 @@ def dataset(generator: str, seed: int, settings: UpdateSettings = SETTINGS, *, p
     records = _observations(ClosedLoop(structure, [GENERATORS[generator]]), seed + 10_000)
     out: dict = {"generator": generator, "seed": seed, "candidates": {}}
     for name, (kind, prior) in CANDIDATES.items():
-        kept = None if partial is None else partial / f"{generator}_{seed}_{name}.json"
+        kept = None if partial is None else _partial_path(partial, generator, seed, name)
         if kept is not None and kept.exists():
             out["candidates"][name] = json.loads(kept.read_text())
             continue
@@ -250,7 +255,7 @@ def _run(job: tuple[str, int, str, dict]) -> str:
     data["seconds"] = time.perf_counter() - start  # of this call: a resumed dataset's cached candidates cost none
     Path(path).write_text(json.dumps(data))
     for name in CANDIDATES:  # the whole dataset is kept now
-        (partial / f"{generator}_{seed}_{name}.json").unlink(missing_ok=True)
+        _partial_path(partial, generator, seed, name).unlink(missing_ok=True)
     return f"{generator} seed {seed}: {data['seconds']:.0f} s"
 
 
