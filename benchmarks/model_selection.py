@@ -76,6 +76,9 @@ NESTED = {"PID": ("PI", "PD"), "body2": ("body", "mass"), "body": ("mass",)}
 SETTINGS = UpdateSettings(
     n_tmcmc=1000, n_chains=16, n_iterations=3000, burn_in=1500, max_iterations=12_000, noise_floor=1e-3
 )
+#: Vegas' evaluations per iteration. 10,000 until 2026-12-20 (PI seed 100: errors 0.0006-0.019 nats, Vegas about a
+#: third of a candidate's time); a quarter of that doubles the errors, still far below the 1-nat ties that decide.
+VEGAS_NEVAL = 2_500
 CRITERIA = (
     "evidence (renormalised)",
     "evidence (thesis)",
@@ -121,12 +124,20 @@ def _partial_path(partial: Path, generator: str, seed: int, candidate: str) -> P
     return partial / f"{generator}_{seed}_{candidate}.json"
 
 
-def dataset(generator: str, seed: int, settings: UpdateSettings = SETTINGS, *, partial: Path | None = None) -> dict:
-    """Every candidate fitted to one replicate of one generating occupant: its scores, evidence and status.
+def dataset(
+    generator: str,
+    seed: int,
+    settings: UpdateSettings = SETTINGS,
+    *,
+    partial: Path | None = None,
+    candidates: tuple[str, ...] = tuple(CANDIDATES),
+) -> dict:
+    """The candidates (all by default) fitted to one replicate of one generating occupant: scores, evidence, status.
 
     With ``partial`` (a folder), each candidate's entry is kept there as it finishes and read back by a later
     call, so that a dataset stopped half-way (a dataset is one to two hours of one core) loses one candidate at
-    most; the empty structure is recalibrated then (the same seed, the same posterior).
+    most; the empty structure is recalibrated then (the same seed, the same posterior). ``candidates`` names a
+    subset, for the slow test's reduced version (``tests/test_selection_recovery.py``).
     """
     structure = SDOF(**CONFIGURATION_A_STRUCTURE)
     empty = calibrate(
@@ -139,7 +150,8 @@ def dataset(generator: str, seed: int, settings: UpdateSettings = SETTINGS, *, p
     )
     records = _observations(ClosedLoop(structure, [GENERATORS[generator]]), seed + 10_000)
     out: dict = {"generator": generator, "seed": seed, "candidates": {}}
-    for name, (kind, prior) in CANDIDATES.items():
+    for name in candidates:
+        kind, prior = CANDIDATES[name]
         kept = None if partial is None else _partial_path(partial, generator, seed, name)
         if kept is not None and kept.exists():
             out["candidates"][name] = json.loads(kept.read_text())
@@ -154,7 +166,7 @@ def dataset(generator: str, seed: int, settings: UpdateSettings = SETTINGS, *, p
                 settings=settings,
                 label=name,
             )
-            z = model_evidence(r, seed, methods=("vegas",), neval=10_000, n_repeats=10)["vegas"]
+            z = model_evidence(r, seed, methods=("vegas",), neval=VEGAS_NEVAL, n_repeats=10)["vegas"]
             mode = mode_intervals(r, GENERATORS[generator], seed) if name == generator else None
             covered = None if mode is None else [mode["frequency"], mode["damping"]]
             out["candidates"][name] = {
@@ -214,6 +226,54 @@ def selected(data: dict, criterion: str) -> tuple[str, bool]:
     return best, best == truth or (best in NESTED.get(truth, ()) and tied)
 
 
+def _evidence_margin(data: dict) -> float:
+    """The smallest margin, in combined Vegas errors, between an evidence winner and its runner-up (both readings)."""
+    ok = [c for c in data["candidates"].values() if c["status"] == "ok"]
+    margins = [np.inf]
+    for key in ("log_z", "log_z_thesis"):
+        if len(ok) > 1:
+            first, second = sorted(ok, key=lambda c: c[key], reverse=True)[:2]
+            error = float(np.hypot(first["log_z_error"], second["log_z_error"]))
+            margins.append((first[key] - second[key]) / error if error > 0 else np.inf)
+    return float(min(margins))
+
+
+def _leaders(ok: dict, key: str) -> str:
+    """The two best candidates by one quantity: 'A (value; B value)'."""
+    if key in ("heldout", "loo"):
+        values = {n: float(np.sum(c[key])) for n, c in ok.items()}
+    else:
+        values = {n: float(c[key]) for n, c in ok.items()}
+    order = sorted(values, key=values.get, reverse=True)
+    text = f"{order[0]} ({values[order[0]]:.1f}"
+    if len(order) > 1:
+        text += f"; {order[1]} {values[order[1]]:.1f}"
+        if key in ("heldout", "loo"):
+            diff, se = score_difference(_score(ok[order[0]], key), _score(ok[order[1]], key))
+            text += f", difference {diff:.1f} +- {se:.1f}"
+    return text + ")"
+
+
+def per_dataset(results: list[dict]) -> None:
+    """Print one line per dataset: the leaders of each criterion, the combined verdict, coverage and convergence."""
+    print(
+        "\n| dataset | evidence (thesis) | evidence (renormalised) | held-out D3 | PSIS-LOO | together "
+        "| mode covered | not converged |"
+    )
+    print("|---|---|---|---|---|---|---|---|")
+    for r in results:
+        ok = {n: c for n, c in r["candidates"].items() if c["status"] == "ok"}
+        mode = ok.get(r["generator"], {}).get("mode_covered")
+        covered = ", ".join("yes" if m else "no" for m in mode) if mode else "-"
+        slow = [f"{n} ({c['seconds']:.0f} s)" for n, c in ok.items() if not c["converged"]]
+        failed = [f"{n} failed" for n, c in r["candidates"].items() if c["status"] != "ok"]
+        print(
+            f"| {r['generator']} {r['seed']} | {_leaders(ok, 'log_z_thesis')} | {_leaders(ok, 'log_z')} "
+            f"| {_leaders(ok, 'heldout')} | {_leaders(ok, 'loo')} | {selected(r, 'evidence and prediction together')[0]} "
+            f"| {covered} | {', '.join(slow + failed) or '-'} |"
+        )
+
+
 def report(results: list[dict]) -> None:
     """Print the confusion matrix and recovery rate of every criterion, and the failures."""
     generators = [g for g in GENERATORS if any(r["generator"] == g for r in results)]
@@ -235,6 +295,11 @@ def report(results: list[dict]) -> None:
         marks = [m for m in marks if m]
         if marks:
             print(f"| {g} | {sum(m[0] for m in marks)}/{len(marks)} | {sum(m[1] for m in marks)}/{len(marks)} |")
+    close = [r for r in results if _evidence_margin(r) < 3.0]
+    print(
+        f"\nevidence decisions within 3 combined Vegas errors of the runner-up: {len(close)} of {len(results)}"
+        + "".join(f"; {r['generator']} seed {r['seed']}" for r in close)
+    )
     print("\nfailed fits and unconverged chains per candidate (all replicates)\n")
     print("| candidate | failed | not converged |")
     print("|---|---|---|")
@@ -266,6 +331,7 @@ def main() -> None:
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--out", default="benchmarks/results/model_selection")
     parser.add_argument("--report-only", action="store_true", help="print the matrices of the cached results")
+    parser.add_argument("--per-dataset", action="store_true", help="also print one line per dataset")
     parser.add_argument(
         "--between-hits",
         default=SETTINGS.between_hits,
@@ -297,6 +363,8 @@ def main() -> None:
                 print(line, flush=True)
     results = [json.loads(Path(j[2]).read_text()) for j in jobs if Path(j[2]).exists()]
     report(results)
+    if args.per_dataset:
+        per_dataset(results)
 
 
 if __name__ == "__main__":

@@ -1,0 +1,48 @@
+"""Model selection on measured-like records: a reduced version of ``benchmarks/model_selection.py`` (issue 11).
+
+The benchmark fits six candidates to 20 replicates of five generating occupants and prints the confusion
+matrices; these slow tests fit three candidates to one replicate (seed 100, the benchmark's first) of two
+generating occupants, with the benchmark's own records, settings and reading of each criterion (its
+module is loaded from its file, so the two cannot drift apart). They assert what the issue asks of every
+replicate: the generating model is selected by the evidence (the thesis' reading, the default) and by
+evidence and prediction together, and PD, the model the default once picked for a PI person's records, is
+rejected.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+
+BENCHMARK = Path(__file__).resolve().parents[1] / "benchmarks" / "model_selection.py"
+
+
+def _benchmark():
+    spec = importlib.util.spec_from_file_location("model_selection_benchmark", BENCHMARK)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    ("generator", "candidates"),
+    [("PI", ("PD", "PI", "body")), ("body", ("PD", "PI", "body"))],
+)
+def test_the_generating_model_is_selected_on_measured_like_records(generator, candidates):
+    bench = _benchmark()
+    settings = replace(bench.SETTINGS, between_hits="gain_and_drift")
+    data = bench.dataset(generator, 100, settings, candidates=candidates)
+    fitted = data["candidates"]
+    assert fitted[generator]["status"] == "ok", fitted[generator]
+    assert fitted[generator]["converged"], f"{generator}'s own fit did not converge"
+    for criterion in ("evidence (thesis)", "evidence (renormalised)", "evidence and prediction together"):
+        best, recovered = bench.selected(data, criterion)
+        assert recovered, f"{criterion} selected {best} on {generator}'s records"
+    pd = fitted["PD"]
+    if pd["status"] == "ok":  # a PD that cannot follow the records is a failed fit, which rejects it too
+        two_ln_k = 2.0 * (fitted[generator]["log_z_thesis"] - pd["log_z_thesis"])
+        assert two_ln_k > 10.0, f"PD not rejected: 2 ln K = {two_ln_k:.1f}"
