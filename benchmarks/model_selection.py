@@ -18,7 +18,10 @@ held-out log score of D3 and PSIS-LOO on D1 + D2.
 Each criterion selects the candidate with the highest value; a replicate counts as recovered when
 the generating model is selected, or when the selected model is a simpler one nested in it and tied
 with it (|2 ln K| < 2 for the evidence; an elpd difference within two standard errors for the
-scores). A fifth criterion reads the two together, as the study's verdict does: the evidence winner
+scores). Each predictive score is also read with the parsimony of Breiman's one-standard-error rule: the
+candidate with the fewest parameters among those whose score the best one does not beat by two paired
+standard errors (a 2DOF body whose PSIS-LOO ties the SDOF body's gives the tie to the SDOF body). A last
+criterion reads evidence and prediction together, as the study's verdict does: the evidence winner
 when the held-out score does not reject it, "cannot tell" when it does (a verdict that declines is
 counted apart from a wrong one). A failed fit counts as a rejection of that candidate. Results are cached per dataset (JSON)
 in ``--out``, and each finished candidate of a dataset under way in ``--out/partial``, so a run can be stopped and
@@ -79,11 +82,16 @@ SETTINGS = UpdateSettings(
 #: Vegas' evaluations per iteration. 10,000 until 2026-12-20 (PI seed 100: errors 0.0006-0.019 nats, Vegas about a
 #: third of a candidate's time); a quarter of that doubles the errors, still far below the 1-nat ties that decide.
 VEGAS_NEVAL = 2_500
+#: The occupant's parameters: a predictive criterion's tie goes to the simplest (``SIMPLEST``).
+N_PARAMETERS = {"mass": 1, "PD": 2, "PI": 2, "PID": 3, "body": 3, "body2": 6}
+SIMPLEST = ", simplest within 2 se"
 CRITERIA = (
     "evidence (renormalised)",
     "evidence (thesis)",
     "held-out D3 log score",
+    "held-out D3 log score" + SIMPLEST,
     "PSIS-LOO",
+    "PSIS-LOO" + SIMPLEST,
     "evidence and prediction together",
 )
 #: What the combined criterion selects when evidence and prediction name different models.
@@ -219,10 +227,18 @@ def selected(data: dict, criterion: str) -> tuple[str, bool]:
     else:
         kind = "heldout" if "D3" in criterion else "loo"
         best = max(ok, key=lambda n: sum(ok[n][kind]))
+        if criterion.endswith(SIMPLEST):  # the fewest parameters among the scores the best does not reject
+
+            def rejected(name: str) -> bool:
+                diff, se = score_difference(_score(ok[best], kind), _score(ok[name], kind))
+                return diff >= TIE_N_SE * se
+
+            kept = [n for n in ok if n == best or not rejected(n)]
+            best = min(kept, key=lambda n: (N_PARAMETERS[n], -sum(ok[n][kind])))  # equally simple: the better
         tied = False
         if truth in ok and best != truth:
             diff, se = score_difference(_score(ok[best], kind), _score(ok[truth], kind))
-            tied = diff < TIE_N_SE * se
+            tied = abs(diff) < TIE_N_SE * se
     return best, best == truth or (best in NESTED.get(truth, ()) and tied)
 
 
