@@ -33,6 +33,7 @@ continued; the matrices are printed from whatever is there.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import time
@@ -132,6 +133,22 @@ def _partial_path(partial: Path, generator: str, seed: int, candidate: str) -> P
     return partial / f"{generator}_{seed}_{candidate}.json"
 
 
+@functools.lru_cache(maxsize=2)
+def _empty_structure(seed: int, settings: UpdateSettings):
+    """The empty structure calibrated on replicate ``seed``'s records: every generator of a replicate shares it.
+
+    Deterministic (the same seed, the same posterior), so a worker that meets the replicate again reuses it.
+    """
+    return calibrate(
+        ClosedLoop(SDOF()),
+        thesis_priors("table_3_1", "structure"),
+        *_observations(ClosedLoop(SDOF(**CONFIGURATION_A_STRUCTURE)), seed),
+        rng=seed,
+        settings=settings,
+        label="structure",
+    )
+
+
 def dataset(
     generator: str,
     seed: int,
@@ -148,14 +165,7 @@ def dataset(
     subset, for the slow test's reduced version (``tests/test_selection_recovery.py``).
     """
     structure = SDOF(**CONFIGURATION_A_STRUCTURE)
-    empty = calibrate(
-        ClosedLoop(SDOF()),
-        thesis_priors("table_3_1", "structure"),
-        *_observations(ClosedLoop(structure), seed),
-        rng=seed,
-        settings=settings,
-        label="structure",
-    )
+    empty = _empty_structure(seed, settings)
     records = _observations(ClosedLoop(structure, [GENERATORS[generator]]), seed + 10_000)
     out: dict = {"generator": generator, "seed": seed, "candidates": {}}
     for name in candidates:
