@@ -194,6 +194,8 @@ def dataset(
                 "log_z": z.log_evidence,
                 "log_z_error": z.error,
                 "log_z_thesis": z.log_evidence + z.log_prior_mass,
+                # E_post[ln L] - ln Z is KL(posterior || prior): the Occam factor the evidence charges.
+                "mean_log_likelihood": float(np.mean(r.mcmc.log_likelihood)),
                 "heldout": r.heldout.pointwise.tolist(),
                 "loo": r.loo.pointwise.tolist(),
                 "loo_max_k": r.loo.max_pareto_k,
