@@ -184,16 +184,19 @@ def dataset(
                 settings=settings,
                 label=name,
             )
-            z = model_evidence(r, seed, methods=("vegas",), neval=VEGAS_NEVAL, n_repeats=10)["vegas"]
+            z = model_evidence(r, seed, normalisation="thesis", methods=("vegas",), neval=VEGAS_NEVAL, n_repeats=10)
+            z = z["vegas"]
             mode = mode_intervals(r, GENERATORS[generator], seed) if name == generator else None
             covered = None if mode is None else [mode["frequency"], mode["damping"]]
             out["candidates"][name] = {
                 "status": "ok",
                 "converged": bool(r.convergence.converged),
                 "coverage": float(r.predictive.coverage),
-                "log_z": z.log_evidence,
+                # The thesis' reading as computed; renormalised = thesis - log(prior mass in the stable region).
+                "log_z_thesis": z.log_evidence,
+                "log_z_renormalised": z.log_evidence - z.log_prior_mass,
+                "log_prior_mass": z.log_prior_mass,
                 "log_z_error": z.error,
-                "log_z_thesis": z.log_evidence + z.log_prior_mass,
                 # E_post[ln L] - ln Z is KL(posterior || prior): the Occam factor the evidence charges.
                 "mean_log_likelihood": float(np.mean(r.mcmc.log_likelihood)),
                 "heldout": r.heldout.pointwise.tolist(),
@@ -233,7 +236,7 @@ def selected(data: dict, criterion: str) -> tuple[str, bool]:
                 return CANNOT_TELL, False
         return best, recovered
     if criterion.startswith("evidence"):
-        key = "log_z" if "renormalised" in criterion else "log_z_thesis"
+        key = "log_z_renormalised" if "renormalised" in criterion else "log_z_thesis"
         best = max(ok, key=lambda n: ok[n][key])
         tied = truth in ok and 2.0 * (ok[best][key] - ok[truth][key]) < TIE_TWO_LN_K
     else:
@@ -258,7 +261,7 @@ def _evidence_margin(data: dict) -> float:
     """The smallest margin, in combined Vegas errors, between an evidence winner and its runner-up (both readings)."""
     ok = [c for c in data["candidates"].values() if c["status"] == "ok"]
     margins = [np.inf]
-    for key in ("log_z", "log_z_thesis"):
+    for key in ("log_z_renormalised", "log_z_thesis"):
         if len(ok) > 1:
             first, second = sorted(ok, key=lambda c: c[key], reverse=True)[:2]
             error = float(np.hypot(first["log_z_error"], second["log_z_error"]))
@@ -296,7 +299,7 @@ def per_dataset(results: list[dict]) -> None:
         slow = [f"{n} ({c['seconds']:.0f} s)" for n, c in ok.items() if not c["converged"]]
         failed = [f"{n} failed" for n, c in r["candidates"].items() if c["status"] != "ok"]
         print(
-            f"| {r['generator']} {r['seed']} | {_leaders(ok, 'log_z_thesis')} | {_leaders(ok, 'log_z')} "
+            f"| {r['generator']} {r['seed']} | {_leaders(ok, 'log_z_thesis')} | {_leaders(ok, 'log_z_renormalised')} "
             f"| {_leaders(ok, 'heldout')} | {_leaders(ok, 'loo')} | {selected(r, 'evidence and prediction together')[0]} "
             f"| {covered} | {', '.join(slow + failed) or '-'} |"
         )

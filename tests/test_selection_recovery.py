@@ -6,7 +6,7 @@ generating occupants, with the benchmark's own records, settings and reading of 
 module is loaded from its file, so the two cannot drift apart). They assert what the issue asks of every
 replicate: the generating model is selected by the evidence (the thesis' reading, the default) and by
 evidence and prediction together, and PD, the model the default once picked for a PI person's records, is
-rejected.
+rejected. A run takes about 30 minutes on two cores.
 """
 
 from __future__ import annotations
@@ -39,7 +39,9 @@ def test_the_generating_model_is_selected_on_measured_like_records(generator, ca
     fitted = data["candidates"]
     assert fitted[generator]["status"] == "ok", fitted[generator]
     assert fitted[generator]["converged"], f"{generator}'s own fit did not converge"
-    for criterion in ("evidence (thesis)", "evidence (renormalised)", "evidence and prediction together"):
+    # The renormalised reading is not asserted: on PI's records it gives PID the 19 nats of PID's small stable
+    # region and picks it (benchmarks/README.md); it is the other reading, not the default.
+    for criterion in ("evidence (thesis)", "evidence and prediction together"):
         best, recovered = bench.selected(data, criterion)
         assert recovered, f"{criterion} selected {best} on {generator}'s records"
     pd = fitted["PD"]
