@@ -326,6 +326,15 @@ def report(results: list[dict]) -> None:
         marks = [m for m in marks if m]
         if marks:
             print(f"| {g} | {sum(m[0] for m in marks)}/{len(marks)} | {sum(m[1] for m in marks)}/{len(marks)} |")
+    print("\nrecovered per criterion (generating model selected, or a tied nested model)\n")
+    print("| criterion | " + " | ".join(generators) + " |")
+    print("|---|" + "---|" * len(generators))
+    for criterion in CRITERIA:
+        cells = []
+        for g in generators:
+            rows = [r for r in results if r["generator"] == g]
+            cells.append(f"{sum(selected(r, criterion)[1] for r in rows)}/{len(rows)}")
+        print(f"| {criterion} | " + " | ".join(cells) + " |")
     close = [r for r in results if _evidence_margin(r) < 3.0]
     print(
         f"\nevidence decisions within 3 combined Vegas errors of the runner-up: {len(close)} of {len(results)}"
