@@ -191,6 +191,8 @@ def dataset(
             out["candidates"][name] = {
                 "status": "ok",
                 "converged": bool(r.convergence.converged),
+                "max_rhat": float(r.convergence.max_rhat),
+                "min_ess": float(r.convergence.min_ess),
                 "coverage": float(r.predictive.coverage),
                 # The thesis' reading as computed; renormalised = thesis - log(prior mass in the stable region).
                 "log_z_thesis": z.log_evidence,
@@ -296,7 +298,11 @@ def per_dataset(results: list[dict]) -> None:
         ok = {n: c for n, c in r["candidates"].items() if c["status"] == "ok"}
         mode = ok.get(r["generator"], {}).get("mode_covered")
         covered = ", ".join("yes" if m else "no" for m in mode) if mode else "-"
-        slow = [f"{n} ({c['seconds']:.0f} s)" for n, c in ok.items() if not c["converged"]]
+        slow = [
+            f"{n} ({c['seconds']:.0f} s" + (f", R-hat {c['max_rhat']:.3f})" if "max_rhat" in c else ")")
+            for n, c in ok.items()
+            if not c["converged"]
+        ]
         failed = [f"{n} failed" for n, c in r["candidates"].items() if c["status"] != "ok"]
         print(
             f"| {r['generator']} {r['seed']} | {_leaders(ok, 'log_z_thesis')} | {_leaders(ok, 'log_z_renormalised')} "
