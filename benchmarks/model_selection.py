@@ -160,7 +160,7 @@ def dataset(
     """The candidates (all by default) fitted to one replicate of one generating occupant: scores, evidence, status.
 
     With ``partial`` (a folder), each candidate's entry is kept there as it finishes and read back by a later
-    call, so that a dataset stopped half-way (a dataset is one to two hours of one core) loses one candidate at
+    call, so that a dataset stopped half-way (18-30 minutes of one core on 2026-12-20) loses one candidate at
     most; the empty structure is recalibrated then (the same seed, the same posterior). ``candidates`` names a
     subset, for the slow test's reduced version (``tests/test_selection_recovery.py``).
     """
