@@ -83,8 +83,8 @@ SETTINGS = UpdateSettings(
 #: Vegas' evaluations per iteration. 10,000 until 2026-12-20 (PI seed 100: errors 0.0006-0.019 nats, Vegas about a
 #: third of a candidate's time); a quarter of that doubles the errors, still far below the 1-nat ties that decide.
 VEGAS_NEVAL = 2_500
-#: The occupant's parameters: a predictive criterion's tie goes to the simplest (``SIMPLEST``).
-N_PARAMETERS = {"mass": 1, "PD": 2, "PI": 2, "PID": 3, "body": 3, "body2": 6}
+#: The occupant's parameters (from the models): a predictive criterion's tie goes to the simplest (``SIMPLEST``).
+N_PARAMETERS = {name: kind().n_params for name, (kind, _) in CANDIDATES.items()}
 SIMPLEST = ", simplest within 2 se"
 CRITERIA = (
     "evidence (renormalised)",
@@ -161,7 +161,7 @@ def dataset(
 
     With ``partial`` (a folder), each candidate's entry is kept there as it finishes and read back by a later
     call, so that a dataset stopped half-way (18-30 minutes of one core on 2026-12-20) loses one candidate at
-    most; the empty structure is recalibrated then (the same seed, the same posterior). ``candidates`` names a
+    most; a new process recalibrates the empty structure (the same seed, the same posterior). ``candidates`` names a
     subset, for the slow test's reduced version (``tests/test_selection_recovery.py``).
     """
     structure = SDOF(**CONFIGURATION_A_STRUCTURE)
@@ -262,12 +262,13 @@ def selected(data: dict, criterion: str) -> tuple[str, bool]:
 def _evidence_margin(data: dict) -> float:
     """The smallest margin, in combined Vegas errors, between an evidence winner and its runner-up (both readings)."""
     ok = [c for c in data["candidates"].values() if c["status"] == "ok"]
-    margins = [np.inf]
+    if len(ok) < 2:
+        return float("inf")
+    margins = []
     for key in ("log_z_renormalised", "log_z_thesis"):
-        if len(ok) > 1:
-            first, second = sorted(ok, key=lambda c: c[key], reverse=True)[:2]
-            error = float(np.hypot(first["log_z_error"], second["log_z_error"]))
-            margins.append((first[key] - second[key]) / error if error > 0 else np.inf)
+        first, second = sorted(ok, key=lambda c: c[key], reverse=True)[:2]
+        error = float(np.hypot(first["log_z_error"], second["log_z_error"]))
+        margins.append((first[key] - second[key]) / error if error > 0 else np.inf)
     return float(min(margins))
 
 
