@@ -6,7 +6,8 @@ generating occupants, with the benchmark's own records, settings and reading of 
 module is loaded from its file, so the two cannot drift apart). They assert what the issue asks of every
 replicate: the generating model is selected by the evidence (the thesis' reading, the default) and by
 evidence and prediction together, and PD, the model the default once picked for a PI person's records, is
-rejected. A run takes about 30 minutes on two cores.
+rejected. A run takes about 30 minutes on two cores. A last test pins a known defect (strict xfail): the
+2DOF body's preliminary fit misses its basin on the benchmark's records.
 """
 
 from __future__ import annotations
@@ -15,7 +16,12 @@ import importlib.util
 from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
 import pytest
+
+from hsiloop import SDOF, ClosedLoop
+from hsiloop.configurations import CONFIGURATION_A_STRUCTURE
+from hsiloop.inference import calibrate, structure_prior_from, update
 
 BENCHMARK = Path(__file__).resolve().parents[1] / "benchmarks" / "model_selection.py"
 
@@ -48,3 +54,40 @@ def test_the_generating_model_is_selected_on_measured_like_records(generator, ca
     if pd["status"] == "ok":  # a PD that cannot follow the records is a failed fit, which rejects it too
         two_ln_k = 2.0 * (fitted[generator]["log_z_thesis"] - pd["log_z_thesis"])
         assert two_ln_k > 10.0, f"PD not rejected: 2 ln K = {two_ln_k:.1f}"
+
+
+class _Stop(Exception):
+    """Stops a calibration after its preliminary fit."""
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(
+    strict=True,
+    reason="known defect (benchmarks/README.md, 2026-12-20): a 2DOF body's preliminary fit on D1 ends in the SDOF "
+    "body's basin (the second stage locked), 105 nats below the fit from the generator's values",
+)
+def test_a_2dof_body_preliminary_fit_reaches_the_generators_basin(monkeypatch):
+    bench = _benchmark()
+    seed = 101  # the benchmark's replicate where the chains, started near this fit, never left that basin
+    settings = replace(bench.SETTINGS, between_hits="gain_and_drift")
+    prior = structure_prior_from(bench._empty_structure(seed, settings)).merged(bench.CANDIDATES["body2"][1]())
+    generator = bench.GENERATORS["body2"]
+    records = bench._observations(ClosedLoop(SDOF(**CONFIGURATION_A_STRUCTURE), [generator]), seed + 10_000)
+    objectives = []
+    real = update._preliminary
+
+    def spy(model, prior, base, l1, *args):
+        fit = real(model, prior, base, l1, *args)
+        objectives.append(float(0.5 * l1.n_points * np.log(fit.mse) - base.log_density(fit.theta[None, :])[0]))
+        raise _Stop
+
+    monkeypatch.setattr(update, "_preliminary", spy)
+    truth = np.array([*CONFIGURATION_A_STRUCTURE.values(), *generator.values])
+    for start in (None, truth):
+        with pytest.raises(_Stop):
+            calibrate(
+                ClosedLoop(SDOF(), [type(generator)()]), prior, *records, rng=seed, settings=settings, start=start
+            )
+    default, from_truth = objectives
+    # 10 nats: a fit in the generator's basin but not at its optimum; distinct basins differ by ~100.
+    assert default <= from_truth + 10.0, f"preliminary fit {default:.1f} against {from_truth:.1f} from the truth"
