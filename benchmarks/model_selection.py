@@ -128,6 +128,17 @@ def mode_intervals(result, occupant, seed: int) -> dict:
     return out
 
 
+#: Candidates whose calibration changed since their cached entries were made; an entry of a lower revision
+#: (none recorded is 1) is fitted again when the benchmark runs. 2: the two-DOF body's own starts
+#: (hsiloop.inference.body_starts, 2026-12-20), after its preliminary fit missed its basin on every replicate.
+REVISIONS = {"body2": 2}
+
+
+def _current(name: str, entry: dict) -> bool:
+    """Whether a cached candidate's entry was made by the current calibration (see :data:`REVISIONS`)."""
+    return entry.get("revision", 1) >= REVISIONS.get(name, 1)
+
+
 def _partial_path(partial: Path, generator: str, seed: int, candidate: str) -> Path:
     """Where one finished candidate of a dataset under way is kept."""
     return partial / f"{generator}_{seed}_{candidate}.json"
@@ -156,13 +167,15 @@ def dataset(
     *,
     partial: Path | None = None,
     candidates: tuple[str, ...] = tuple(CANDIDATES),
+    cached: dict | None = None,
 ) -> dict:
     """The candidates (all by default) fitted to one replicate of one generating occupant: scores, evidence, status.
 
     With ``partial`` (a folder), each candidate's entry is kept there as it finishes and read back by a later
     call, so that a dataset stopped half-way (18-30 minutes of one core on 2026-12-20) loses one candidate at
     most; a new process recalibrates the empty structure (the same seed, the same posterior). ``candidates`` names a
-    subset, for the slow test's reduced version (``tests/test_selection_recovery.py``).
+    subset, for the slow test's reduced version (``tests/test_selection_recovery.py``). ``cached`` (an earlier
+    result of this dataset) gives the entries to keep where they are current (:data:`REVISIONS`).
     """
     structure = SDOF(**CONFIGURATION_A_STRUCTURE)
     empty = _empty_structure(seed, settings)
@@ -171,8 +184,11 @@ def dataset(
     for name in candidates:
         kind, prior = CANDIDATES[name]
         kept = None if partial is None else _partial_path(partial, generator, seed, name)
+        earlier = (cached or {}).get("candidates", {}).get(name)
         if kept is not None and kept.exists():
-            out["candidates"][name] = json.loads(kept.read_text())
+            earlier = json.loads(kept.read_text())
+        if earlier is not None and _current(name, earlier):
+            out["candidates"][name] = earlier
             continue
         start = time.perf_counter()
         try:
@@ -206,9 +222,15 @@ def dataset(
                 "loo_max_k": r.loo.max_pareto_k,
                 "mode_covered": covered,
                 "seconds": time.perf_counter() - start,
+                "revision": REVISIONS.get(name, 1),
             }
         except HsiloopError as exc:
-            out["candidates"][name] = {"status": "failed", "reason": str(exc), "seconds": time.perf_counter() - start}
+            out["candidates"][name] = {
+                "status": "failed",
+                "reason": str(exc),
+                "seconds": time.perf_counter() - start,
+                "revision": REVISIONS.get(name, 1),
+            }
         if kept is not None:
             kept.parent.mkdir(parents=True, exist_ok=True)
             kept.write_text(json.dumps(out["candidates"][name]))
@@ -358,12 +380,19 @@ def report(results: list[dict]) -> None:
         )
 
 
+def _all_current(data: dict) -> bool:
+    return all(_current(name, entry) for name, entry in data["candidates"].items())
+
+
 def _run(job: tuple[str, int, str, dict]) -> str:
     generator, seed, path, overrides = job
     TEST_OVERRIDES.update(overrides["test"])  # worker processes do not inherit main()'s assignments under spawn
     start = time.perf_counter()
     partial = Path(path).parent / "partial"
-    data = dataset(generator, seed, replace(SETTINGS, between_hits=overrides["between_hits"]), partial=partial)
+    cached = json.loads(Path(path).read_text()) if Path(path).exists() else None
+    data = dataset(
+        generator, seed, replace(SETTINGS, between_hits=overrides["between_hits"]), partial=partial, cached=cached
+    )
     data["seconds"] = time.perf_counter() - start  # of this call: a resumed dataset's cached candidates cost none
     Path(path).write_text(json.dumps(data))
     for name in CANDIDATES:  # the whole dataset is kept now
@@ -403,7 +432,8 @@ def main() -> None:
         for r in range(args.replicates)
         for g in args.generators
     ]
-    todo = [j for j in jobs if not Path(j[2]).exists()]
+    # Missing datasets, and cached ones with a candidate to fit again (REVISIONS), in the same order.
+    todo = [j for j in jobs if not Path(j[2]).exists() or not _all_current(json.loads(Path(j[2]).read_text()))]
     if todo and not args.report_only:
         with ProcessPoolExecutor(max_workers=args.jobs) as pool:
             for line in pool.map(_run, todo):

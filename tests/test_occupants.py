@@ -80,3 +80,34 @@ def test_batch_rows_equal_single_draw_evaluation(rng):
     assert batch.shape == (50, S.size)
     for i in (0, 17, 49):
         np.testing.assert_allclose(batch[i], h.evaluate(S, theta[i]), rtol=0)
+
+
+def test_two_dof_body_from_its_stages():
+    rng = np.random.default_rng(3)
+    m1, m2 = rng.uniform(20, 120, 50), rng.uniform(2, 60, 50)
+    f1, f2 = rng.uniform(1, 20, 50), rng.uniform(1, 20, 50)
+    z1, z2 = rng.uniform(0, 1, 50), rng.uniform(0, 1, 50)
+    rows = TwoDOFBody.stage_parameters(m1, m2, f1, f2, z1, z2)
+    assert rows.shape == (50, 6)
+    for (m, c, k), f, z in (
+        ((rows[:, 0], rows[:, 1], rows[:, 2]), f1, z1),
+        ((rows[:, 3], rows[:, 4], rows[:, 5]), f2, z2),
+    ):
+        np.testing.assert_allclose(np.sqrt(k / m) / (2 * np.pi), f, rtol=1e-12)
+        np.testing.assert_allclose(c / (2 * np.sqrt(k * m)), z, rtol=1e-12)
+    # The benchmark's generator, from its stages: m2 19 kg at 4.37 Hz, 13.9 % of critical.
+    body = TwoDOFBody(m1=62.0, c1=2300.0, k1=1.1e5, m2=19.0, c2=145.0, k2=1.43e4)
+    stage = [np.sqrt(1.1e5 / 62.0) / (2 * np.pi), np.sqrt(1.43e4 / 19.0) / (2 * np.pi)]
+    zeta = [2300.0 / (2 * np.sqrt(1.1e5 * 62.0)), 145.0 / (2 * np.sqrt(1.43e4 * 19.0))]
+    np.testing.assert_allclose(TwoDOFBody.stage_parameters(62.0, 19.0, *stage, *zeta)[0], body.values, rtol=1e-12)
+    assert np.all(TwoDOFBody.stage_parameters([50.0, 60.0], 10.0, 5.0, 8.0, 0.3, 0.2)[:, 3] == 10.0)  # broadcast
+
+
+@pytest.mark.parametrize("field", ["m1_kg", "frequency2_hz", "damping_ratio1"])
+def test_two_dof_body_stages_refuse_impossible_values(field):
+    from hsiloop.errors import HsiloopError
+
+    values = {"m1_kg": 60.0, "m2_kg": 15.0, "frequency1_hz": 5.0, "frequency2_hz": 8.0}
+    values |= {"damping_ratio1": 0.3, "damping_ratio2": 0.2, field: -1.0}
+    with pytest.raises(HsiloopError, match="stage_parameters"):
+        TwoDOFBody.stage_parameters(**values)

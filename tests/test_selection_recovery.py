@@ -61,14 +61,11 @@ class _Stop(Exception):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="known defect (benchmarks/README.md, 2026-12-20): a 2DOF body's preliminary fit on D1 ends in the SDOF "
-    "body's basin (the second stage locked), 105 nats below the fit from the generator's values",
-)
-def test_a_2dof_body_preliminary_fit_reaches_the_generators_basin(monkeypatch):
+# 101: the replicate where the chains, started near the old fit, never left the SDOF body's basin; 112: one
+# outside the ten (100-109) on which hsiloop.inference.body_starts was measured.
+@pytest.mark.parametrize("seed", [101, 112])
+def test_a_2dof_body_preliminary_fit_reaches_the_generators_basin(monkeypatch, seed):
     bench = _benchmark()
-    seed = 101  # the benchmark's replicate where the chains, started near this fit, never left that basin
     settings = replace(bench.SETTINGS, between_hits="gain_and_drift")
     prior = structure_prior_from(bench._empty_structure(seed, settings)).merged(bench.CANDIDATES["body2"][1]())
     generator = bench.GENERATORS["body2"]

@@ -15,6 +15,7 @@ from ..errors import HsiloopError
 from ..measurements.frf import Observation
 from ..models import ClosedLoop, TransferModel
 from ..settings import check_settings
+from .body_starts import body_starts
 from .diagnostics import Convergence, ParameterSummary, summarize
 from .distributions import Distribution, InverseGamma, MultivariateNormal, TruncatedNormal
 from .fit import PreliminaryFit, gain_direction, gauss_newton_covariance, occupant_start, preliminary_fit
@@ -624,6 +625,9 @@ def _preliminary(
             return float(0.5 * l1.n_points * np.log(f.mse) - base.log_density(f.theta[None, :])[0])
 
         fits = [preliminary_fit(l1, c, transform, log_prior=base.log_density) for c in ranked[:FIT_STARTS]]
+        # A two-DOF body's block draws almost never free its upper stage: starts of its own (none otherwise).
+        extra = body_starts(model, base, prior.means(names), lambda theta: _objective(l1, base, theta), rng)
+        fits += [preliminary_fit(l1, c, transform, log_prior=base.log_density) for c in extra]
         fit = min(fits, key=objective_of)
         if fit_failure(l1, fit) and ranked.shape[0] > FIT_STARTS:  # more starts before giving up
             logger.info(
@@ -638,6 +642,19 @@ def _preliminary(
     if failure:
         raise HsiloopError(f"calibrate: {label}: {failure}")
     return fit
+
+
+def _objective(l1: FRFLikelihood, base: JointPrior, theta: NDArray) -> NDArray:
+    """The preliminary fit's objective n/2 ln MSE - ln prior for a batch; inf where invalid or without density."""
+    out = np.full(theta.shape[0], np.inf)
+    log_prior = base.log_density(theta)
+    ok = np.isfinite(log_prior) & l1.valid(theta)
+    if np.any(ok):
+        r = l1.residuals(theta[ok])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            out[ok] = 0.5 * l1.n_points * np.log(np.mean(r * r, axis=1)) - log_prior[ok]
+    out[~np.isfinite(out)] = np.inf
+    return out
 
 
 def _pilot(

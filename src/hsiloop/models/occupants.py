@@ -216,6 +216,49 @@ class TwoDOFBody(Occupant):
         den = poly_add(s2_inner, poly_mul(z1, m2_s2_plus_z2))
         return RationalBatch(num, den, 0, 0)
 
+    @staticmethod
+    def stage_parameters(
+        m1_kg: NDArray,
+        m2_kg: NDArray,
+        frequency1_hz: NDArray,
+        frequency2_hz: NDArray,
+        damping_ratio1: NDArray,
+        damping_ratio2: NDArray,
+    ) -> NDArray[np.float64]:
+        """Parameter rows (m1, c1, k1, m2, c2, k2) from each stage's mass, frequency and damping ratio.
+
+        Stage i alone (its mass on a fixed base through k_i, c_i) has the
+        frequency sqrt(k_i / m_i) / (2 pi) and the damping ratio
+        c_i / (2 sqrt(k_i m_i)); these are not the body's modal values, which
+        mix the stages.
+
+        Parameters
+        ----------
+        m1_kg, m2_kg : array_like
+            The stages' masses.
+        frequency1_hz, frequency2_hz : array_like
+            The stages' frequencies, > 0.
+        damping_ratio1, damping_ratio2 : array_like
+            The stages' damping ratios, >= 0.
+
+        Returns
+        -------
+        ndarray, shape (n, 6)
+            One body per row, in :attr:`parameter_names` order.
+        """
+        m1, m2, f1, f2, z1, z2 = np.broadcast_arrays(
+            *(
+                np.atleast_1d(np.asarray(v, dtype=float))
+                for v in (m1_kg, m2_kg, frequency1_hz, frequency2_hz, damping_ratio1, damping_ratio2)
+            )
+        )
+        if not (np.all(m1 > 0) and np.all(m2 > 0) and np.all(f1 > 0) and np.all(f2 > 0)):
+            raise HsiloopError("TwoDOFBody.stage_parameters: masses and frequencies must be > 0")
+        if not (np.all(z1 >= 0) and np.all(z2 >= 0)):
+            raise HsiloopError("TwoDOFBody.stage_parameters: damping ratios must be >= 0")
+        w1, w2 = 2.0 * np.pi * f1, 2.0 * np.pi * f2
+        return np.column_stack([m1, 2.0 * z1 * w1 * m1, w1**2 * m1, m2, 2.0 * z2 * w2 * m2, w2**2 * m2])
+
     def matrices(self, theta=None) -> tuple[NDArray, NDArray, NDArray]:
         """The M, C, K matrices of eq. 1.2 for one parameter vector (the body on a fixed base)."""
         batch, _ = self._batch(theta, True)
