@@ -33,6 +33,16 @@ def _benchmark():
     return module
 
 
+def test_the_benchmark_fits_again_only_candidates_whose_calibration_changed():
+    bench = _benchmark()
+    assert bench.REVISIONS["body2"] >= 2  # the 2DOF body's own starts
+    old, new = {"status": "ok"}, {"status": "ok", "revision": bench.REVISIONS["body2"]}
+    assert not bench._current("body2", old) and bench._current("body2", new)
+    assert bench._current("PI", old) and bench._current("PI", {"revision": 1})  # unchanged since the first run
+    assert not bench._all_current({"candidates": {"PI": old, "body2": old}})
+    assert bench._all_current({"candidates": {"PI": old, "body2": new}})
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize(
     ("generator", "candidates"),
