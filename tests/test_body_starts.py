@@ -65,3 +65,19 @@ def test_the_starts_find_a_narrow_optimum_the_block_draws_miss():
     # Against the prior's own block draws: the same budget gets nowhere near.
     blocks = base.sample_blocks(np.random.default_rng(11), 20_000)
     assert np.min(objective(blocks)) > 10 * objective(starts[:1])[0] + 1.0
+
+
+def test_a_mass_prior_that_reaches_zero_gives_bodies_only():
+    # Table 4.8's m2 ~ Normal(16.1, 9.81): 5 % of its draws are negative masses (the demo's 2DOF body).
+    loop = ClosedLoop(SDOF(), [TwoDOFBody()])
+    spec = thesis_priors("table_3_1", "structure").merged(thesis_priors("table_4_8", "occupant1"))
+    names = tuple(loop.parameter_names)
+    base = JointPrior(names, spec.blocks, spec.derived, spec.constraints, loop)
+
+    def objective(theta):
+        log_prior = base.log_density(theta)
+        return np.where(np.isfinite(log_prior), -log_prior, np.inf)
+
+    starts = body_starts(loop, base, spec.means(names), objective, np.random.default_rng(2))
+    assert starts.shape[0] == 1 + N_STAGE_FITS
+    assert np.all(starts[:, [3, 6]] > 0) and np.all(np.isfinite(objective(starts)))

@@ -110,16 +110,25 @@ def body_starts(
         return np.empty((0, means.size))
     masses = base.sample_blocks(rng, N_STAGE_DRAWS)
     lo_f, hi_f = np.log(STAGE_FREQUENCY_HZ[0]), np.log(STAGE_FREQUENCY_HZ[1])
-    parts, bounds = [], []
+    parts = []
     for c in columns:
-        m1, m2 = masses[:, c], masses[:, c + 3]
         log_f = rng.uniform(lo_f, hi_f, size=(N_STAGE_DRAWS, 2))
         zeta = rng.uniform(*STAGE_DAMPING_RATIO, size=(N_STAGE_DRAWS, 2))
-        parts.append(np.column_stack([m1, m2, log_f, zeta]))
-        # The masses' search range: that of their block draws (the prior's box, or its bulk if unbounded).
-        bounds += [(float(m1.min()), float(m1.max())), (float(m2.min()), float(m2.max()))]
-        bounds += [(lo_f, hi_f)] * 2 + [STAGE_DAMPING_RATIO] * 2
-    draws = _stages_to_theta(np.hstack(parts), means, columns)
+        parts.append(np.column_stack([masses[:, c], masses[:, c + 3], log_f, zeta]))
+    stages = np.hstack(parts)
+    # A mass prior that reaches zero (Table 4.8's normal masses) gives draws that are no body at all.
+    mass_columns = [6 * j + i for j in range(len(columns)) for i in (0, 1)]
+    stages = stages[np.all(stages[:, mass_columns] > 0, axis=1)]
+    if stages.shape[0] == 0:
+        return np.empty((0, means.size))
+    # The evolution's box: the masses' range in their positive draws (the prior's box, or its bulk).
+    bounds = [
+        (float(stages[:, j].min()), float(stages[:, j].max()))
+        if j in mass_columns
+        else ((lo_f, hi_f) if j % 6 < 4 else STAGE_DAMPING_RATIO)
+        for j in range(stages.shape[1])
+    ]
+    draws = _stages_to_theta(stages, means, columns)
     score = objective(draws)
     keep = np.isfinite(score)
     ranked = draws[keep][np.argsort(score[keep])][:N_STAGE_FITS]
