@@ -447,7 +447,9 @@ def calibrate(
         posterior).
     start : ndarray, optional
         Where the preliminary fit starts. Default: the best of the prior means
-        and ``n_start_candidates`` prior draws.
+        and ``n_start_candidates`` prior draws, and for a two-DOF body also
+        starts drawn and searched in its stages' frequencies and damping
+        ratios (:mod:`hsiloop.inference.body_starts`).
     error : {"magnitude", "log_magnitude", "complex"}
     stability : bool
         Prior density zero where the model is unstable (Appendix A).
