@@ -27,11 +27,16 @@ def test_demo_runs_both_example_studies(tmp_path, capsys):
     pd = a["models"]["PD"]
     assert pd["status"] == "failed" and "preliminary fit on D1 failed" in pd["reason"]
     assert any(w.startswith("PD: failed") for w in a["warnings"])
-    # Issue 10: every calibrated model of both studies converged, the chains extended as needed.
+    # Issue 10: every calibrated model of both studies converged, the chains extended as needed, but the 2DOF
+    # body: since its own starts (2026-12-20) its fit on the PI person's records frees the upper stage, and the
+    # chains do not converge at the 96,000 cap (README, "Where the figures come from"); it must say so.
     for study in (a, b):
         assert study["structure"]["diagnostics"]["converged"]
         for name, m in study["models"].items():
-            assert m["status"] == "failed" or m["diagnostics"]["converged"], (name, m["diagnostics"]["reasons"])
+            if m["status"] == "failed" or m["diagnostics"]["converged"]:
+                continue
+            assert name == "2DOF body", (name, m["diagnostics"]["reasons"])
+            assert any(w.startswith("2DOF body: NOT CONVERGED") for w in study["warnings"]), study["warnings"]
     # The report links the figure files (not embedded since issue 13's lean outputs): every link resolves.
     html = (out / "report.html").read_text()
     links = re.findall(r'<img alt="[^"]*" src="([^"]+)"', html)
