@@ -439,6 +439,9 @@ def main() -> None:
             for line in pool.map(_run, todo):
                 print(line, flush=True)
     results = [json.loads(Path(j[2]).read_text()) for j in jobs if Path(j[2]).exists()]
+    stale = [f"{d['generator']} {d['seed']}" for d in results if not _all_current(d)]
+    if stale:  # counted below as they are: say which, until they are fitted again
+        print(f"Datasets holding a candidate of an earlier calibration (REVISIONS): {', '.join(stale)}\n")
     report(results)
     if args.per_dataset:
         per_dataset(results)
