@@ -616,12 +616,11 @@ def _preliminary(
         fit = preliminary_fit(l1, point, transform, log_prior=base.log_density)
     else:
         candidates = _start_candidates(model, prior, base, l1, settings, rng)
-        ok = np.isfinite(base.log_density(candidates)) & l1.valid(candidates)
+        objective = _objective(l1, base, candidates)
+        ok = np.isfinite(objective)
         if not np.any(ok):
             raise HsiloopError("calibrate: neither the prior means nor any prior draw is a valid start; give start=")
-        r = l1.residuals(candidates[ok])
-        objective = 0.5 * l1.n_points * np.log(np.mean(r * r, axis=1)) - base.log_density(candidates[ok])
-        ranked = candidates[ok][np.argsort(objective)]
+        ranked = candidates[ok][np.argsort(objective[ok])]
 
         def objective_of(f: PreliminaryFit) -> float:
             return float(0.5 * l1.n_points * np.log(f.mse) - base.log_density(f.theta[None, :])[0])
