@@ -31,6 +31,7 @@ from .tmcmc import TMCMCResult, tmcmc
 
 __all__ = [
     "BETWEEN_HITS",
+    "MAX_DECAY_DRIFT",
     "MAX_FIT_MISFIT",
     "UpdateResult",
     "UpdateSettings",
@@ -759,6 +760,11 @@ def _chains(
     return sampler, chains
 
 
+#: Upper bound of the decay-rate drift nu (a fraction): each hit's decay rates are scaled by 1 + epsilon,
+#: epsilon ~ Normal(0, nu), and must stay positive.
+MAX_DECAY_DRIFT = 0.9
+
+
 def _likelihoods(
     model: TransferModel, d1, d2, d3, settings: UpdateSettings, error: ErrorForm, stability: bool
 ) -> tuple[FRFLikelihood, FRFLikelihood, FRFLikelihood]:
@@ -768,8 +774,9 @@ def _likelihoods(
     frequency_drift = decay_drift = None
     if settings.between_hits == "gain_and_drift":
         frequency_drift = TruncatedNormal(0.0, settings.frequency_drift_scale, 0.0, 10 * settings.frequency_drift_scale)
-        # At most 0.9: a hit's decay rates scaled by 1 + epsilon must stay positive.
-        decay_drift = TruncatedNormal(0.0, settings.decay_drift_scale, 0.0, min(10 * settings.decay_drift_scale, 0.9))
+        decay_drift = TruncatedNormal(
+            0.0, settings.decay_drift_scale, 0.0, min(10 * settings.decay_drift_scale, MAX_DECAY_DRIFT)
+        )
     # With the stability constraint in the prior the likelihood need not test it again. With a
     # between-hit model D1's gain is its own, not the structure's: the fit matches D1's shape.
     floor = settings.noise_floor
