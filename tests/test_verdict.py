@@ -196,6 +196,38 @@ def test_evidence_and_prediction_that_pick_different_models_are_both_named():
     assert "Evidence and prediction disagree" in text
 
 
+@pytest.mark.parametrize(
+    "runner, evidence_best, disagree",
+    [
+        # the prediction leaders tie with each other, yet both lie 4 standard errors ahead of the evidence winner
+        ((1.0, 1.0), (4.0, 1.0), True),
+        # the leaders are told apart, but the evidence winner is within two standard errors of the best
+        ((5.0, 1.0), (3.0, 2.0), False),
+    ],
+)
+def test_prediction_rejects_the_evidence_winner_on_its_own_difference(runner, evidence_best, disagree):
+    s = _document()
+    heldout = s["model_selection"]["A"]["prediction"]["heldout_d3"]
+    heldout["order"] = ["PID", "PD", "PI"]
+    heldout["models"] = {
+        "PID": {"elpd": 100.0, "se": 3.0, "difference_from_best": 0.0, "difference_se": 0.0},
+        "PD": {"elpd": 100.0 - runner[0], "se": 3.0, "difference_from_best": runner[0], "difference_se": runner[1]},
+        "PI": {
+            "elpd": 100.0 - evidence_best[0],
+            "se": 3.0,
+            "difference_from_best": evidence_best[0],
+            "difference_se": evidence_best[1],
+        },
+    }
+    v = condition_verdict(StudySummary.model_validate(s), "A")
+    assert v.evidence_best == "PI" and v.prediction_rejects_evidence_best is disagree
+    sentence = (
+        "Evidence and prediction disagree: PI's advantage in evidence comes from its prior, not from predicting a "
+        f"new hit better than PID ({evidence_best[0]:.1f} ± {evidence_best[1]:.1f} nats behind)."
+    )
+    assert (sentence in v.text()) is disagree
+
+
 def test_the_thesis_normalisation_still_names_the_winner():
     # issue 13's report bug: with normalisation = "thesis" the verdict lost the best model and its 2 ln K.
     text = condition_verdict(_summary(normalisation="thesis"), "A").text()

@@ -50,6 +50,9 @@ class Verdict:
         Why the verdict is provisional (empty: it is not).
     unconverged : tuple of str
         Leaders whose chains did not converge.
+    evidence_best_shortfall, evidence_best_shortfall_se : float or None
+        elpd of the prediction winner minus the evidence winner's, and its paired standard error [nats]
+        (None when the evidence winner leads by prediction too, or has no held-out score).
     """
 
     condition: str
@@ -62,6 +65,8 @@ class Verdict:
     loo_best: str | None = None
     provisional: tuple[str, ...] = ()
     unconverged: tuple[str, ...] = ()
+    evidence_best_shortfall: float | None = None
+    evidence_best_shortfall_se: float | None = None
 
     @property
     def evidence_best(self) -> str:
@@ -84,6 +89,20 @@ class Verdict:
         if self.prediction_difference is None or self.prediction_se is None:
             return False
         return self.prediction_difference <= TIE_N_SE * self.prediction_se
+
+    @property
+    def prediction_rejects_evidence_best(self) -> bool:
+        """Whether the prediction winner's held-out score beats the evidence winner's by two paired standard errors.
+
+        Judged on the evidence winner's own difference from the prediction winner, not the runner-up's: when
+        the two prediction leaders tie with each other, both may still lie clearly ahead of the evidence winner.
+        Without that difference (an older summary), the prediction leaders' tie stands in for it.
+        """
+        if not self.prediction_order or self.prediction_order[0] == self.evidence_best:
+            return False
+        if self.evidence_best_shortfall is None or self.evidence_best_shortfall_se is None:
+            return not self.prediction_tied
+        return self.evidence_best_shortfall >= TIE_N_SE * self.evidence_best_shortfall_se
 
     @property
     def label(self) -> str:
@@ -128,10 +147,15 @@ class Verdict:
                 )
             if self.loo_best is not None and self.loo_best != p_best:
                 out.append(f"PSIS-LOO on the calibration hits prefers {self._name(self.loo_best)}.")
-            if p_best != best and not self.prediction_tied:
+            if self.prediction_rejects_evidence_best:
+                shortfall = (
+                    f" ({self.evidence_best_shortfall:.1f} ± {self.evidence_best_shortfall_se:.1f} nats behind)"
+                    if self.evidence_best_shortfall is not None and self.evidence_best_shortfall_se is not None
+                    else ""
+                )
                 out.append(
                     f"Evidence and prediction disagree: {best}'s advantage in evidence comes from its prior, "
-                    f"not from predicting a new hit better than {p_best}."
+                    f"not from predicting a new hit better than {p_best}{shortfall}."
                 )
         out.append(self._tell())
         if self.provisional:
@@ -196,6 +220,10 @@ def condition_verdict(summary: StudySummary, condition: str) -> Verdict | None:
     if prediction and len(p_order) > 1:
         second = prediction.models[p_order[1]]
         p_diff, p_se = float(second.difference_from_best), float(second.difference_se)
+    shortfall = shortfall_se = None
+    if prediction and len(p_order) > 1 and p_order[0] != best and best in prediction.models:
+        behind = prediction.models[best]
+        shortfall, shortfall_se = float(behind.difference_from_best), float(behind.difference_se)
     leaders = {best, runner, *p_order[:1]}
     unconverged = tuple(sorted(m for m in leaders if m in calibrated and not calibrated[m].diagnostics.converged))
     reasons = [f"{m}'s chains did not converge" for m in unconverged]
@@ -221,4 +249,6 @@ def condition_verdict(summary: StudySummary, condition: str) -> Verdict | None:
         loo.order[0] if loo else None,
         tuple(reasons),
         unconverged,
+        shortfall,
+        shortfall_se,
     )
