@@ -29,7 +29,8 @@ def test_demo_runs_both_example_studies(tmp_path, capsys):
     assert any(w.startswith("PD: failed") for w in a["warnings"])
     # Issue 10: every calibrated model of both studies converged, the chains extended as needed, but the 2DOF
     # body: since its own starts (2026-12-20) its fit on the PI person's records frees the upper stage, and the
-    # chains do not converge at the 96,000 cap (README, "Where the figures come from"); it must say so.
+    # chains converge neither at the example studies' 48,000 cap nor at 96,000 (README, "Where the figures come
+    # from"); it must say so.
     for study in (a, b):
         assert study["structure"]["diagnostics"]["converged"]
         for name, m in study["models"].items():
