@@ -96,7 +96,7 @@ class Verdict:
 
         Judged on the evidence winner's own difference from the prediction winner, not the runner-up's: when
         the two prediction leaders tie with each other, both may still lie clearly ahead of the evidence winner.
-        Without that difference (an older summary), the prediction leaders' tie stands in for it.
+        Without that difference (a verdict built without it), the prediction leaders' tie stands in for it.
         """
         if not self.prediction_order or self.prediction_order[0] == self.evidence_best:
             return False
