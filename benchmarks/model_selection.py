@@ -53,11 +53,12 @@ from hsiloop.errors import HsiloopError
 from hsiloop.evidence import model_evidence
 from hsiloop.inference import UpdateSettings, calibrate, structure_prior_from, thesis_priors
 from hsiloop.inference.distributions import LogNormal
-from hsiloop.inference.scores import PredictiveScore, score_difference
+from hsiloop.inference.scores import PredictiveScore, compare_scores, score_difference
 from hsiloop.inference.tables import PriorSpec
 from hsiloop.measurements import estimate_frf, measured_like, simulate_hits
 from hsiloop.models import track_modes
-from hsiloop.study.verdict import TIE_N_SE, TIE_TWO_LN_K
+from hsiloop.study.summary_types import ScoreRanking
+from hsiloop.study.verdict import TIE_N_SE, TIE_TWO_LN_K, prediction_rejection
 
 GENERATORS = {
     "PI": PI(kp=33.7, ti=0.036),
@@ -245,19 +246,18 @@ def _score(entry: dict, kind: str) -> PredictiveScore:
 def selected(data: dict, criterion: str) -> tuple[str, bool]:
     """The candidate a criterion selects, and whether that recovers the generator (or a tied nested model).
 
-    ``"evidence and prediction together"`` is the reading of the study's verdict: the evidence winner (the
-    thesis' normalisation) when its held-out D3 score is within two paired standard errors of the best,
-    otherwise :data:`CANNOT_TELL` (evidence and prediction disagree), which is never a recovery.
+    ``"evidence and prediction together"`` is the reading of the study's verdict, by its own rule
+    (:func:`hsiloop.study.verdict.prediction_rejection`): the evidence winner (the thesis' normalisation)
+    unless some candidate's held-out D3 score beats it by two paired standard errors, then
+    :data:`CANNOT_TELL` (evidence and prediction disagree), which is never a recovery.
     """
     ok = {n: c for n, c in data["candidates"].items() if c["status"] == "ok"}
     truth = data["generator"]
     if criterion == "evidence and prediction together":
         best, recovered = selected(data, "evidence (thesis)")
-        predicted, _ = selected(data, "held-out D3 log score")
-        if predicted != best:
-            diff, se = score_difference(_score(ok[predicted], "heldout"), _score(ok[best], "heldout"))
-            if diff >= TIE_N_SE * se:
-                return CANNOT_TELL, False
+        table = compare_scores({n: _score(c, "heldout") for n, c in ok.items()})
+        if prediction_rejection(ScoreRanking.model_validate(table.as_dict()), best) is not None:
+            return CANNOT_TELL, False
         return best, recovered
     if criterion.startswith("evidence"):
         key = "log_z_renormalised" if "renormalised" in criterion else "log_z_thesis"

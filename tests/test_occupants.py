@@ -111,3 +111,29 @@ def test_two_dof_body_stages_refuse_impossible_values(field):
     values |= {"damping_ratio1": 0.3, "damping_ratio2": 0.2, field: -1.0}
     with pytest.raises(HsiloopError, match="stage_parameters"):
         TwoDOFBody.stage_parameters(**values)
+
+
+# Each nesting that the models declare (Occupant.nests), as parameters near its limit and the nested model.
+_LIMITS = {
+    ("PID", "PI"): (PID(kp=35.1, td=1e-12, ti=0.025), PI(kp=35.1, ti=0.025)),
+    ("PID", "PD"): (PID(kp=35.1, td=0.015, ti=1e12), PD(kp=35.1, td=0.015)),
+    ("PID", "Mass"): (PID(kp=35.1, td=1e-12, ti=1e12), Mass(m=35.1)),
+    ("PI", "Mass"): (PI(kp=35.1, ti=1e12), Mass(m=35.1)),
+    ("PD", "Mass"): (PD(kp=35.1, td=1e-12), Mass(m=35.1)),
+    ("SDOFBody", "Mass"): (SDOFBody(m=74.2, c=3710.0, k=1e16), Mass(m=74.2)),
+    ("TwoDOFBody", "SDOFBody"): (
+        TwoDOFBody(m1=60.0, c1=1200.0, k1=40e3, m2=1e-9, c2=400.0, k2=8e3),
+        SDOFBody(m=60.0, c=1200.0, k=40e3),
+    ),
+    ("TwoDOFBody", "Mass"): (TwoDOFBody(m1=60.0, c1=1200.0, k1=1e16, m2=1e-9, c2=400.0, k2=8e3), Mass(m=60.0)),
+}
+
+
+def test_every_declared_nesting_is_a_limit_of_the_parameters():
+    from hsiloop.models.occupants import OCCUPANT_MODELS
+
+    declared = {(outer, inner) for outer, cls in OCCUPANT_MODELS.items() for inner in cls.nests}
+    assert declared == set(_LIMITS)
+    for outer, inner in _LIMITS.values():
+        # the limits are 1e-9 to 1e-12 away: the apparent masses agree to that, far below any measurable difference
+        np.testing.assert_allclose(outer.evaluate(S), inner.evaluate(S), rtol=1e-7)

@@ -110,6 +110,17 @@ def test_ranking_matches_arviz_compare():
         assert table.difference[name] == pytest.approx(peer.loc[name, "elpd_diff"], abs=1e-3)
         assert table.difference_se[name] == pytest.approx(peer.loc[name, "dse"], rel=1e-3, abs=1e-6)
     assert table.best == "right" and not table.tied_with_best("wide")
+    # every pair, not only each model against the best: arviz.compare of the two alone is the peer
+    for a in table.models:
+        for b in table.models:
+            if a == b:
+                continue
+            pair = az.compare({a: idatas[a], b: idatas[b]}, ic="loo", method="stacking")
+            lower = pair.index[1]
+            sign = 1.0 if lower == b else -1.0
+            diff, se = table.pairwise[a][b]
+            assert diff == pytest.approx(sign * pair.loc[lower, "elpd_diff"], abs=1e-3)
+            assert se == pytest.approx(pair.loc[lower, "dse"], rel=1e-3, abs=1e-6)
 
 
 def test_bad_input_is_refused(hits):

@@ -30,6 +30,34 @@ def _calibration(converged: bool = True) -> dict:
     }
 
 
+def _ranking(kind: str, elpd: dict[str, float], pair_se: dict[frozenset, float]) -> dict:
+    """A predictive ranking (summary.json's layout) from each model's elpd and each pair's paired standard error."""
+    order = sorted(elpd, key=lambda m: -elpd[m])
+    best = order[0]
+
+    def se(a: str, b: str) -> float:
+        return pair_se[frozenset((a, b))]
+
+    return {
+        "kind": kind,
+        "order": order,
+        "models": {
+            m: {
+                "elpd": elpd[m],
+                "se": 3.0,
+                "difference_from_best": elpd[best] - elpd[m],
+                "difference_se": 0.0 if m == best else se(best, m),
+                "differences": {o: {"difference": elpd[m] - elpd[o], "se": se(m, o)} for o in order if o != m},
+            }
+            for m in order
+        },
+    }
+
+
+def _pairs(pi_pid: float, pi_pd: float, pid_pd: float) -> dict[frozenset, float]:
+    return {frozenset(("PI", "PID")): pi_pid, frozenset(("PI", "PD")): pi_pd, frozenset(("PID", "PD")): pid_pd}
+
+
 def _document(
     *,
     two_ln_k: float = 8.0,
@@ -75,21 +103,10 @@ def _document(
             "best_over_next": {"two_ln_k": 12.0, "label": "very strong"},
         },
         "prediction": {
-            "heldout_d3": {
-                "kind": "heldout_d3",
-                "order": ["PI", "PID", "PD"],
-                "models": {
-                    "PI": {"elpd": 100.0, "se": 3.0, "difference_from_best": 0.0, "difference_se": 0.0},
-                    "PID": {
-                        "elpd": 100.0 - heldout_gap,
-                        "se": 3.0,
-                        "difference_from_best": heldout_gap,
-                        "difference_se": heldout_se,
-                    },
-                    "PD": {"elpd": 50.0, "se": 3.0, "difference_from_best": 50.0, "difference_se": 4.0},
-                },
-            },
-            "loo": {"kind": "loo", "order": ["PI", "PID", "PD"], "models": {}},
+            "heldout_d3": _ranking(
+                "heldout_d3", {"PI": 100.0, "PID": 100.0 - heldout_gap, "PD": 50.0}, _pairs(heldout_se, 4.0, 4.0)
+            ),
+            "loo": _ranking("loo", {"PI": 90.0, "PID": 89.0, "PD": 40.0}, _pairs(1.0, 4.0, 4.0)),
         },
         "prior_sensitivity": {
             factor: {
@@ -186,9 +203,9 @@ def test_tied_evidence_is_not_called_strong():
 
 def test_evidence_and_prediction_that_pick_different_models_are_both_named():
     s = _document()
-    heldout = s["model_selection"]["A"]["prediction"]["heldout_d3"]
-    heldout["order"] = ["PID", "PI", "PD"]
-    heldout["models"]["PI"] = {"elpd": 95.0, "se": 3.0, "difference_from_best": 5.0, "difference_se": 1.0}
+    s["model_selection"]["A"]["prediction"]["heldout_d3"] = _ranking(
+        "heldout_d3", {"PID": 100.0, "PI": 95.0, "PD": 50.0}, _pairs(1.0, 4.0, 4.0)
+    )
     text = condition_verdict(StudySummary.model_validate(s), "A").text()
     assert (
         "By prediction (log score of the held-out hits D3) the best model is PID, 5.0 ± 1.0 nats ahead of PI." in text
@@ -197,35 +214,38 @@ def test_evidence_and_prediction_that_pick_different_models_are_both_named():
 
 
 @pytest.mark.parametrize(
-    "runner, evidence_best, disagree",
+    "runner, evidence_best, third, beaten_by",
     [
         # the prediction leaders tie with each other, yet both lie 4 standard errors ahead of the evidence winner
-        ((1.0, 1.0), (4.0, 1.0), True),
+        ((1.0, 1.0), (4.0, 1.0), 1.0, "PID"),
         # the leaders are told apart, but the evidence winner is within two standard errors of the best
-        ((5.0, 1.0), (3.0, 2.0), False),
+        ((5.0, 1.0), (3.0, 2.0), 2.0, None),
+        # the best predictor is uncertain against the evidence winner (1.5 se), the runner-up is clearly ahead of
+        # it (2.5 se): a rule that looks only at the best misses this
+        ((0.5, 1.0), (3.0, 2.0), 1.0, "PD"),
     ],
 )
-def test_prediction_rejects_the_evidence_winner_on_its_own_difference(runner, evidence_best, disagree):
+def test_prediction_rejects_the_evidence_winner_against_every_candidate(runner, evidence_best, third, beaten_by):
     s = _document()
-    heldout = s["model_selection"]["A"]["prediction"]["heldout_d3"]
-    heldout["order"] = ["PID", "PD", "PI"]
-    heldout["models"] = {
-        "PID": {"elpd": 100.0, "se": 3.0, "difference_from_best": 0.0, "difference_se": 0.0},
-        "PD": {"elpd": 100.0 - runner[0], "se": 3.0, "difference_from_best": runner[0], "difference_se": runner[1]},
-        "PI": {
-            "elpd": 100.0 - evidence_best[0],
-            "se": 3.0,
-            "difference_from_best": evidence_best[0],
-            "difference_se": evidence_best[1],
-        },
+    elpd = {"PID": 100.0, "PD": 100.0 - runner[0], "PI": 100.0 - evidence_best[0]}
+    pairs = {
+        frozenset(("PID", "PD")): runner[1],
+        frozenset(("PID", "PI")): evidence_best[1],
+        frozenset(("PD", "PI")): third,
     }
+    s["model_selection"]["A"]["prediction"]["heldout_d3"] = _ranking("heldout_d3", elpd, pairs)
     v = condition_verdict(StudySummary.model_validate(s), "A")
-    assert v.evidence_best == "PI" and v.prediction_rejects_evidence_best is disagree
-    sentence = (
-        "Evidence and prediction disagree: PI's advantage in evidence comes from its prior, not from predicting a "
-        f"new hit better than PID ({evidence_best[0]:.1f} ± {evidence_best[1]:.1f} nats behind)."
-    )
-    assert (sentence in v.text()) is disagree
+    assert v.evidence_best == "PI" and v.evidence_best_beaten_by == beaten_by
+    assert v.prediction_rejects_evidence_best is (beaten_by is not None)
+    if beaten_by is None:
+        assert "Evidence and prediction disagree" not in v.text()
+    else:
+        gap, se = elpd[beaten_by] - elpd["PI"], pairs[frozenset((beaten_by, "PI"))]
+        sentence = (
+            "Evidence and prediction disagree: PI's advantage in evidence comes from its prior, not from predicting "
+            f"a new hit better than {beaten_by} ({gap:.1f} ± {se:.1f} nats behind)."
+        )
+        assert sentence in v.text()
 
 
 def test_the_thesis_normalisation_still_names_the_winner():
@@ -267,3 +287,23 @@ def test_a_summary_with_a_wrong_type_fails_where_it_is_built():
         StudySummary.model_validate(s)
     with pytest.raises(ValueError, match="frozen"):
         _summary().seed = 2
+
+
+@pytest.mark.parametrize(
+    "gap, se, doubted",
+    [
+        (5.0, 1.0, True),  # PID, which is PI at td -> 0, predicts 5 se and 5 nats worse: it missed PI's fit
+        (0.8, 0.1, False),  # 8 se, but less than its one extra parameter's price: an extra parameter's spread
+        (3.0, 2.0, False),  # more than the price, but within 2 se
+    ],
+)
+def test_a_model_predicting_worse_than_one_it_nests_is_doubted(gap, se, doubted):
+    from hsiloop.study.doubts import nesting_doubts
+
+    s = _summary(heldout_gap=gap, heldout_se=se)
+    doubts = nesting_doubts(s.models, s.model_selection)
+    expected = (
+        f"PID (condition A): its log score of the held-out hits D3 is {gap:.1f} ± {se:.1f} nats below that of PI, "
+        "which it contains as td -> 0: its chains, or its prior, miss the simpler model's fit"
+    )
+    assert doubts == ((expected,) if doubted else ())  # PD, far below PID, is nested in it, not nesting it

@@ -248,6 +248,9 @@ class ScoreTable:
         Each model's score and standard error.
     difference, difference_se : dict
         elpd(best) - elpd(model) and its paired standard error (0 for the best).
+    pairwise : dict
+        ``pairwise[a][b]``: elpd(a) - elpd(b) and its paired standard error, for every pair of different models
+        (a model can be clearly behind one that is not the best, when the best is uncertain itself).
     """
 
     kind: str
@@ -256,6 +259,7 @@ class ScoreTable:
     se: dict[str, float]
     difference: dict[str, float]
     difference_se: dict[str, float]
+    pairwise: dict[str, dict[str, tuple[float, float]]]
 
     @property
     def best(self) -> str:
@@ -267,7 +271,7 @@ class ScoreTable:
         return self.difference[model] <= n_se * self.difference_se[model]
 
     def as_dict(self) -> dict:
-        """JSON-ready: the order and, per model, elpd, se, and the difference from the best with its se."""
+        """JSON-ready: the order and, per model, elpd, se, the difference from the best and from each other model."""
         return {
             "kind": self.kind,
             "order": list(self.models),
@@ -277,6 +281,7 @@ class ScoreTable:
                     "se": self.se[m],
                     "difference_from_best": self.difference[m],
                     "difference_se": self.difference_se[m],
+                    "differences": {o: {"difference": d, "se": e} for o, (d, e) in self.pairwise[m].items()},
                 }
                 for m in self.models
             },
@@ -304,13 +309,15 @@ def compare_scores(scores: Mapping[str, PredictiveScore]) -> ScoreTable:
             f"compare_scores: the scores must be of one kind on the same points, received {sorted(kinds)}"
         )
     order = tuple(sorted(scores, key=lambda m: -scores[m].elpd))
-    best = scores[order[0]]
-    pairs = {m: score_difference(best, scores[m]) if m != order[0] else (0.0, 0.0) for m in order}
+    pairwise = {a: {b: score_difference(scores[a], scores[b]) for b in order if b != a} for a in order}
+    best = order[0]
+    pairs = {m: pairwise[best][m] if m != best else (0.0, 0.0) for m in order}
     return ScoreTable(
-        best.kind,
+        scores[best].kind,
         order,
         {m: scores[m].elpd for m in order},
         {m: scores[m].se for m in order},
         {m: pairs[m][0] for m in order},
         {m: pairs[m][1] for m in order},
+        pairwise,
     )

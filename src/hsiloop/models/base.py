@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import abc
+from collections.abc import Mapping
 from dataclasses import dataclass
+from types import MappingProxyType
 from typing import Literal
 
 import numpy as np
@@ -389,6 +391,14 @@ class Occupant(TransferModel):
         The model's parameters, in the column order of ``theta`` (declared by the subclass).
     values : dict of str to float or None
         The stored parameter values by name: all given, or all None (a model without values, used with ``theta``).
+
+    Attributes
+    ----------
+    nests : mapping of str to str
+        The occupant kinds this model contains as a limit of its parameters, each with that limit in words
+        (a PID is a PI as td -> 0). A model that predicts clearly worse than one it nests has chains or a prior
+        that miss the simpler fit (:func:`hsiloop.study.doubts.nesting_doubts`).
     """
 
     kind = "occupant"
+    nests: Mapping[str, str] = MappingProxyType({})

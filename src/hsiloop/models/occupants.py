@@ -9,6 +9,7 @@ proportional part like a mass kp, which is why kp carries the unit kg.
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
+from types import MappingProxyType
 
 import numpy as np
 from numpy.typing import NDArray
@@ -43,6 +44,7 @@ class PID(Occupant):
     """
 
     kind = "PID"
+    nests = MappingProxyType({"PI": "td -> 0", "PD": "1/ti -> 0", "Mass": "td -> 0 and 1/ti -> 0"})
 
     def __init__(self, kp: float | None = None, td: float | None = None, ti: float | None = None) -> None:
         super().__init__((_KP, _TD, _TI), {"kp": kp, "td": td, "ti": ti})
@@ -66,6 +68,7 @@ class PI(Occupant):
     """
 
     kind = "PI"
+    nests = MappingProxyType({"Mass": "1/ti -> 0"})
 
     def __init__(self, kp: float | None = None, ti: float | None = None) -> None:
         super().__init__((_KP, _TI), {"kp": kp, "ti": ti})
@@ -88,6 +91,7 @@ class PD(Occupant):
     """
 
     kind = "PD"
+    nests = MappingProxyType({"Mass": "td -> 0"})
 
     def __init__(self, kp: float | None = None, td: float | None = None) -> None:
         super().__init__((_KP, _TD), {"kp": kp, "td": td})
@@ -131,6 +135,7 @@ class SDOFBody(Occupant):
     """
 
     kind = "SDOFBody"
+    nests = MappingProxyType({"Mass": "k -> infinity"})
 
     def __init__(self, m: float | None = None, c: float | None = None, k: float | None = None) -> None:
         super().__init__(
@@ -185,6 +190,7 @@ class TwoDOFBody(Occupant):
     """
 
     kind = "TwoDOFBody"
+    nests = MappingProxyType({"SDOFBody": "m2 -> 0", "Mass": "m2 -> 0 and k1 -> infinity"})
 
     def __init__(
         self,

@@ -17,12 +17,17 @@ from ..inference.distributions import Gamma
 from ..inference.tables import PriorSpec
 from ..measurements import Record
 from ..measurements.checks import inspect_hit
+from ..models.occupants import OCCUPANT_MODELS
+from .summary_types import FailedModel, ModelSummary, Selection
+from .verdict import TIE_N_SE
 
 __all__ = [
     "MIN_PPC_COVERAGE",
+    "NESTING_ALLOWANCE_NATS",
     "PEAK_DRIFT_LIMIT",
     "THESIS_BODY_FREQUENCY_PRIOR",
     "input_doubts",
+    "nesting_doubts",
     "peak_drift",
     "result_doubts",
 ]
@@ -242,4 +247,58 @@ def result_doubts(structure, models: Mapping, groups: Mapping, failures: Mapping
     for stage, reason in failures.items():
         if not reason.startswith("needs "):  # a stage that needs a failed model: the model's own line says why
             out.append(f"{stage}: failed: {reason}")
+    return tuple(out)
+
+
+#: Nats of predictive score a nesting model may lose per extra parameter before it is doubted: an extra
+#: parameter the data determine costs about half a nat of log score (k / 2 over the points, the asymptotic
+#: excess risk behind AIC), so a loss of twice that is more than the parameter's own price.
+NESTING_ALLOWANCE_NATS = 1.0
+
+_SCORE_WORDS = {"heldout_d3": "log score of the held-out hits D3", "loo": "PSIS-LOO on the calibration hits"}
+
+
+def nesting_doubts(
+    models: Mapping[str, ModelSummary | FailedModel], selection: Mapping[str, Selection]
+) -> tuple[str, ...]:
+    """Candidates that predict clearly worse than a candidate they contain as a limit of their parameters.
+
+    A model that nests another (a PID is a PI as td -> 0, :attr:`~hsiloop.models.base.Occupant.nests`) can
+    fit at least as well wherever its prior reaches that limit; its extra parameters only spread its
+    predictions a little (:data:`NESTING_ALLOWANCE_NATS` per parameter). Scoring below the nested model by
+    more than that and by two paired standard errors means its chains, or its prior, miss the simpler
+    model's fit, and its evidence and scores describe that miss rather than the model's form.
+
+    Parameters
+    ----------
+    models : mapping of str to ModelSummary or FailedModel
+        The study's candidates by name.
+    selection : mapping of str to Selection
+        Each condition's model selection, with its predictive rankings.
+
+    Returns
+    -------
+    tuple of str
+        One doubt per nesting model, condition and score.
+    """
+    out = []
+    for condition, sel in selection.items():
+        for kind, ranking in (sel.prediction or {}).items():
+            for outer in ranking.order:
+                m_outer = models.get(outer)
+                if not isinstance(m_outer, ModelSummary) or m_outer.occupant not in OCCUPANT_MODELS:
+                    continue
+                nests = OCCUPANT_MODELS[m_outer.occupant].nests
+                for inner, pair in ranking.models[outer].differences.items():
+                    m_inner = models.get(inner)
+                    if not isinstance(m_inner, ModelSummary) or m_inner.occupant not in nests:
+                        continue
+                    extra = OCCUPANT_MODELS[m_outer.occupant]().n_params - OCCUPANT_MODELS[m_inner.occupant]().n_params
+                    loss = -pair.difference
+                    if loss >= TIE_N_SE * pair.se and loss > NESTING_ALLOWANCE_NATS * extra:
+                        out.append(
+                            f"{outer} (condition {condition}): its {_SCORE_WORDS.get(kind, kind)} is "
+                            f"{loss:.1f} ± {pair.se:.1f} nats below that of {inner}, which it contains as "
+                            f"{nests[m_inner.occupant]}: its chains, or its prior, miss the simpler model's fit"
+                        )
     return tuple(out)

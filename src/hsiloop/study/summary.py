@@ -16,7 +16,7 @@ from ..inference.diagnostics import _arviz
 from ..inference.scores import compare_scores
 from ..inference.tables import distribution_parameters
 from ..models import ClosedLoop, TransferModel
-from .doubts import result_doubts
+from .doubts import nesting_doubts, result_doubts
 from .pipeline import StudyResult
 from .summary_types import (
     BestOverNext,
@@ -79,8 +79,9 @@ __all__ = [
 #: 2: per model ``predictive_scores`` (held-out D3 log score, PSIS-LOO), per condition ``prediction`` and ``verdict``.
 #: 4: per study ``serviceability`` (the ``[[serviceability]]`` load cases), when the study has any.
 #: 5: written from the typed summary (:mod:`.summary_types`); a selection's ``other_normalisation`` is left out,
-#: not null, where a prior mass is unknown.
-SCHEMA_VERSION = 7
+#: not null, where a prior mass is unknown. 6: each crowd mode's ``mixed_share``. 7: serviceability's response factor.
+#: 8: each predictive ranking's row holds ``differences``, its score minus every other candidate's, paired.
+SCHEMA_VERSION = 8
 
 
 def _hdi(x: NDArray, prob: float = 0.95) -> tuple[float, float]:
@@ -610,6 +611,7 @@ def study_summary(result: StudyResult) -> StudySummary:
     conditions = sorted({m.condition for m in study.models}, key=[m.condition for m in study.models].index)
     matrix: dict = {}
     selection = {c: s for c in conditions if (s := _selection(result, c, matrix)) is not None}
+    models = _model_summaries(result)
     observations = {
         c: ConditionSummary(
             n_points=int(cond.observations[0].values.size),
@@ -633,7 +635,7 @@ def study_summary(result: StudyResult) -> StudySummary:
         ),
         conditions=observations,
         structure=_structure_summary(result),
-        models=_model_summaries(result),
+        models=models,
         bayes_factors_2lnK=matrix,
         model_selection=selection,
         groups={
@@ -655,6 +657,7 @@ def study_summary(result: StudyResult) -> StudySummary:
         warnings=(
             *result.prepared.warnings,
             *result_doubts(result.structure, result.models, result.groups, result.failures),
+            *nesting_doubts(models, selection),
         ),
         run_times_s={k: float(v) for k, v in result.seconds.items()},
     )

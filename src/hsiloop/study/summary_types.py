@@ -38,6 +38,7 @@ __all__ = [
     "ModelSummary",
     "Moment",
     "OtherNormalisation",
+    "PairDifference",
     "ParameterSummary",
     "PersonSummary",
     "PredictiveScores",
@@ -482,6 +483,21 @@ class ModelSummary(Calibration):
     occupant_modes: tuple[ModeSummary, ...]
 
 
+class PairDifference(_Frozen):
+    """One model's predictive score minus another's, paired over the scored points.
+
+    Parameters
+    ----------
+    difference : float
+        Its score minus the other's [nats].
+    se : float
+        The difference's paired standard error.
+    """
+
+    difference: float
+    se: float = Field(ge=0)
+
+
 class ScoreRow(_Frozen):
     """One model's row of a predictive ranking.
 
@@ -495,12 +511,15 @@ class ScoreRow(_Frozen):
         The best's score minus its own.
     difference_se : float
         The difference's paired standard error.
+    differences : dict of str to PairDifference
+        Its score minus each other candidate's.
     """
 
     elpd: float
     se: float
     difference_from_best: float
     difference_se: float
+    differences: dict[str, PairDifference]
 
 
 class ScoreRanking(_Frozen):

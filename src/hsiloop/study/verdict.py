@@ -17,9 +17,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from ..evidence import kass_raftery
-from .summary_types import Selection, StudySummary
+from .summary_types import ScoreRanking, Selection, StudySummary
 
-__all__ = ["TIE_N_SE", "TIE_TWO_LN_K", "Verdict", "condition_verdict"]
+__all__ = ["TIE_N_SE", "TIE_TWO_LN_K", "Verdict", "condition_verdict", "prediction_rejection"]
 
 #: |2 ln K| below which two models are "not worth more than a bare mention" apart (Table 2.4).
 TIE_TWO_LN_K = 2.0
@@ -50,9 +50,11 @@ class Verdict:
         Why the verdict is provisional (empty: it is not).
     unconverged : tuple of str
         Leaders whose chains did not converge.
+    evidence_best_beaten_by : str or None
+        The best held-out predictor that beats the evidence winner by two paired standard errors or more
+        (:func:`prediction_rejection`; None: none does).
     evidence_best_shortfall, evidence_best_shortfall_se : float or None
-        elpd of the prediction winner minus the evidence winner's, and its paired standard error [nats]
-        (None when the evidence winner leads by prediction too, or has no held-out score).
+        That model's elpd minus the evidence winner's, and its paired standard error [nats].
     """
 
     condition: str
@@ -65,6 +67,7 @@ class Verdict:
     loo_best: str | None = None
     provisional: tuple[str, ...] = ()
     unconverged: tuple[str, ...] = ()
+    evidence_best_beaten_by: str | None = None
     evidence_best_shortfall: float | None = None
     evidence_best_shortfall_se: float | None = None
 
@@ -92,17 +95,12 @@ class Verdict:
 
     @property
     def prediction_rejects_evidence_best(self) -> bool:
-        """Whether the prediction winner's held-out score beats the evidence winner's by two paired standard errors.
+        """Whether some model's held-out score beats the evidence winner's by two paired standard errors.
 
-        Judged on the evidence winner's own difference from the prediction winner, not the runner-up's: when
-        the two prediction leaders tie with each other, both may still lie clearly ahead of the evidence winner.
-        Without that difference (a verdict built without it), the prediction leaders' tie stands in for it.
+        Judged on the evidence winner's difference from every other candidate, not only from the prediction
+        winner: when the best predictor is uncertain itself, another may still lie clearly ahead.
         """
-        if not self.prediction_order or self.prediction_order[0] == self.evidence_best:
-            return False
-        if self.evidence_best_shortfall is None or self.evidence_best_shortfall_se is None:
-            return not self.prediction_tied
-        return self.evidence_best_shortfall >= TIE_N_SE * self.evidence_best_shortfall_se
+        return self.evidence_best_beaten_by is not None
 
     @property
     def label(self) -> str:
@@ -155,7 +153,7 @@ class Verdict:
                 )
                 out.append(
                     f"Evidence and prediction disagree: {best}'s advantage in evidence comes from its prior, "
-                    f"not from predicting a new hit better than {p_best}{shortfall}."
+                    f"not from predicting a new hit better than {self.evidence_best_beaten_by}{shortfall}."
                 )
         out.append(self._tell())
         if self.provisional:
@@ -177,6 +175,33 @@ class Verdict:
     def text(self) -> str:
         """The sentences as one paragraph, prefixed with the condition."""
         return f"Condition {self.condition}: " + " ".join(self.sentences())
+
+
+def prediction_rejection(ranking: ScoreRanking, model: str, *, n_se: float = TIE_N_SE) -> tuple[str, float, float] | None:
+    """The best-scoring candidate that predicts clearly better than ``model``, if any.
+
+    Parameters
+    ----------
+    ranking : ScoreRanking
+        One condition's candidates ranked by a predictive score, with their pairwise differences.
+    model : str
+        The model judged (the evidence winner, for the verdict).
+    n_se : float, optional
+        Paired standard errors a difference must reach.
+
+    Returns
+    -------
+    tuple of (str, float, float) or None
+        The candidate, its elpd minus ``model``'s and that difference's paired standard error; None when no
+        candidate scores ``n_se`` standard errors above ``model``.
+    """
+    for other in ranking.order:
+        if other == model:
+            return None  # the rest score below it
+        pair = ranking.models[other].differences[model]
+        if pair.difference >= n_se * pair.se:
+            return other, float(pair.difference), float(pair.se)
+    return None
 
 
 def _sensitivity_reasons(selection: Selection, best: str, matrix: dict) -> list[str]:
@@ -220,11 +245,9 @@ def condition_verdict(summary: StudySummary, condition: str) -> Verdict | None:
     if prediction and len(p_order) > 1:
         second = prediction.models[p_order[1]]
         p_diff, p_se = float(second.difference_from_best), float(second.difference_se)
-    shortfall = shortfall_se = None
-    if prediction and len(p_order) > 1 and p_order[0] != best and best in prediction.models:
-        behind = prediction.models[best]
-        shortfall, shortfall_se = float(behind.difference_from_best), float(behind.difference_se)
-    leaders = {best, runner, *p_order[:1]}
+    rejection = prediction_rejection(prediction, best) if prediction and best in prediction.models else None
+    beaten_by, shortfall, shortfall_se = rejection if rejection is not None else (None, None, None)
+    leaders = {best, runner, *p_order[:1], *([beaten_by] if beaten_by else [])}
     unconverged = tuple(sorted(m for m in leaders if m in calibrated and not calibrated[m].diagnostics.converged))
     reasons = [f"{m}'s chains did not converge" for m in unconverged]
     other = selection.other_normalisation
@@ -249,6 +272,7 @@ def condition_verdict(summary: StudySummary, condition: str) -> Verdict | None:
         loo.order[0] if loo else None,
         tuple(reasons),
         unconverged,
+        beaten_by,
         shortfall,
         shortfall_se,
     )
