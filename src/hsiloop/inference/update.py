@@ -624,7 +624,7 @@ def _preliminary(
         ranked = candidates[ok][np.argsort(objective[ok])]
 
         def objective_of(f: PreliminaryFit) -> float:
-            return float(0.5 * l1.n_points * np.log(f.mse) - base.log_density(f.theta[None, :])[0])
+            return float(_objective(l1, base, f.theta[None, :])[0])
 
         fits = [preliminary_fit(l1, c, transform, log_prior=base.log_density) for c in ranked[:FIT_STARTS]]
         # A two-DOF body's block draws almost never free its upper stage: starts of its own (none otherwise).
