@@ -192,6 +192,17 @@ def test_summary_has_the_documented_shape(small_run):
     assert study["model_selection"]["occupied"]["best"] == "PI"
     selection = study["model_selection"]["occupied"]
     assert set(selection["prediction"]["heldout_d3"]["order"]) == {"PI", "SDOF body"}
+    # Schema 8: every row holds its paired difference from every other candidate, antisymmetric.
+    for ranking in selection["prediction"].values():
+        rows = ranking["models"]
+        pi_over_body = rows["PI"]["differences"]["SDOF body"]
+        assert pi_over_body["difference"] == pytest.approx(-rows["SDOF body"]["differences"]["PI"]["difference"])
+        assert pi_over_body["difference"] == pytest.approx(rows["PI"]["elpd"] - rows["SDOF body"]["elpd"])
+        assert pi_over_body["se"] == rows["SDOF body"]["differences"]["PI"]["se"] > 0
+    pairless = json.loads(json.dumps(a))
+    del pairless["studies"]["small A"]["model_selection"]["occupied"]["prediction"]["loo"]["models"]["PI"]["differences"]
+    with pytest.raises(HsiloopError, match="differences"):
+        validate_summary(pairless)
     assert selection["other_normalisation"]["normalisation"] == "renormalised"
     assert selection["verdict"]["evidence_best"] == "PI"
     assert "By evidence (the thesis' normalisation) the best model is PI" in selection["verdict"]["text"]

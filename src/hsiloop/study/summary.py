@@ -80,7 +80,8 @@ __all__ = [
 #: 4: per study ``serviceability`` (the ``[[serviceability]]`` load cases), when the study has any.
 #: 5: written from the typed summary (:mod:`.summary_types`); a selection's ``other_normalisation`` is left out,
 #: not null, where a prior mass is unknown. 6: each crowd mode's ``mixed_share``. 7: serviceability's response factor.
-#: 8: each predictive ranking's row holds ``differences``, its score minus every other candidate's, paired.
+#: 8: each predictive ranking's row holds ``differences``, its score minus every other candidate's, paired; a
+#: verdict names ``evidence_best_beaten_by`` when a candidate's held-out score rejects the evidence winner.
 SCHEMA_VERSION = 8
 
 
@@ -674,6 +675,7 @@ def study_summary(result: StudyResult) -> StudySummary:
                         evidence_tied=verdict.evidence_tied,
                         prediction_tied=verdict.prediction_tied,
                         provisional=verdict.provisional,
+                        evidence_best_beaten_by=verdict.evidence_best_beaten_by,
                     )
                 }
             )

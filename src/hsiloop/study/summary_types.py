@@ -632,6 +632,9 @@ class VerdictSummary(_Frozen):
         Whether the held-out scores cannot.
     provisional : tuple of str
         Why the verdict is provisional.
+    evidence_best_beaten_by : str, optional
+        The best candidate whose held-out score beats the evidence winner's by two paired standard errors
+        (left out when none does: evidence and prediction do not disagree).
     """
 
     text: str = Field(min_length=1)
@@ -640,6 +643,7 @@ class VerdictSummary(_Frozen):
     evidence_tied: bool
     prediction_tied: bool
     provisional: tuple[str, ...]
+    evidence_best_beaten_by: str | None = _optional()
 
 
 class Selection(_Frozen):
