@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 import scipy.stats as st
@@ -144,6 +146,12 @@ def test_summary_says_not_converged_loudly():
     stuck = np.stack([rng.normal(loc=i, size=(500, 1)) for i in range(4)])  # chains that disagree
     _, convergence, _ = summarize(stuck, ("a",))
     assert not convergence.converged and any("R-hat" in r for r in convergence.reasons)
+    # ... and says where: the worst parameter's chain means, 0 to 3 here, about 3 within-chain sd apart
+    (rhat,) = [r for r in convergence.reasons if "R-hat" in r]
+    spread = re.search(r"\(a: chain means (\S+) to (\S+), (\S+) within-chain sd apart\)", rhat)
+    assert spread is not None, rhat
+    lo, hi, apart = map(float, spread.groups())
+    assert abs(lo) < 0.2 and abs(hi - 3.0) < 0.2 and abs(apart - 3.0) < 0.3
 
 
 # ----------------------------------------------------------------- priors

@@ -193,6 +193,20 @@ def _arviz():
     return arviz
 
 
+def _chain_spread(chains: NDArray, names: tuple[str, ...], summaries: list[ParameterSummary]) -> str:
+    """Where the worst R-hat comes from: the range of that parameter's chain means, in within-chain sds.
+
+    A spread of many within-chain standard deviations says the chains sit in different parts of the
+    posterior (separate basins, or one the moves cross too slowly), not that they are merely short.
+    """
+    j = int(np.argmax([s.rhat for s in summaries]))
+    means = chains[:, :, j].mean(axis=1)
+    within = float(np.sqrt(np.mean(chains[:, :, j].var(axis=1, ddof=1))))
+    lo, hi = float(means.min()), float(means.max())
+    apart = f", {(hi - lo) / within:.1f} within-chain sd apart" if within > 0 else ""
+    return f" ({names[j]}: chain means {lo:.4g} to {hi:.4g}{apart})"
+
+
 def summarize(
     chains: NDArray,
     names: tuple[str, ...],
@@ -269,7 +283,7 @@ def summarize(
     if not least_ess >= ess_bound:
         reasons.append(f"min ESS {least_ess:.0f} < {ess_bound:g}")
     if not worst_rhat <= rhat_bound:
-        reasons.append(f"max R-hat {worst_rhat:.3f} > {rhat_bound:g}")
+        reasons.append(f"max R-hat {worst_rhat:.3f} > {rhat_bound:g}{_chain_spread(chains, names, summaries)}")
     flat_all = chains.reshape(-1, chains.shape[2])
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = np.corrcoef(flat_all, rowvar=False).reshape(len(names), len(names))
