@@ -132,7 +132,7 @@ _LIMITS = {
 def test_every_declared_nesting_is_a_limit_of_the_parameters():
     from hsiloop.models.occupants import OCCUPANT_MODELS
 
-    declared = {(outer, inner) for outer, cls in OCCUPANT_MODELS.items() for inner in cls.nests}
+    declared = {(outer, inner) for outer, kind in OCCUPANT_MODELS.items() for inner in kind().nests}
     assert declared == set(_LIMITS)
     for outer, inner in _LIMITS.values():
         # the limits are 1e-9 to 1e-12 away: the apparent masses agree to that, far below any measurable difference

@@ -200,7 +200,8 @@ def test_summary_has_the_documented_shape(small_run):
         assert pi_over_body["difference"] == pytest.approx(rows["PI"]["elpd"] - rows["SDOF body"]["elpd"])
         assert pi_over_body["se"] == rows["SDOF body"]["differences"]["PI"]["se"] > 0
     pairless = json.loads(json.dumps(a))
-    del pairless["studies"]["small A"]["model_selection"]["occupied"]["prediction"]["loo"]["models"]["PI"]["differences"]
+    loo_rows = pairless["studies"]["small A"]["model_selection"]["occupied"]["prediction"]["loo"]["models"]
+    del loo_rows["PI"]["differences"]
     with pytest.raises(HsiloopError, match="differences"):
         validate_summary(pairless)
     assert selection["other_normalisation"]["normalisation"] == "renormalised"

@@ -288,12 +288,13 @@ def nesting_doubts(
                 m_outer = models.get(outer)
                 if not isinstance(m_outer, ModelSummary) or m_outer.occupant not in OCCUPANT_MODELS:
                     continue
-                nests = OCCUPANT_MODELS[m_outer.occupant].nests
+                occupant = OCCUPANT_MODELS[m_outer.occupant]()
+                nests = occupant.nests
                 for inner, pair in ranking.models[outer].differences.items():
                     m_inner = models.get(inner)
                     if not isinstance(m_inner, ModelSummary) or m_inner.occupant not in nests:
                         continue
-                    extra = OCCUPANT_MODELS[m_outer.occupant]().n_params - OCCUPANT_MODELS[m_inner.occupant]().n_params
+                    extra = occupant.n_params - OCCUPANT_MODELS[m_inner.occupant]().n_params
                     loss = -pair.difference
                     if loss >= TIE_N_SE * pair.se and loss > NESTING_ALLOWANCE_NATS * extra:
                         out.append(

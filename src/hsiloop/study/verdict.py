@@ -177,7 +177,9 @@ class Verdict:
         return f"Condition {self.condition}: " + " ".join(self.sentences())
 
 
-def prediction_rejection(ranking: ScoreRanking, model: str, *, n_se: float = TIE_N_SE) -> tuple[str, float, float] | None:
+def prediction_rejection(
+    ranking: ScoreRanking, model: str, *, n_se: float = TIE_N_SE
+) -> tuple[str, float, float] | None:
     """The best-scoring candidate that predicts clearly better than ``model``, if any.
 
     Parameters
