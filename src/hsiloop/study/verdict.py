@@ -201,7 +201,7 @@ def prediction_rejection(
         if other == model:
             return None  # the rest score below it
         pair = ranking.models[other].differences[model]
-        if pair.difference >= n_se * pair.se:
+        if pair.difference > 0 and pair.difference >= n_se * pair.se:  # > 0: identical scores reject nothing
             return other, float(pair.difference), float(pair.se)
     return None
 
