@@ -340,8 +340,11 @@ def test_prior_width_sensitivity_matches_the_box_volume():
     }
     study = prior_sensitivity(results, rng=5, factors=(10.0,), normalisation="thesis")
     change = study[10.0]["change"]
-    # PI has two controller parameters, PID three: 2 ln K(PI / PID) grows by 2 ln 10.
-    assert change["PI"]["PID"] == pytest.approx(2 * np.log(10.0), abs=0.3)
+    # PI has two controller parameters, PID three: 2 ln K(PI / PID) grows by 2 ln 10. Since 2026-12-21 the change
+    # is the importance ratio of the scaled prior over the same draws, exact for boxes that hold them (before, two
+    # Vegas runs with common random numbers: within 0.3).
+    assert change["PI"]["PID"] == pytest.approx(2 * np.log(10.0), abs=1e-9)
+    assert study[10.0]["pareto_k"] == {"PI": -np.inf, "PID": -np.inf}
     assert study[10.0]["scaled"]["PID"] == ["occupant1.kp", "occupant1.td", "occupant1.ti"]
 
 

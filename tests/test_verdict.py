@@ -68,6 +68,7 @@ def _document(
     sensitivity_change: float = 1.0,
     agree: bool = True,
     normalisation: str = "renormalised",
+    scope: str = "occupants",
 ) -> dict:
     """A complete study summary (summary.json's layout) with three candidates on condition A."""
     models = {
@@ -113,6 +114,9 @@ def _document(
                 "change_2lnK": {"PI": {"PI": 0.0, "PID": sign * sensitivity_change, "PD": change_pd}},
                 "scaled_parameters": {"PI": ["occupant1.kp"]},
                 "posterior_cut": [],
+                "pareto_k": {"PI": None},
+                "change_log_z": {"PI": 0.0},
+                "scope": scope,
             }
             for factor, sign, change_pd in (("0.1", 1.0, 0.5), ("10", -1.0, None))
         },
@@ -175,9 +179,10 @@ def test_normalisations_that_disagree_make_it_provisional():
     assert "the thesis' reading of the stability constraint picks PID instead (2 ln K = 12.0 over PI)" in text
 
 
-def test_a_prior_width_that_changes_the_winner_makes_it_provisional():
-    text = condition_verdict(_summary(sensitivity_change=9.0), "A").text()
-    assert "scaling the controllers' prior widths by 10 makes PID beat PI" in text and "(strong, provisional)" in text
+@pytest.mark.parametrize("scope", ["occupants", "controllers"])
+def test_a_prior_width_that_changes_the_winner_makes_it_provisional(scope):
+    text = condition_verdict(_summary(sensitivity_change=9.0, scope=scope), "A").text()
+    assert f"scaling the {scope}' prior widths by 10 makes PID beat PI" in text and "(strong, provisional)" in text
     assert (
         "Provisional" not in condition_verdict(_summary(sensitivity_change=7.0), "A").text()
     )  # 8 - 7 > 0: same winner

@@ -1,4 +1,4 @@
-"""Evidence of calibrated models by both methods, and its sensitivity to the controller priors."""
+"""Evidence of calibrated models by both methods, and its sensitivity to the occupants' prior widths."""
 
 from __future__ import annotations
 
@@ -8,9 +8,10 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from ..errors import HsiloopError
-from ..inference.distributions import Distribution, Uniform
+from ..inference.distributions import Uniform
 from ..inference.prior import JointPrior
-from ..inference.prior_mass import log_prior_mass_parts
+from ..inference.prior_mass import log_prior_mass, log_prior_mass_parts
+from ..inference.prior_scaling import evidence_ratio, scale_prior
 from ..inference.target import Target
 from ..inference.update import UpdateResult
 from .estimate import EVIDENCE_METHODS, EvidenceEstimate, agreement
@@ -22,7 +23,7 @@ __all__ = ["CONTROLLER_PARAMETERS", "model_evidence", "prior_sensitivity"]
 
 logger = logging.getLogger(__name__)
 
-#: Parameter names whose uniform priors (Table 4.3) the sensitivity study scales.
+#: The controllers' parameters, whose uniform boxes (Table 4.3) ``prior_sensitivity(scope="controllers")`` scales.
 CONTROLLER_PARAMETERS = ("kp", "td", "ti")
 
 
@@ -176,17 +177,19 @@ def model_evidence(
     return {"vegas": vegas, "tmcmc": tm}
 
 
-def _scaled(prior: JointPrior, factor: float) -> tuple[JointPrior, list[str]]:
-    blocks: dict[str | tuple[str, ...], Distribution] = {}
-    scaled: list[str] = []
-    for key, dist in prior.blocks.items():
-        if isinstance(key, str) and isinstance(dist, Uniform) and key.split(".")[-1] in CONTROLLER_PARAMETERS:
-            centre, half = 0.5 * (dist.lower + dist.upper), 0.5 * (dist.upper - dist.lower) * factor
-            blocks[key] = Uniform(centre - half, centre + half)
-            scaled.append(key)
-        else:
-            blocks[key] = dist
-    return JointPrior(prior.names, blocks, prior.derived, prior.constraints, prior.stability_model), scaled
+def _scaled_parameters(result: UpdateResult, scope: str) -> list[str]:
+    """The parameters a sensitivity study scales in one model: its occupants' (all, or the controllers' only)."""
+    model = result.model
+    slices = getattr(model, "parameter_slices", ())[1:]  # a ClosedLoop: the structure's first, then each occupant's
+    names = list(model.parameter_names)
+    out = [n for sl in slices for n in names[sl]]
+    if scope == "controllers":
+        out = [
+            n
+            for n in out
+            if n.split(".")[-1] in CONTROLLER_PARAMETERS and isinstance(result.prior.blocks.get(n), Uniform)
+        ]
+    return out
 
 
 def prior_sensitivity(
@@ -196,19 +199,27 @@ def prior_sensitivity(
     factors: Sequence[float] = (0.1, 10.0),
     normalisation: str = "thesis",
     neval: int = 20_000,
+    scope: str = "occupants",
 ) -> dict:
-    """How each 2 ln K moves when the controllers' uniform prior widths are scaled.
+    """How each 2 ln K moves when the occupants' prior widths are scaled.
 
-    The posterior is unchanged while the box still contains it, so the same
-    samples fix the Vegas map; each model's evidence is recomputed under the
-    scaled prior with the same samples and the same random numbers as its
-    base value (common random numbers: the change is then the prior's, not
-    two runs' Monte Carlo noise, which had moved a 2 ln K change of 4.61 by
-    0.37 on configuration A). Returns ``{"base": table, factor: {"table": ..., "change": ...,
-    "scaled": {...}, "cut": [...]}}`` with the Bayes-factor tables and the change
-    of every 2 ln K from the base. A model whose posterior the scaled box would
-    cut (a narrower box than its draws) is listed in ``cut``; its changes are
-    None (the same samples cannot tell) and the others go on.
+    Every prior of an occupant is scaled (issue 11, section 5): a controller's boxes, a body's boxes and
+    literature priors, a mass's prior, and the derived priors over them (a body's resonance and damping
+    ratio), by the rules of :mod:`hsiloop.inference.prior_scaling`; the structure's prior (the empty
+    structure's posterior, shared by every model) and the noise stay. ``scope="controllers"`` scales only
+    Table 4.3's uniform controller boxes, as this function did before 2026-12-21.
+
+    Each model's scaled evidence follows from its base evidence (Vegas) and its
+    posterior's draws, without a new integration: ln Z_scaled - ln Z = ln E_post[pi_scaled
+    / pi] by Pareto-smoothed importance sampling
+    (:func:`hsiloop.inference.prior_scaling.evidence_ratio`; exact for a uniform box that
+    still holds the draws, so the change of a 2 ln K is the prior's alone, with no Monte
+    Carlo noise of two integrations; the renormalised reading also subtracts the change of
+    the log prior mass). Where the draws cannot tell (a scaled box that cannot hold them, a
+    widened box whose edge they lean on, or a Pareto k above
+    :data:`~hsiloop.inference.prior_scaling.MAX_PARETO_K`: a wider prior on a parameter the
+    data barely inform), the model is listed in ``cut``; its changes are None and the others
+    go on.
 
     Parameters
     ----------
@@ -217,17 +228,26 @@ def prior_sensitivity(
     rng : int or numpy.random.Generator
         Randomness of the Vegas runs.
     factors : sequence of float
-        Scalings of the uniform boxes' widths (about their centres).
+        Scalings of the prior widths (> 0).
     normalisation : {"thesis", "renormalised"}
         The reading.
     neval : int
         Vegas' evaluations per iteration.
+    scope : {"occupants", "controllers"}
+        Every prior of the occupants, or Table 4.3's controller boxes only.
 
     Returns
     -------
     dict
-        The tables and changes (above).
+        ``{"base": table, factor: {"table", "change", "scaled", "cut", "pareto_k", "log_z_change", "scope"}}``: the Bayes-factor tables, the
+        change of every 2 ln K from the base, what was scaled per model (parameters and derived priors by label),
+        the models whose draws could not tell, each model's Pareto k and the change of its own ln Z (None where cut).
     """
+    if scope not in ("occupants", "controllers"):
+        raise HsiloopError(f"prior_sensitivity: scope must be 'occupants' or 'controllers', received {scope!r}")
+    for factor in factors:
+        if not isinstance(factor, (int, float)) or not np.isfinite(factor) or not factor > 0:
+            raise HsiloopError(f"prior_sensitivity: factors must be finite numbers > 0, received {factor!r}")
     rng = np.random.default_rng(rng)
     draws = {name: (_samples(r, rng), int(rng.integers(2**31))) for name, r in results.items()}
     base = {
@@ -235,28 +255,28 @@ def prior_sensitivity(
         for name, r in results.items()
     }
     base_table = bayes_factor_table(base)
+    base_mass: dict[str, float] = {}
     out: dict = {"base": base_table}
     for factor in factors:
-        if not factor > 0:
-            raise HsiloopError(f"prior_sensitivity: factors must be > 0, received {factor!r}")
-        values, scaled, cut = {}, {}, []
+        values, scaled, cut, pareto_k = {}, {}, [], {}
         for name, r in results.items():
-            prior, keys = _scaled(r.prior, factor)
-            scaled[name] = keys
             samples, seed = draws[name]
-            inside = np.isfinite(prior.block_log_density(samples))
-            if not np.all(inside):
-                logger.info("prior_sensitivity: scaling by %g cuts into the posterior of %s", factor, name)
+            s = scale_prior(r.prior, factor, parameters=_scaled_parameters(r, scope), draws=samples)
+            scaled[name] = list(s.scaled)
+            if s.unscaled:
+                logger.info("prior_sensitivity: %s's priors of %s have no width to scale", name, ", ".join(s.unscaled))
+            ratio = evidence_ratio(r.prior, s, samples)
+            pareto_k[name] = ratio.pareto_k
+            if not ratio.reliable or s.prior is None:
+                logger.info("prior_sensitivity: scaling by %g, %s's draws cannot tell: %s", factor, name, ratio.reason)
                 cut.append(name)
                 continue
-            values[name] = _vegas(
-                _target(r, prior),
-                samples,
-                seed,
-                neval=neval,
-                normalisation=normalisation,
-                label=name,
-            ).log_evidence
+            delta = ratio.log_ratio
+            if normalisation == "renormalised" and (s.prior.has_factors or r.prior.has_factors):
+                if name not in base_mass:
+                    base_mass[name] = log_prior_mass(r.prior, np.random.default_rng(seed))[0]
+                delta -= log_prior_mass(s.prior, np.random.default_rng(seed))[0] - base_mass[name]
+            values[name] = base[name] + delta
         table = bayes_factor_table(values) if len(values) >= 2 else None
         change = {
             a: {
@@ -269,5 +289,13 @@ def prior_sensitivity(
             }
             for a in base_table.models
         }
-        out[factor] = {"table": table, "change": change, "scaled": scaled, "cut": cut}
+        out[factor] = {
+            "table": table,
+            "change": change,
+            "scaled": scaled,
+            "cut": cut,
+            "pareto_k": pareto_k,
+            "log_z_change": {n: (values[n] - base[n] if n in values else None) for n in base},
+            "scope": scope,
+        }
     return out

@@ -246,8 +246,6 @@ class ScoreTable:
         Highest score first.
     elpd, se : dict
         Each model's score and standard error.
-    difference, difference_se : dict
-        elpd(best) - elpd(model) and its paired standard error (0 for the best).
     pairwise : dict
         ``pairwise[a][b]``: elpd(a) - elpd(b) and its paired standard error, for every pair of different models
         (a model can be clearly behind one that is not the best, when the best is uncertain itself).
@@ -257,14 +255,22 @@ class ScoreTable:
     models: tuple[str, ...]
     elpd: dict[str, float]
     se: dict[str, float]
-    difference: dict[str, float]
-    difference_se: dict[str, float]
     pairwise: dict[str, dict[str, tuple[float, float]]]
 
     @property
     def best(self) -> str:
         """The model with the highest score."""
         return self.models[0]
+
+    @property
+    def difference(self) -> dict[str, float]:
+        """elpd(best) - elpd(model) per model (0 for the best), from :attr:`pairwise`."""
+        return {m: self.pairwise[self.best][m][0] if m != self.best else 0.0 for m in self.models}
+
+    @property
+    def difference_se(self) -> dict[str, float]:
+        """The paired standard error of :attr:`difference` per model (0 for the best)."""
+        return {m: self.pairwise[self.best][m][1] if m != self.best else 0.0 for m in self.models}
 
     def tied_with_best(self, model: str, *, n_se: float = 2.0) -> bool:
         """Whether ``model`` scores within ``n_se`` paired standard errors of the best (the data cannot tell them apart)."""
@@ -310,14 +316,6 @@ def compare_scores(scores: Mapping[str, PredictiveScore]) -> ScoreTable:
         )
     order = tuple(sorted(scores, key=lambda m: -scores[m].elpd))
     pairwise = {a: {b: score_difference(scores[a], scores[b]) for b in order if b != a} for a in order}
-    best = order[0]
-    pairs = {m: pairwise[best][m] if m != best else (0.0, 0.0) for m in order}
     return ScoreTable(
-        scores[best].kind,
-        order,
-        {m: scores[m].elpd for m in order},
-        {m: scores[m].se for m in order},
-        {m: pairs[m][0] for m in order},
-        {m: pairs[m][1] for m in order},
-        pairwise,
+        scores[order[0]].kind, order, {m: scores[m].elpd for m in order}, {m: scores[m].se for m in order}, pairwise
     )

@@ -947,7 +947,10 @@ class EvidenceSpec:
     tmcmc_runs, tmcmc_samples : int
         Transitional-MCMC runs and population.
     prior_sensitivity : tuple of float
-        Scalings of the controllers' uniform boxes to test (none: no test).
+        Scalings of the occupants' prior widths to test (none: no test).
+    prior_sensitivity_scope : {"occupants", "controllers"}
+        Scale every prior of the occupants (bodies, masses and derived priors too), or only Table 4.3's
+        controller boxes (the sensitivity as it was before 2026-12-21).
     """
 
     methods: Annotated[tuple[EvidenceMethod, ...], Field(min_length=1)] = EVIDENCE_METHODS  # type: ignore[assignment]
@@ -958,6 +961,7 @@ class EvidenceSpec:
     tmcmc_runs: Annotated[int, Field(ge=2, le=1000)] = 5
     tmcmc_samples: Annotated[int, Field(ge=200, le=1_000_000)] = 2000
     prior_sensitivity: tuple[Annotated[float, Field(gt=0)], ...] = ()
+    prior_sensitivity_scope: Literal["occupants", "controllers"] = "occupants"
 
     def __post_init__(self) -> None:
         check_settings(self)

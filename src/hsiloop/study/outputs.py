@@ -282,9 +282,16 @@ def _tables(summary: StudySummary, result: StudyResult) -> dict[str, Table]:
         if not sensitivity:
             continue
         factors = list(sensitivity)
+        scope = next(iter(sensitivity.values())).scope
+        scaled = (
+            "every prior width of the occupants (controllers' boxes, bodies' and masses' priors, derived priors)"
+            if scope == "occupants"
+            else "the controllers' uniform prior widths (Table 4.3)"
+        )
         tables[f"prior_sensitivity_{condition}"] = Table(
-            f"Change of 2 ln K when the controllers' uniform prior widths (Table 4.3) are scaled, condition {condition} "
-            "(– where the scaled box would cut a model's posterior)",
+            f"Change of 2 ln K when {scaled} are scaled, condition {condition} "
+            "(– where a model's posterior draws cannot tell its scaled evidence: a box would cut them, "
+            "or the scaled prior moves its posterior away from them)",
             ["numerator", "denominator", "2 ln K", *(f"change at x{f}" for f in factors)],
             [
                 [

@@ -4,7 +4,7 @@
 2. each candidate occupant model with the structure's posterior as prior (eq. 2.11);
 3. the evidence of every candidate by Vegas and by transitional MCMC;
 4. groups of people predicted from their individual posteriors (eq. 4.2);
-   optionally, how each 2 ln K moves when the controllers' prior widths are scaled;
+   optionally, how each 2 ln K moves when the occupants' prior widths are scaled;
 5. the occupied structure's modes (computed from the posteriors when writing outputs).
 
 Every stage draws its random numbers from a seed derived from the study's seed
@@ -230,7 +230,8 @@ def stage_fingerprints(prepared: PreparedStudy) -> dict[str, str]:
         return [blocks, derived, [c.label for c in spec.constraints]]
 
     common = [__version__, study.seed, study.error, raw.get("sampler", {})]
-    evidence = {k: v for k, v in raw.get("evidence", {}).items() if k != "prior_sensitivity"}
+    sensitivity_keys = ("prior_sensitivity", "prior_sensitivity_scope")
+    evidence = {k: v for k, v in raw.get("evidence", {}).items() if k not in sensitivity_keys}
     out = {
         "structure": _digest(
             "structure",
@@ -271,7 +272,11 @@ def stage_fingerprints(prepared: PreparedStudy) -> dict[str, str]:
             out[stage] = _digest("serviceability", __version__, study.seed, settings, force, [out[n] for n in needs])
         if stage.startswith("sensitivity/"):
             out[stage] = _digest(
-                "sensitivity", evidence, raw.get("evidence", {}).get("prior_sensitivity"), [out[n] for n in needs]
+                "sensitivity",
+                evidence,
+                [raw.get("evidence", {}).get(k) for k in sensitivity_keys],
+                study.evidence.prior_sensitivity_scope,  # the default's value too: it changed on 2026-12-21
+                [out[n] for n in needs],
             )
     return out
 
@@ -536,6 +541,7 @@ def _run_stage(prepared: PreparedStudy, stage: str, inputs: dict[str, Any]) -> t
                 factors=e.prior_sensitivity,
                 normalisation=e.normalisation,
                 neval=e.neval,
+                scope=e.prior_sensitivity_scope,
             )
         except HsiloopError as exc:
             logger.warning("prior sensitivity on %s failed: %s", name, exc)

@@ -82,7 +82,10 @@ __all__ = [
 #: not null, where a prior mass is unknown. 6: each crowd mode's ``mixed_share``. 7: serviceability's response factor.
 #: 8: each predictive ranking's row holds ``differences``, its score minus every other candidate's, paired; a
 #: verdict names ``evidence_best_beaten_by`` when a candidate's held-out score rejects the evidence winner.
-SCHEMA_VERSION = 8
+#: 9: ``prior_sensitivity`` scales every prior of the occupants (bodies, masses, derived priors), not only the
+#: controllers' boxes; each factor's entry names its ``scope``, each model's importance-weight ``pareto_k`` and
+#: the change of its own ln Z, ``change_log_z``.
+SCHEMA_VERSION = 9
 
 
 def _hdi(x: NDArray, prob: float = 0.95) -> tuple[float, float]:
@@ -588,6 +591,9 @@ def _selection(result: StudyResult, condition: str, matrix: dict) -> Selection |
                 change_2lnK=entry["change"],
                 scaled_parameters={k: tuple(v) for k, v in entry["scaled"].items()},
                 posterior_cut=tuple(entry["cut"]),
+                pareto_k={k: (float(v) if np.isfinite(v) else None) for k, v in entry["pareto_k"].items()},
+                change_log_z=entry["log_z_change"],
+                scope=entry["scope"],
             )
             for factor, entry in sensitivity.items()
             if factor != "base"

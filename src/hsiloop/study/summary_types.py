@@ -598,21 +598,33 @@ class OtherNormalisation(_Frozen):
 
 
 class SensitivityEntry(_Frozen):
-    """How every 2 ln K moves when the controllers' uniform prior widths are scaled by one factor.
+    """How every 2 ln K moves when the occupants' prior widths are scaled by one factor.
 
     Parameters
     ----------
     change_2lnK : dict of str to dict of str to float or None
-        Change of each row's 2 ln K over each column (None where the scaled box cuts a posterior).
+        Change of each row's 2 ln K over each column (None where a model's draws cannot tell its scaled evidence).
     scaled_parameters : dict of str to tuple of str
-        Per model, the parameters whose boxes were scaled.
+        Per model, the parameters and derived priors (by label) whose widths were scaled.
     posterior_cut : tuple of str
-        Models whose posterior the scaled box would cut.
+        Models whose draws cannot tell the scaled evidence: a scaled box cannot hold them, a widened box's edge is
+        at them, or the importance weights' Pareto k exceeds 0.7
+        (:data:`hsiloop.inference.prior_scaling.MAX_PARETO_K`).
+    pareto_k : dict of str to float or None
+        Per model, the Pareto tail index of the importance weights pi_scaled / pi over its draws; None where the
+        weights are all equal (exact: boxes that still hold the draws) or were not computed (``posterior_cut``).
+    change_log_z : dict of str to float or None
+        Per model, the change of its own ln Z (None where ``posterior_cut``): where a 2 ln K's change comes from.
+    scope : {"occupants", "controllers"}
+        What was scaled: every prior of the occupants, or Table 4.3's controller boxes only.
     """
 
     change_2lnK: dict[str, dict[str, float | None]]
     scaled_parameters: dict[str, tuple[str, ...]]
     posterior_cut: tuple[str, ...]
+    pareto_k: dict[str, float | None]
+    change_log_z: dict[str, float | None]
+    scope: Literal["occupants", "controllers"]
 
 
 class VerdictSummary(_Frozen):

@@ -214,7 +214,8 @@ def _sensitivity_reasons(selection: Selection, best: str, matrix: dict) -> list[
             if other == best or change is None:
                 continue
             if matrix[best][other] + change < 0:
-                out.append(f"scaling the controllers' prior widths by {factor} makes {other} beat {best}")
+                whose = "occupants'" if entry.scope == "occupants" else "controllers'"
+                out.append(f"scaling the {whose} prior widths by {factor} makes {other} beat {best}")
                 break
     return out
 

@@ -1,0 +1,140 @@
+"""Prior widths scaled for the evidence's sensitivity: the forms' widths, the boxes' placement, and the
+evidence ratio against closed forms (conjugate normal, uniform boxes)."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+import scipy.stats as st
+
+from hsiloop import SDOF, ClosedLoop, HsiloopError, SDOFBody
+from hsiloop.evidence.models import _scaled_parameters
+from hsiloop.inference import (
+    Gamma,
+    InverseGamma,
+    JointPrior,
+    LogNormal,
+    MultivariateNormal,
+    Normal,
+    TruncatedNormal,
+    Uniform,
+    thesis_priors,
+)
+from hsiloop.inference.prior import natural_frequency_hz_prior
+from hsiloop.inference.prior_scaling import MAX_PARETO_K, evidence_ratio, scale_prior, widened
+
+
+def _conjugate(prior_sd: float, rng: np.random.Generator, *, n: int = 40, d: int = 2, noise: float = 0.5):
+    """y = X b + e with b ~ N(0, prior_sd^2 I): exact posterior draws and ln Z as a function of the prior sd."""
+    x = rng.normal(size=(n, d))
+    y = x @ (prior_sd * rng.normal(size=d)) + noise * rng.normal(size=n)  # b drawn from its prior
+
+    def log_z(sd: float) -> float:
+        return float(st.multivariate_normal(np.zeros(n), sd**2 * x @ x.T + noise**2 * np.eye(n)).logpdf(y))
+
+    cov = np.linalg.inv(x.T @ x / noise**2 + np.eye(d) / prior_sd**2)
+    mean = cov @ x.T @ y / noise**2
+    names = [f"b{i}" for i in range(d)]
+    prior = JointPrior(names, {nm: Normal(0.0, prior_sd) for nm in names})
+    return prior, rng.multivariate_normal(mean, cov, 4000), log_z
+
+
+@pytest.mark.parametrize("factor", [0.5, 2.0, 10.0])
+def test_the_evidence_ratio_of_a_scaled_normal_prior_matches_the_conjugate_closed_form(factor):
+    # The data inform b (posterior sd about 0.08 against a prior sd of 0.3, b drawn from the prior): the scaled
+    # posterior stays where the draws are. Over 30 seeds the error in reported standard errors had sd 1.1-1.2 and
+    # at most 2.5 (one-off check, 2026-12-21): 4 of them, and the error itself below 0.1 nats.
+    rng = np.random.default_rng(7)
+    prior, draws, log_z = _conjugate(0.3, rng)
+    scaled = scale_prior(prior, factor, parameters=prior.names, draws=draws)
+    assert scaled.scaled == ("b0", "b1") and not scaled.cut
+    ratio = evidence_ratio(prior, scaled, draws)
+    assert ratio.reliable and ratio.pareto_k <= MAX_PARETO_K
+    assert abs(ratio.log_ratio - (log_z(0.3 * factor) - log_z(0.3))) < 4 * ratio.error < 0.1
+
+
+def test_a_wider_prior_on_a_parameter_the_data_barely_inform_cannot_be_told_from_the_draws():
+    # Prior sd 0.01, far below the likelihood's width: the posterior is the prior, and a ten times wider prior's
+    # posterior is ten times wider than every draw. The weights' tail says so (k > 0.7): no estimate.
+    rng = np.random.default_rng(8)
+    prior, draws, _ = _conjugate(0.01, rng)
+    ratio = evidence_ratio(prior, scale_prior(prior, 10.0, parameters=prior.names, draws=draws), draws)
+    assert not ratio.reliable and ratio.pareto_k > MAX_PARETO_K and np.isnan(ratio.log_ratio)
+    assert "Pareto k" in ratio.reason
+
+
+@pytest.mark.parametrize("factor", [0.1, 10.0])
+def test_a_box_that_holds_the_draws_changes_log_z_by_minus_ln_factor_exactly(factor):
+    rng = np.random.default_rng(9)
+    names = ["kp", "k"]
+    prior = JointPrior(names, {"kp": Uniform(-1e4, 1e4), "k": Uniform(1000.0, 1e6)})
+    draws = np.column_stack([rng.normal(33.0, 2.0, 3000), rng.normal(75e3, 3e3, 3000)])
+    scaled = scale_prior(prior, factor, parameters=names, draws=draws)
+    ratio = evidence_ratio(prior, scaled, draws)
+    assert ratio.reliable and ratio.pareto_k == -np.inf and ratio.error == 0.0
+    assert ratio.log_ratio == pytest.approx(-2 * np.log(factor), rel=1e-12)
+    kp, k = scaled.prior.blocks["kp"], scaled.prior.blocks["k"]
+    assert kp.upper - kp.lower == pytest.approx(2e4 * factor) and k.upper - k.lower == pytest.approx(999e3 * factor)
+    assert 0.5 * (kp.lower + kp.upper) == pytest.approx(0.0)  # a box the draws allow keeps its centre
+    assert k.lower >= 0.0 and k.lower <= draws[:, 1].min() and k.upper >= draws[:, 1].max()
+
+
+def test_a_box_is_moved_to_hold_the_draws_cut_when_it_cannot_and_refused_at_a_widened_edge():
+    rng = np.random.default_rng(10)
+    prior = JointPrior(["k"], {"k": Uniform(1000.0, 1e6)})
+    draws = rng.normal(75e3, 3e3, (2000, 1))
+    moved = scale_prior(prior, 0.1, parameters=["k"], draws=draws).prior.blocks["k"]
+    assert moved.lower <= draws.min() and moved.upper >= draws.max()  # centred at 500 kN/m it would cut them
+    assert scale_prior(prior, 1e-5, parameters=["k"], draws=draws).cut  # 10 N/m wide: no placement holds them
+    leaning = np.abs(rng.normal(0.0, 50.0, (2000, 1))) + 1000.0  # a posterior piled on the lower bound
+    edge = scale_prior(prior, 10.0, parameters=["k"], draws=leaning)
+    assert edge.edge and not evidence_ratio(prior, edge, leaning).reliable
+
+
+def test_each_form_has_its_width_scaled_and_its_location_kept():
+    values = np.ones(10)
+    assert widened(LogNormal(4.28, 0.21), 3.0, values).sigma == pytest.approx(0.63)
+    t = widened(TruncatedNormal(0.4, 0.15, 0.05, 1.0), 2.0, values)
+    assert (t.mu, t.sigma, t.lower, t.upper) == pytest.approx((0.4, 0.3, 0.05, 1.0))
+    for dist in (Gamma(8.143, 1.429), InverseGamma(5.0, 2.0), Normal(72.0, 1.0)):
+        w = widened(dist, 3.0, values)
+        assert w.mean[0] == pytest.approx(dist.mean[0]) and w.std[0] == pytest.approx(3.0 * dist.std[0])
+    assert widened(InverseGamma(1.5, 2.0), 3.0, values) is None  # no finite variance: no width to scale
+    mvn = widened(MultivariateNormal([1.0, 2.0], [[1.0, 0.3], [0.3, 2.0]]), 2.0, np.ones((10, 2)))
+    np.testing.assert_allclose(mvn.covariance, 4.0 * np.array([[1.0, 0.3], [0.3, 2.0]]))
+    with pytest.raises(HsiloopError, match="factor must be a finite number > 0, received 0"):
+        widened(Normal(0.0, 1.0), 0, values)
+
+
+def test_an_occupants_priors_and_its_derived_priors_are_scaled_and_the_structures_are_not():
+    model = ClosedLoop(SDOF(), [SDOFBody()])
+    spec = thesis_priors("table_3_1", "structure").merged(thesis_priors("body_sdof_literature", "occupant1"))
+    names = [*model.parameter_names, *[n for n in spec.blocks if n not in model.parameter_names]]
+    prior = JointPrior(names, spec.blocks, spec.derived)
+    occupant = _scaled_parameters(SimpleNamespace(model=model, prior=prior), "occupants")
+    assert occupant == ["occupant1.m", "occupant1.c", "occupant1.k"]
+    assert _scaled_parameters(SimpleNamespace(model=model, prior=prior), "controllers") == []
+    draws = np.column_stack([prior.blocks[n].sample(np.random.default_rng(1), 50).ravel() for n in names])
+    scaled = scale_prior(prior, 2.0, parameters=occupant, draws=draws)
+    assert set(scaled.scaled) == {*occupant, *(d.label for d in prior.derived)}
+    assert all(scaled.prior.blocks[n] is prior.blocks[n] for n in names if not n.startswith("occupant1."))
+    # A derived prior over a parameter left as it is stays as it is.
+    tied = JointPrior(
+        ["m", "k"],
+        {"m": Normal(75.0, 5.0), "k": Uniform(1e4, 1e5)},
+        [natural_frequency_hz_prior("k", "m", LogNormal(1.6, 0.2))],
+    )
+    two = np.column_stack([np.full(20, 75.0), np.linspace(5e4, 6e4, 20)])
+    assert scale_prior(tied, 2.0, parameters=["k"], draws=two).scaled == ("k",)
+
+
+def test_bad_scaling_input_names_the_field():
+    prior = JointPrior(["a"], {"a": Normal(0.0, 1.0)})
+    with pytest.raises(HsiloopError, match="scale_prior: factor must be a finite number > 0, received nan"):
+        scale_prior(prior, float("nan"), parameters=["a"], draws=np.zeros((3, 1)))
+    with pytest.raises(HsiloopError, match=r"parameters must be among the prior's \(a\), received \['b'\]"):
+        scale_prior(prior, 2.0, parameters=["b"], draws=np.zeros((3, 1)))
+    with pytest.raises(HsiloopError, match=r"draws must be \(n, 1\) with n > 0.*received shape \(3, 2\)"):
+        scale_prior(prior, 2.0, parameters=["a"], draws=np.zeros((3, 2)))
