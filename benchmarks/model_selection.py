@@ -53,6 +53,7 @@ from hsiloop.errors import HsiloopError
 from hsiloop.evidence import model_evidence
 from hsiloop.inference import UpdateSettings, calibrate, structure_prior_from, thesis_priors
 from hsiloop.inference.distributions import LogNormal
+from hsiloop.inference.prior_scaling import evidence_ratio, scale_prior
 from hsiloop.inference.scores import PredictiveScore, compare_scores, score_difference
 from hsiloop.inference.tables import PriorSpec
 from hsiloop.measurements import estimate_frf, measured_like, simulate_hits
@@ -87,6 +88,8 @@ VEGAS_NEVAL = 2_500
 #: The occupant's parameters (from the models): a predictive criterion's tie goes to the simplest (``SIMPLEST``).
 N_PARAMETERS = {name: kind().n_params for name, (kind, _) in CANDIDATES.items()}
 SIMPLEST = ", simplest within 2 se"
+#: The joint reading also declining where scaling every occupant prior's width changes the evidence winner.
+WITH_WIDTHS = "evidence, prediction and prior widths together"
 CRITERIA = (
     "evidence (renormalised)",
     "evidence (thesis)",
@@ -95,9 +98,30 @@ CRITERIA = (
     "PSIS-LOO",
     "PSIS-LOO" + SIMPLEST,
     "evidence and prediction together",
+    WITH_WIDTHS,
 )
 #: What the combined criterion selects when evidence and prediction name different models.
 CANNOT_TELL = "cannot tell"
+#: The prior-width factors of the study's verdict (configuration A's study file): each candidate's ln Z change
+#: with every occupant prior scaled, stored per dataset since 2026-12-21 (seed 106 on; earlier entries have none).
+WIDTH_FACTORS = (0.1, 10.0)
+
+
+def width_sensitivity(result, seed: int) -> dict[str, float | None]:
+    """ln Z's change (the thesis' reading) with every occupant prior's width scaled by each of :data:`WIDTH_FACTORS`.
+
+    As :func:`hsiloop.evidence.prior_sensitivity` computes it (the importance ratio over 4000 of the model's draws),
+    per candidate; None where the draws cannot tell.
+    """
+    flat = result.samples()
+    draws = flat[np.random.default_rng(seed).choice(flat.shape[0], min(4000, flat.shape[0]), replace=False)]
+    names = list(result.model.parameter_names)
+    occupant = [n for sl in result.model.parameter_slices[1:] for n in names[sl]]
+    out: dict[str, float | None] = {}
+    for factor in WIDTH_FACTORS:
+        ratio = evidence_ratio(result.prior, scale_prior(result.prior, factor, parameters=occupant, draws=draws), draws)
+        out[f"{factor:g}"] = ratio.log_ratio if ratio.reliable else None
+    return out
 
 
 #: Overrides of the measured-like test (``--test frequency_drift=0``).
@@ -221,6 +245,7 @@ def dataset(
                 "heldout": r.heldout.pointwise.tolist(),
                 "loo": r.loo.pointwise.tolist(),
                 "loo_max_k": r.loo.max_pareto_k,
+                "width_sensitivity": width_sensitivity(r, seed),
                 "mode_covered": covered,
                 "seconds": time.perf_counter() - start,
                 "revision": REVISIONS.get(name, 1),
@@ -253,6 +278,20 @@ def selected(data: dict, criterion: str) -> tuple[str, bool]:
     """
     ok = {n: c for n, c in data["candidates"].items() if c["status"] == "ok"}
     truth = data["generator"]
+    if criterion == WITH_WIDTHS:  # the verdict's provisional rule too: a width that changes the evidence winner
+        best, recovered = selected(data, "evidence and prediction together")
+        if best == CANNOT_TELL:
+            return best, recovered
+        for factor in WIDTH_FACTORS:
+            change = ok[best]["width_sensitivity"][f"{factor:g}"]
+            if change is None:
+                continue  # the draws cannot tell: the verdict is not checked at this factor, as in the study
+            for name, entry in ok.items():
+                other = entry["width_sensitivity"][f"{factor:g}"]
+                beats = other is not None and entry["log_z_thesis"] + other > ok[best]["log_z_thesis"] + change
+                if name != best and beats:
+                    return CANNOT_TELL, False
+        return best, recovered
     if criterion == "evidence and prediction together":
         best, recovered = selected(data, "evidence (thesis)")
         table = compare_scores({n: _score(c, "heldout") for n, c in ok.items()})
@@ -334,16 +373,28 @@ def per_dataset(results: list[dict]) -> None:
         )
 
 
+def _rows(results: list[dict], generator: str, criterion: str) -> list[dict]:
+    """One generator's datasets that a criterion can read (the width criterion: those fitted since it was stored)."""
+    rows = [r for r in results if r["generator"] == generator]
+    if criterion == WITH_WIDTHS:
+        rows = [
+            r for r in rows if all("width_sensitivity" in c for c in r["candidates"].values() if c["status"] == "ok")
+        ]
+    return rows
+
+
 def report(results: list[dict]) -> None:
     """Print the confusion matrix and recovery rate of every criterion, and the failures."""
     generators = [g for g in GENERATORS if any(r["generator"] == g for r in results)]
     for criterion in CRITERIA:
-        names = list(CANDIDATES) + ([CANNOT_TELL] if criterion == "evidence and prediction together" else [])
+        names = list(CANDIDATES) + (
+            [CANNOT_TELL] if criterion in ("evidence and prediction together", WITH_WIDTHS) else []
+        )
         print(f"\n{criterion}: rows generating, columns selected (recovered: selected, or a tied nested model)\n")
         print("| generating | " + " | ".join(names) + " | recovered |")
         print("|---|" + "---|" * (len(names) + 1))
         for g in generators:
-            rows = [r for r in results if r["generator"] == g]
+            rows = _rows(results, g, criterion)
             picks = [selected(r, criterion) for r in rows]
             counts = [sum(1 for p, _ in picks if p == n) for n in names]
             print(f"| {g} | " + " | ".join(map(str, counts)) + f" | {sum(ok for _, ok in picks)}/{len(rows)} |")
@@ -361,7 +412,7 @@ def report(results: list[dict]) -> None:
     for criterion in CRITERIA:
         cells = []
         for g in generators:
-            rows = [r for r in results if r["generator"] == g]
+            rows = _rows(results, g, criterion)
             cells.append(f"{sum(selected(r, criterion)[1] for r in rows)}/{len(rows)}")
         print(f"| {criterion} | " + " | ".join(cells) + " |")
     close = [r for r in results if _evidence_margin(r) < 3.0]

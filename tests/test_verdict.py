@@ -69,6 +69,7 @@ def _document(
     agree: bool = True,
     normalisation: str = "renormalised",
     scope: str = "occupants",
+    cut: tuple[str, ...] = (),
 ) -> dict:
     """A complete study summary (summary.json's layout) with three candidates on condition A."""
     models = {
@@ -113,7 +114,7 @@ def _document(
             factor: {
                 "change_2lnK": {"PI": {"PI": 0.0, "PID": sign * sensitivity_change, "PD": change_pd}},
                 "scaled_parameters": {"PI": ["occupant1.kp"]},
-                "posterior_cut": [],
+                "posterior_cut": list(cut if factor == "10" else ()),
                 "pareto_k": {"PI": None},
                 "change_log_z": {"PI": 0.0},
                 "scope": scope,
@@ -312,3 +313,10 @@ def test_a_model_predicting_worse_than_one_it_nests_is_doubted(gap, se, doubted)
         "which it contains as td -> 0: its chains, or its prior, miss the simpler model's fit"
     )
     assert doubts == ((expected,) if doubted else ())  # PD, far below PID, is nested in it, not nesting it
+
+
+def test_a_leader_whose_draws_cannot_tell_the_width_sensitivity_is_named():
+    text = condition_verdict(_summary(cut=("PID",)), "A").text()
+    assert "The prior-width sensitivity cannot check this verdict for PID at x10" in text
+    assert "cannot check" not in condition_verdict(_summary(cut=("PD",)), "A").text()  # not a leader
+    assert "cannot check" not in condition_verdict(_summary(), "A").text()

@@ -55,6 +55,9 @@ class Verdict:
         (:func:`prediction_rejection`; None: none does).
     evidence_best_shortfall, evidence_best_shortfall_se : float or None
         That model's elpd minus the evidence winner's, and its paired standard error [nats].
+    widths_untold : tuple of str
+        "model at xfactor" for each of the two evidence leaders whose draws could not tell the prior-width
+        sensitivity at a factor (``posterior_cut``): there the sensitivity does not check the verdict.
     """
 
     condition: str
@@ -70,6 +73,7 @@ class Verdict:
     evidence_best_beaten_by: str | None = None
     evidence_best_shortfall: float | None = None
     evidence_best_shortfall_se: float | None = None
+    widths_untold: tuple[str, ...] = ()
 
     @property
     def evidence_best(self) -> str:
@@ -156,6 +160,12 @@ class Verdict:
                     f"not from predicting a new hit better than {self.evidence_best_beaten_by}{shortfall}."
                 )
         out.append(self._tell())
+        if self.widths_untold:
+            out.append(
+                "The prior-width sensitivity cannot check this verdict for "
+                + ", ".join(self.widths_untold)
+                + ": those draws cannot tell the scaled evidence (see the sensitivity table)."
+            )
         if self.provisional:
             out.append("Provisional: " + "; ".join(self.provisional) + ".")
         return out
@@ -261,6 +271,12 @@ def condition_verdict(summary: StudySummary, condition: str) -> Verdict | None:
             f"(2 ln K = {other.best_over_next.two_ln_k:.1f} over {other.order[1]})"
         )
     reasons += _sensitivity_reasons(selection, best, summary.bayes_factors_2lnK)
+    untold = tuple(
+        f"{m} at x{factor}"
+        for factor, entry in (selection.prior_sensitivity or {}).items()
+        for m in (best, runner)
+        if m in entry.posterior_cut
+    )
     for m in (best, runner):
         if m in calibrated and calibrated[m].evidence_methods_agree is False:
             reasons.append(f"the two evidence methods disagree on {m}'s ln Z")
@@ -278,4 +294,5 @@ def condition_verdict(summary: StudySummary, condition: str) -> Verdict | None:
         beaten_by,
         shortfall,
         shortfall_se,
+        untold,
     )
