@@ -231,7 +231,11 @@ def test_summary_has_the_documented_shape(small_run):
         assert sensitivity[factor]["posterior_cut"] == ["SDOF body"]
         assert sensitivity[factor]["change_2lnK"]["PI"]["SDOF body"] is None
     assert sensitivity["10"]["pareto_k"]["SDOF body"] is None  # the edge: not computed
+    assert sensitivity["10"]["cut_reasons"] == {
+        "SDOF body": "the posterior leans on a bound the scaled box moves outward"
+    }
     assert sensitivity["0.5"]["pareto_k"]["SDOF body"] > 0.7
+    assert sensitivity["0.5"]["cut_reasons"]["SDOF body"].startswith("the importance weights' Pareto k is")
     group = b["studies"]["small B"]["groups"]["P1+P2"]
     assert group["members"] == ["P1", "P2"] and group["ppc_coverage"] >= 0.8
     # B's structure took its priors from its records: each entry says where it came from, and the posterior

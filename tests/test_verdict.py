@@ -115,6 +115,9 @@ def _document(
                 "change_2lnK": {"PI": {"PI": 0.0, "PID": sign * sensitivity_change, "PD": change_pd}},
                 "scaled_parameters": {"PI": ["occupant1.kp"]},
                 "posterior_cut": list(cut if factor == "10" else ()),
+                "cut_reasons": {
+                    m: "a scaled box cannot hold the posterior's draws" for m in (cut if factor == "10" else ())
+                },
                 "pareto_k": {"PI": None},
                 "change_log_z": {"PI": 0.0},
                 "scope": scope,

@@ -239,9 +239,10 @@ def prior_sensitivity(
     Returns
     -------
     dict
-        ``{"base": table, factor: {"table", "change", "scaled", "cut", "pareto_k", "log_z_change", "scope"}}``: the Bayes-factor tables, the
+        ``{"base": table, factor: {"table", "change", "scaled", "cut", "cut_reasons", "pareto_k", "log_z_change",
+        "scope"}}``: the Bayes-factor tables, the
         change of every 2 ln K from the base, what was scaled per model (parameters and derived priors by label),
-        the models whose draws could not tell, each model's Pareto k and the change of its own ln Z (None where cut).
+        the models whose draws could not tell and why, each model's Pareto k and the change of its own ln Z (None where cut).
     """
     if scope not in ("occupants", "controllers"):
         raise HsiloopError(f"prior_sensitivity: scope must be 'occupants' or 'controllers', received {scope!r}")
@@ -258,7 +259,7 @@ def prior_sensitivity(
     base_mass: dict[str, float] = {}
     out: dict = {"base": base_table}
     for factor in factors:
-        values, scaled, cut, pareto_k = {}, {}, [], {}
+        values, scaled, cut, pareto_k, reasons = {}, {}, [], {}, {}
         for name, r in results.items():
             samples, seed = draws[name]
             s = scale_prior(r.prior, factor, parameters=_scaled_parameters(r, scope), draws=samples)
@@ -270,6 +271,7 @@ def prior_sensitivity(
             if not ratio.reliable or s.prior is None:
                 logger.info("prior_sensitivity: scaling by %g, %s's draws cannot tell: %s", factor, name, ratio.reason)
                 cut.append(name)
+                reasons[name] = ratio.reason
                 continue
             delta = ratio.log_ratio
             if normalisation == "renormalised" and (s.prior.has_factors or r.prior.has_factors):
@@ -294,6 +296,7 @@ def prior_sensitivity(
             "change": change,
             "scaled": scaled,
             "cut": cut,
+            "cut_reasons": reasons,
             "pareto_k": pareto_k,
             "log_z_change": {n: (values[n] - base[n] if n in values else None) for n in base},
             "scope": scope,

@@ -84,7 +84,7 @@ __all__ = [
 #: verdict names ``evidence_best_beaten_by`` when a candidate's held-out score rejects the evidence winner.
 #: 9: ``prior_sensitivity`` scales every prior of the occupants (bodies, masses, derived priors), not only the
 #: controllers' boxes; each factor's entry names its ``scope``, each model's importance-weight ``pareto_k`` and
-#: the change of its own ln Z, ``change_log_z``.
+#: the change of its own ln Z, ``change_log_z``, and why a model's draws cannot tell, ``cut_reasons``.
 SCHEMA_VERSION = 9
 
 
@@ -591,6 +591,7 @@ def _selection(result: StudyResult, condition: str, matrix: dict) -> Selection |
                 change_2lnK=entry["change"],
                 scaled_parameters={k: tuple(v) for k, v in entry["scaled"].items()},
                 posterior_cut=tuple(entry["cut"]),
+                cut_reasons=entry["cut_reasons"],
                 pareto_k={k: (float(v) if np.isfinite(v) else None) for k, v in entry["pareto_k"].items()},
                 change_log_z=entry["log_z_change"],
                 scope=entry["scope"],

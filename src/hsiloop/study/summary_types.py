@@ -610,6 +610,8 @@ class SensitivityEntry(_Frozen):
         Models whose draws cannot tell the scaled evidence: a scaled box cannot hold them, a widened box's edge is
         at them, or the importance weights' Pareto k exceeds 0.7
         (:data:`hsiloop.inference.prior_scaling.MAX_PARETO_K`).
+    cut_reasons : dict of str to str
+        Per model in ``posterior_cut``, why its draws cannot tell.
     pareto_k : dict of str to float or None
         Per model, the Pareto tail index of the importance weights pi_scaled / pi over its draws; None where the
         weights are all equal (exact: boxes that still hold the draws) or were not computed (``posterior_cut``).
@@ -622,6 +624,7 @@ class SensitivityEntry(_Frozen):
     change_2lnK: dict[str, dict[str, float | None]]
     scaled_parameters: dict[str, tuple[str, ...]]
     posterior_cut: tuple[str, ...]
+    cut_reasons: dict[str, str]
     pareto_k: dict[str, float | None]
     change_log_z: dict[str, float | None]
     scope: Literal["occupants", "controllers"]
