@@ -50,10 +50,9 @@ import numpy as np
 from hsiloop import PD, PI, PID, SDOF, ClosedLoop, Mass, SDOFBody, TwoDOFBody
 from hsiloop.configurations import CONFIGURATION_A_STRUCTURE
 from hsiloop.errors import HsiloopError
-from hsiloop.evidence import model_evidence
+from hsiloop.evidence import model_evidence, width_changes
 from hsiloop.inference import UpdateSettings, calibrate, structure_prior_from, thesis_priors
 from hsiloop.inference.distributions import LogNormal
-from hsiloop.inference.prior_scaling import evidence_ratio, scale_prior
 from hsiloop.inference.scores import PredictiveScore, compare_scores, score_difference
 from hsiloop.inference.tables import PriorSpec
 from hsiloop.measurements import estimate_frf, measured_like, simulate_hits
@@ -110,18 +109,11 @@ WIDTH_FACTORS = (0.1, 10.0)
 def width_sensitivity(result, seed: int) -> dict[str, float | None]:
     """ln Z's change (the thesis' reading) with every occupant prior's width scaled by each of :data:`WIDTH_FACTORS`.
 
-    As :func:`hsiloop.evidence.prior_sensitivity` computes it (the importance ratio over 4000 of the model's draws),
-    per candidate; None where the draws cannot tell.
+    :func:`hsiloop.evidence.width_changes`, as the study's sensitivity stage computes it (the importance ratio
+    over 4000 of the model's draws), per candidate; None where the draws cannot tell.
     """
-    flat = result.samples()
-    draws = flat[np.random.default_rng(seed).choice(flat.shape[0], min(4000, flat.shape[0]), replace=False)]
-    names = list(result.model.parameter_names)
-    occupant = [n for sl in result.model.parameter_slices[1:] for n in names[sl]]
-    out: dict[str, float | None] = {}
-    for factor in WIDTH_FACTORS:
-        ratio = evidence_ratio(result.prior, scale_prior(result.prior, factor, parameters=occupant, draws=draws), draws)
-        out[f"{factor:g}"] = ratio.log_ratio if ratio.reliable else None
-    return out
+    changes = width_changes(result, seed, factors=WIDTH_FACTORS)
+    return {f"{c.factor:g}": c.log_z_change for c in changes}
 
 
 #: Overrides of the measured-like test (``--test frequency_drift=0``).

@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 import scipy.stats as st
 
-from hsiloop import SDOF, ClosedLoop, HsiloopError, SDOFBody
-from hsiloop.evidence.models import _scaled_parameters
+from hsiloop import PI, SDOF, ClosedLoop, HsiloopError, SDOFBody
+from hsiloop.evidence import prior_sensitivity, width_changes
+from hsiloop.evidence.sensitivity import _scaled_parameters
 from hsiloop.inference import (
     Gamma,
     InverseGamma,
@@ -138,3 +139,64 @@ def test_bad_scaling_input_names_the_field():
         scale_prior(prior, 2.0, parameters=["b"], draws=np.zeros((3, 1)))
     with pytest.raises(HsiloopError, match=r"draws must be \(n, 1\) with n > 0.*received shape \(3, 2\)"):
         scale_prior(prior, 2.0, parameters=["a"], draws=np.zeros((3, 2)))
+
+
+def _pi_result(seed: int, *, ti_lo: float = 0.5, ti_hi: float = 2.0):
+    """A PI on the thesis' structure (Table 3.1, Table 4.3), with stand-in posterior draws inside its boxes."""
+    model = ClosedLoop(SDOF(), [PI()])
+    spec = thesis_priors("table_3_1", "structure").merged(thesis_priors("table_4_3", "occupant1", ("kp", "ti")))
+    names = list(model.parameter_names)
+    prior = JointPrior(names, spec.blocks)
+    rng = np.random.default_rng(seed)
+    cols = []
+    for n in names:
+        if n == "occupant1.ti":
+            cols.append(rng.uniform(ti_lo, ti_hi, 500))
+        elif isinstance(prior.blocks[n], Uniform):
+            lo, hi = float(prior.blocks[n].lower), float(prior.blocks[n].upper)
+            cols.append(rng.uniform(lo + 0.4 * (hi - lo), lo + 0.6 * (hi - lo), 500))
+        else:
+            cols.append(prior.blocks[n].sample(rng, 500).ravel())
+    draws = np.column_stack(cols)
+    return SimpleNamespace(model=model, prior=prior, samples=lambda: draws, likelihood=None)
+
+
+@pytest.mark.parametrize("scope", ["occupants", "controllers"])
+def test_width_changes_of_a_pi_are_its_two_boxes_volume_exactly(scope):
+    # kp and ti have uniform boxes (Table 4.3): ln Z moves by -2 ln f wherever the scaled boxes hold the draws.
+    changes = width_changes(_pi_result(3), 7, factors=(0.5, 10.0), scope=scope, n_draws=300)
+    assert [c.factor for c in changes] == [0.5, 10.0]
+    for c in changes:
+        assert set(c.scaled) == {"occupant1.kp", "occupant1.ti"} and c.unscaled == ()
+        assert c.log_z_change == pytest.approx(-2 * np.log(c.factor), abs=1e-12) and c.reason is None
+    # Draws spread over the whole ti box cannot be held by a box half as wide: cut, with the reason.
+    box = thesis_priors("table_4_3", "occupant1", ("ti",)).blocks["occupant1.ti"]
+    cut = width_changes(_pi_result(3, ti_lo=float(box.lower) + 1e-6, ti_hi=float(box.upper) - 1e-6), 7, factors=(0.5,))
+    assert cut[0].log_z_change is None and cut[0].reason
+
+
+def test_the_sensitivity_reads_a_given_base_and_moves_every_2lnk_by_the_volume_change():
+    # With the bases given, no integration is run (the stand-ins carry no likelihood).
+    results = {"PI": _pi_result(1), "PI again": _pi_result(2)}
+    out = prior_sensitivity(results, 4, factors=(10.0,), base_log_z={"PI": -10.0, "PI again": -13.0})
+    assert out["base"].two_ln_k["PI"]["PI again"] == pytest.approx(6.0)
+    entry = out[10.0]
+    assert entry["change"]["PI"]["PI again"] == pytest.approx(0.0, abs=1e-9)
+    assert entry["log_z_change"] == pytest.approx({"PI": -2 * np.log(10.0), "PI again": -2 * np.log(10.0)})
+    assert entry["cut"] == [] and entry["scope"] == "occupants"
+    with pytest.raises(HsiloopError, match="model_evidence: the calibration result carries no likelihood"):
+        prior_sensitivity(results, 4, factors=(10.0,), base_log_z={"PI": -10.0})
+
+
+def test_bad_sensitivity_input_names_the_field():
+    result = _pi_result(1)
+    with pytest.raises(HsiloopError, match="width_changes: scope must be 'occupants' or 'controllers', received 'all'"):
+        width_changes(result, 1, scope="all")
+    with pytest.raises(HsiloopError, match="width_changes: n_draws must be an integer >= 100, received 5"):
+        width_changes(result, 1, n_draws=5)
+    with pytest.raises(HsiloopError, match="prior_sensitivity: factors must be finite numbers > 0, received -1"):
+        prior_sensitivity({"PI": result}, 1, factors=(-1,))
+    with pytest.raises(HsiloopError, match="prior_sensitivity: base_log_z must hold finite numbers"):
+        prior_sensitivity({"PI": result}, 1, base_log_z={"PI": float("nan")})
+    with pytest.raises(HsiloopError, match="prior_sensitivity: normalisation must be 'thesis' or 'renormalised'"):
+        prior_sensitivity({"PI": result}, 1, normalisation="stable")

@@ -408,12 +408,11 @@ def test_resume_after_an_interruption_gives_the_same_summary(small_run, tmp_path
     assert main(["run", str(study), "--out", str(out), "--quiet", "--workers", "1"]) == 130
     assert not (out / "summary.json").exists()
     done = sorted(p.name for p in (out / ".hsiloop" / "checkpoints" / "small_A").iterdir())
-    # Calibrations first, then the sensitivity, then the evidences (longest stages first).
+    # Calibrations first, then the evidences (longest stages first); the sensitivity needs both evidences.
     assert done == [
         "evidence_PI.npz",
         "model_PI.npz",
         "model_SDOF_body.npz",
-        "sensitivity_occupied.npz",
         "structure.npz",
     ]
     monkeypatch.setattr(pipeline_module, "_evidence", original)

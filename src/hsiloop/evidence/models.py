@@ -1,30 +1,24 @@
-"""Evidence of calibrated models by both methods, and its sensitivity to the occupants' prior widths."""
+"""Evidence of calibrated models by both methods (Vegas and transitional MCMC), with the prior's mass parts."""
 
 from __future__ import annotations
 
 import logging
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
 from ..errors import HsiloopError
-from ..inference.distributions import Uniform
 from ..inference.prior import JointPrior
-from ..inference.prior_mass import log_prior_mass, log_prior_mass_parts
-from ..inference.prior_scaling import evidence_ratio, scale_prior
+from ..inference.prior_mass import log_prior_mass_parts
 from ..inference.target import Target
 from ..inference.update import UpdateResult
 from .estimate import EVIDENCE_METHODS, EvidenceEstimate, agreement
-from .selection import bayes_factor_table
 from .tmcmc_evidence import tmcmc_evidence
 from .vegas_integration import vegas_evidence
 
-__all__ = ["CONTROLLER_PARAMETERS", "model_evidence", "prior_sensitivity"]
+__all__ = ["model_evidence"]
 
 logger = logging.getLogger(__name__)
-
-#: The controllers' parameters, whose uniform boxes (Table 4.3) ``prior_sensitivity(scope="controllers")`` scales.
-CONTROLLER_PARAMETERS = ("kp", "td", "ti")
 
 
 def _target(result: UpdateResult, prior: JointPrior | None = None) -> Target:
@@ -175,130 +169,3 @@ def model_evidence(
     for estimate in (vegas, tm):
         estimate.details.update({"agree": ok, "disagreement_in_errors": z})
     return {"vegas": vegas, "tmcmc": tm}
-
-
-def _scaled_parameters(result: UpdateResult, scope: str) -> list[str]:
-    """The parameters a sensitivity study scales in one model: its occupants' (all, or the controllers' only)."""
-    model = result.model
-    slices = getattr(model, "parameter_slices", ())[1:]  # a ClosedLoop: the structure's first, then each occupant's
-    names = list(model.parameter_names)
-    out = [n for sl in slices for n in names[sl]]
-    if scope == "controllers":
-        out = [
-            n
-            for n in out
-            if n.split(".")[-1] in CONTROLLER_PARAMETERS and isinstance(result.prior.blocks.get(n), Uniform)
-        ]
-    return out
-
-
-def prior_sensitivity(
-    results: Mapping[str, UpdateResult],
-    rng: int | np.random.Generator,
-    *,
-    factors: Sequence[float] = (0.1, 10.0),
-    normalisation: str = "thesis",
-    neval: int = 20_000,
-    scope: str = "occupants",
-) -> dict:
-    """How each 2 ln K moves when the occupants' prior widths are scaled.
-
-    Every prior of an occupant is scaled (issue 11, section 5): a controller's boxes, a body's boxes and
-    literature priors, a mass's prior, and the derived priors over them (a body's resonance and damping
-    ratio), by the rules of :mod:`hsiloop.inference.prior_scaling`; the structure's prior (the empty
-    structure's posterior, shared by every model) and the noise stay. ``scope="controllers"`` scales only
-    Table 4.3's uniform controller boxes, as this function did before 2026-12-21.
-
-    Each model's scaled evidence follows from its base evidence (Vegas) and its
-    posterior's draws, without a new integration: ln Z_scaled - ln Z = ln E_post[pi_scaled
-    / pi] by Pareto-smoothed importance sampling
-    (:func:`hsiloop.inference.prior_scaling.evidence_ratio`; exact for a uniform box that
-    still holds the draws, so the change of a 2 ln K is the prior's alone, with no Monte
-    Carlo noise of two integrations; the renormalised reading also subtracts the change of
-    the log prior mass). Where the draws cannot tell (a scaled box that cannot hold them, a
-    widened box whose edge they lean on, or a Pareto k above
-    :data:`~hsiloop.inference.prior_scaling.MAX_PARETO_K`: a wider prior on a parameter the
-    data barely inform), the model is listed in ``cut``; its changes are None and the others
-    go on.
-
-    Parameters
-    ----------
-    results : mapping of str to UpdateResult
-        The calibrated candidates of one condition.
-    rng : int or numpy.random.Generator
-        Randomness of the Vegas runs.
-    factors : sequence of float
-        Scalings of the prior widths (> 0).
-    normalisation : {"thesis", "renormalised"}
-        The reading.
-    neval : int
-        Vegas' evaluations per iteration.
-    scope : {"occupants", "controllers"}
-        Every prior of the occupants, or Table 4.3's controller boxes only.
-
-    Returns
-    -------
-    dict
-        ``{"base": table, factor: {"table", "change", "scaled", "cut", "cut_reasons", "pareto_k", "log_z_change",
-        "scope"}}``: the Bayes-factor tables, the
-        change of every 2 ln K from the base, what was scaled per model (parameters and derived priors by label),
-        the models whose draws could not tell and why, each model's Pareto k and the change of its own ln Z (None where cut).
-    """
-    if scope not in ("occupants", "controllers"):
-        raise HsiloopError(f"prior_sensitivity: scope must be 'occupants' or 'controllers', received {scope!r}")
-    for factor in factors:
-        if not isinstance(factor, (int, float)) or not np.isfinite(factor) or not factor > 0:
-            raise HsiloopError(f"prior_sensitivity: factors must be finite numbers > 0, received {factor!r}")
-    rng = np.random.default_rng(rng)
-    draws = {name: (_samples(r, rng), int(rng.integers(2**31))) for name, r in results.items()}
-    base = {
-        name: _vegas(_target(r), *draws[name], neval=neval, normalisation=normalisation, label=name).log_evidence
-        for name, r in results.items()
-    }
-    base_table = bayes_factor_table(base)
-    base_mass: dict[str, float] = {}
-    out: dict = {"base": base_table}
-    for factor in factors:
-        values, scaled, cut, pareto_k, reasons = {}, {}, [], {}, {}
-        for name, r in results.items():
-            samples, seed = draws[name]
-            s = scale_prior(r.prior, factor, parameters=_scaled_parameters(r, scope), draws=samples)
-            scaled[name] = list(s.scaled)
-            if s.unscaled:
-                logger.info("prior_sensitivity: %s's priors of %s have no width to scale", name, ", ".join(s.unscaled))
-            ratio = evidence_ratio(r.prior, s, samples)
-            pareto_k[name] = ratio.pareto_k
-            if not ratio.reliable or s.prior is None:
-                logger.info("prior_sensitivity: scaling by %g, %s's draws cannot tell: %s", factor, name, ratio.reason)
-                cut.append(name)
-                reasons[name] = ratio.reason
-                continue
-            delta = ratio.log_ratio
-            if normalisation == "renormalised" and (s.prior.has_factors or r.prior.has_factors):
-                if name not in base_mass:
-                    base_mass[name] = log_prior_mass(r.prior, np.random.default_rng(seed))[0]
-                delta -= log_prior_mass(s.prior, np.random.default_rng(seed))[0] - base_mass[name]
-            values[name] = base[name] + delta
-        table = bayes_factor_table(values) if len(values) >= 2 else None
-        change = {
-            a: {
-                b: (
-                    (table.two_ln_k[a][b] - base_table.two_ln_k[a][b])
-                    if table is not None and a in values and b in values
-                    else None
-                )
-                for b in base_table.models
-            }
-            for a in base_table.models
-        }
-        out[factor] = {
-            "table": table,
-            "change": change,
-            "scaled": scaled,
-            "cut": cut,
-            "cut_reasons": reasons,
-            "pareto_k": pareto_k,
-            "log_z_change": {n: (values[n] - base[n] if n in values else None) for n in base},
-            "scope": scope,
-        }
-    return out

@@ -532,16 +532,21 @@ def _run_stage(prepared: PreparedStudy, stage: str, inputs: dict[str, Any]) -> t
         results = {
             m: inputs[f"model/{m}"] for m in _candidates(prepared, name) if not isinstance(inputs[f"model/{m}"], str)
         }
-        if len(results) < 2:
-            return f"fewer than two candidates calibrated on {name}", time.perf_counter() - start
+        # The base is the evidence stage's ln Z (the method the ranking reads), not a second integration;
+        # a model without one is not ranked, so it is left out here too.
+        evidences = {m: inputs[f"evidence/{m}"] for m in results}
+        base = {m: v[e.methods[0]].log_evidence for m, v in evidences.items() if not isinstance(v, str)}
+        if len(base) < 2:
+            return f"fewer than two candidates with an evidence on {name}", time.perf_counter() - start
         try:
             value = prior_sensitivity(
-                results,
+                {m: r for m, r in results.items() if m in base},
                 stage_seed(prepared.study.seed, stage),
                 factors=e.prior_sensitivity,
                 normalisation=e.normalisation,
                 neval=e.neval,
                 scope=e.prior_sensitivity_scope,
+                base_log_z=base,
             )
         except HsiloopError as exc:
             logger.warning("prior sensitivity on %s failed: %s", name, exc)
@@ -600,7 +605,8 @@ def stage_graph(prepared: PreparedStudy) -> dict[str, tuple[str, ...]]:
     if prepared.study.evidence.prior_sensitivity:
         for condition in dict.fromkeys(m.condition for m in prepared.study.models):
             if len(_candidates(prepared, condition)) > 1:
-                out[f"sensitivity/{condition}"] = tuple(f"model/{m}" for m in _candidates(prepared, condition))
+                names = _candidates(prepared, condition)
+                out[f"sensitivity/{condition}"] = (*(f"model/{m}" for m in names), *(f"evidence/{m}" for m in names))
     return out
 
 
