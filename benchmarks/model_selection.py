@@ -58,7 +58,7 @@ from hsiloop.inference.tables import PriorSpec
 from hsiloop.measurements import estimate_frf, measured_like, simulate_hits
 from hsiloop.models import track_modes
 from hsiloop.study.summary_types import ScoreRanking
-from hsiloop.study.verdict import TIE_N_SE, TIE_TWO_LN_K, prediction_rejection
+from hsiloop.study.verdict import TIE_N_SE, TIE_TWO_LN_K, prediction_rejection, width_overturn
 
 GENERATORS = {
     "PI": PI(kp=33.7, ti=0.036),
@@ -274,15 +274,17 @@ def selected(data: dict, criterion: str) -> tuple[str, bool]:
         best, recovered = selected(data, "evidence and prediction together")
         if best == CANNOT_TELL:
             return best, recovered
-        for factor in WIDTH_FACTORS:
-            change = ok[best]["width_sensitivity"][f"{factor:g}"]
-            if change is None:
-                continue  # the draws cannot tell: the verdict is not checked at this factor, as in the study
-            for name, entry in ok.items():
-                other = entry["width_sensitivity"][f"{factor:g}"]
-                beats = other is not None and entry["log_z_thesis"] + other > ok[best]["log_z_thesis"] + change
-                if name != best and beats:
-                    return CANNOT_TELL, False
+        two_ln_k = {n: 2.0 * (ok[best]["log_z_thesis"] - c["log_z_thesis"]) for n, c in ok.items()}
+        for factor in (f"{f:g}" for f in WIDTH_FACTORS):
+            mine = ok[best]["width_sensitivity"][factor]  # None: the draws cannot tell, not checked (as in the study)
+            change = {
+                n: None
+                if mine is None or c["width_sensitivity"][factor] is None
+                else 2.0 * (mine - c["width_sensitivity"][factor])
+                for n, c in ok.items()
+            }
+            if width_overturn(two_ln_k, change, best) is not None:
+                return CANNOT_TELL, False
         return best, recovered
     if criterion == "evidence and prediction together":
         best, recovered = selected(data, "evidence (thesis)")

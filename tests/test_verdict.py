@@ -6,7 +6,7 @@ import pytest
 
 from hsiloop.study.report import _verdict
 from hsiloop.study.summary_types import StudySummary
-from hsiloop.study.verdict import condition_verdict
+from hsiloop.study.verdict import condition_verdict, width_overturn
 
 
 def _moment(mean: float) -> dict:
@@ -323,3 +323,12 @@ def test_a_leader_whose_draws_cannot_tell_the_width_sensitivity_is_named():
     assert "The prior-width sensitivity cannot check this verdict for PID at x10" in text
     assert "cannot check" not in condition_verdict(_summary(cut=("PD",)), "A").text()  # not a leader
     assert "cannot check" not in condition_verdict(_summary(), "A").text()
+
+
+def test_width_overturn_names_the_first_candidate_whose_scaled_2lnk_turns_negative():
+    two_ln_k = {"PI": 0.0, "PID": 3.0, "PD": 12.0}
+    assert width_overturn(two_ln_k, {"PI": 0.0, "PID": -2.9, "PD": -11.0}, "PI") is None
+    assert width_overturn(two_ln_k, {"PI": 0.0, "PID": -3.1, "PD": -13.0}, "PI") == "PID"
+    # A change the draws cannot tell checks nothing.
+    assert width_overturn(two_ln_k, {"PI": 0.0, "PID": None, "PD": -13.0}, "PI") == "PD"
+    assert width_overturn(two_ln_k, {"PI": None, "PID": None, "PD": None}, "PI") is None

@@ -14,12 +14,13 @@ those cases.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 from ..evidence import kass_raftery
 from .summary_types import ScoreRanking, Selection, StudySummary
 
-__all__ = ["TIE_N_SE", "TIE_TWO_LN_K", "Verdict", "condition_verdict", "prediction_rejection"]
+__all__ = ["TIE_N_SE", "TIE_TWO_LN_K", "Verdict", "condition_verdict", "prediction_rejection", "width_overturn"]
 
 #: |2 ln K| below which two models are "not worth more than a bare mention" apart (Table 2.4).
 TIE_TWO_LN_K = 2.0
@@ -216,17 +217,36 @@ def prediction_rejection(
     return None
 
 
+def width_overturn(two_ln_k: Mapping[str, float], change: Mapping[str, float | None], best: str) -> str | None:
+    """The first candidate that beats ``best`` once the prior widths are scaled, if any (the provisional rule).
+
+    Parameters
+    ----------
+    two_ln_k : mapping of str to float
+        2 ln K of ``best`` over each candidate, at the widths given.
+    change : mapping of str to float or None
+        The change of each of those 2 ln K with the widths scaled (None where the draws cannot tell it).
+    best : str
+        The evidence winner.
+
+    Returns
+    -------
+    str or None
+        A candidate whose scaled 2 ln K against ``best`` turns negative; None when none does.
+    """
+    for other, delta in change.items():
+        if other != best and delta is not None and two_ln_k[other] + delta < 0:
+            return other
+    return None
+
+
 def _sensitivity_reasons(selection: Selection, best: str, matrix: dict) -> list[str]:
     out = []
     for factor, entry in (selection.prior_sensitivity or {}).items():
-        changes = entry.change_2lnK.get(best, {})
-        for other, change in changes.items():
-            if other == best or change is None:
-                continue
-            if matrix[best][other] + change < 0:
-                whose = "occupants'" if entry.scope == "occupants" else "controllers'"
-                out.append(f"scaling the {whose} prior widths by {factor} makes {other} beat {best}")
-                break
+        other = width_overturn(matrix[best], entry.change_2lnK.get(best, {}), best)
+        if other is not None:
+            whose = "occupants'" if entry.scope == "occupants" else "controllers'"
+            out.append(f"scaling the {whose} prior widths by {factor} makes {other} beat {best}")
     return out
 
 
