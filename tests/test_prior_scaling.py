@@ -200,3 +200,37 @@ def test_bad_sensitivity_input_names_the_field():
         prior_sensitivity({"PI": result}, 1, base_log_z={"PI": float("nan")})
     with pytest.raises(HsiloopError, match="prior_sensitivity: normalisation must be 'thesis' or 'renormalised'"):
         prior_sensitivity({"PI": result}, 1, normalisation="stable")
+
+
+def _conjugate_result(prior_sd: float, seed: int):
+    """The conjugate normal as a calibration: its prior, exact posterior draws, its likelihood, and ln Z(sd)."""
+    prior, draws, log_z = _conjugate(prior_sd, np.random.default_rng(seed))
+    again = np.random.default_rng(seed)  # the same x and y as _conjugate drew
+    x = again.normal(size=(40, 2))
+    y = x @ (prior_sd * again.normal(size=2)) + 0.5 * again.normal(size=40)
+
+    def log_likelihood(theta):
+        residual = y[None, :] - np.atleast_2d(theta) @ x.T
+        return -0.5 * np.sum(residual**2, axis=1) / 0.25 - 40 * np.log(0.5 * np.sqrt(2 * np.pi))
+
+    model = SimpleNamespace(parameter_names=("b0", "b1"), parameter_slices=(slice(0, 0), slice(0, 2)))
+    return SimpleNamespace(model=model, prior=prior, samples=lambda: draws, likelihood=log_likelihood), log_z
+
+
+@pytest.mark.parametrize(
+    ("prior_sd", "factor", "seed"),
+    [(0.01, 10.0, 100), (0.01, 10.0, 106), (0.3, 0.1, 100), (0.3, 0.1, 102), (0.3, 0.1, 107)],
+)
+def test_where_the_draws_cannot_tell_new_draws_match_the_conjugate_closed_form(prior_sd, factor, seed):
+    # A ten times wider prior on a prior-dominated parameter, and a ten times narrower one that conflicts with the
+    # data: the importance weights' k is above 0.5, so transitional MCMC makes new draws. Over 8 seeds of each
+    # (one-off, 2026-12-21) the error was at most 0.09 nats and 3.3 reported errors (three runs' spread
+    # underestimates it a little); 0.15 nats against changes of 0.1-22 nats.
+    result, log_z = _conjugate_result(prior_sd, seed)
+    change = width_changes(result, seed, factors=(factor,))[0]
+    assert change.ratio.pareto_k > MAX_PARETO_K and change.method == "tempered" and change.reason is None
+    exact = log_z(prior_sd * factor) - log_z(prior_sd)
+    assert abs(change.log_z_change - exact) < 0.15 and 0 < change.error < 0.1
+    # Without new draws the change is not told, and the reason says why.
+    untold = width_changes(result, seed, factors=(factor,), tempered=False)[0]
+    assert untold.log_z_change is None and untold.method is None and "Pareto k" in untold.reason

@@ -152,7 +152,7 @@ def test_unknown_key_names_file_key_line_and_suggestion(tmp_path):
 
 def test_summary_has_the_documented_shape(small_run):
     _, a, b = small_run
-    assert a["schema_version"] == 9 and set(a["software"]) >= {"python", "hsiloop", "numpy"}
+    assert a["schema_version"] == 10 and set(a["software"]) >= {"python", "hsiloop", "numpy"}
     from hsiloop.study import validate_summary
 
     validate_summary(a)  # the shipped JSON Schema
@@ -214,10 +214,10 @@ def test_summary_has_the_documented_shape(small_run):
     assert study["structure"]["modes"][0]["frequency_hz"]["mean"] == pytest.approx(5.259, abs=0.005)
     # Every occupant prior scaled (issue 11, section 5). PI's two boxes, which hold its draws, change its ln Z by
     # exactly -2 ln(factor) (the importance ratio over the same draws is exact for boxes). The SDOF body's draws
-    # cannot tell either factor, and the summary says why: its stiffness leans on its box's lower bound (the
-    # summary's warning), so a box ten times wider reaches below it where the draws cannot see; and its
-    # sqrt(k/m) sits in the lower tail of Table 4.6's Gamma, so a Gamma half as wide moves its posterior off the
-    # draws (the importance weights' Pareto k above 0.7). Its changes are then None, never a number.
+    # cannot tell either factor: its stiffness leans on its box's lower bound (the summary's warning), so a box
+    # ten times wider reaches below it where the draws cannot see; and its sqrt(k/m) sits in the lower tail of
+    # Table 4.6's Gamma, so a Gamma half as wide moves its posterior off the draws (the importance weights'
+    # Pareto k above 0.5). New draws (transitional MCMC) tell both, with an error.
     sensitivity = study["model_selection"]["occupied"]["prior_sensitivity"]
     assert sensitivity["10"]["scope"] == "occupants"
     assert set(sensitivity["10"]["scaled_parameters"]["SDOF body"]) == {
@@ -227,15 +227,15 @@ def test_summary_has_the_documented_shape(small_run):
         "sqrt(occupant1.k / occupant1.m)",
     }
     for factor in ("10", "0.5"):
-        assert sensitivity[factor]["change_log_z"]["PI"] == pytest.approx(-2 * np.log(float(factor)), abs=1e-9)
-        assert sensitivity[factor]["posterior_cut"] == ["SDOF body"]
-        assert sensitivity[factor]["change_2lnK"]["PI"]["SDOF body"] is None
-    assert sensitivity["10"]["pareto_k"]["SDOF body"] is None  # the edge: not computed
-    assert sensitivity["10"]["cut_reasons"] == {
-        "SDOF body": "the posterior leans on a bound the scaled box moves outward"
-    }
-    assert sensitivity["0.5"]["pareto_k"]["SDOF body"] > 0.7
-    assert sensitivity["0.5"]["cut_reasons"]["SDOF body"].startswith("the importance weights' Pareto k is")
+        entry = sensitivity[factor]
+        assert entry["change_log_z"]["PI"] == pytest.approx(-2 * np.log(float(factor)), abs=1e-9)
+        assert entry["method"]["PI"] == "importance" and entry["change_log_z_error"]["PI"] == 0.0
+        assert entry["posterior_cut"] == [] and entry["cut_reasons"] == {}
+        assert entry["method"]["SDOF body"] == "tempered" and 0 < entry["change_log_z_error"]["SDOF body"] < 0.5
+        body = entry["change_log_z"]["SDOF body"]
+        assert entry["change_2lnK"]["PI"]["SDOF body"] == pytest.approx(2 * (entry["change_log_z"]["PI"] - body))
+    assert sensitivity["10"]["pareto_k"]["SDOF body"] is None  # the edge: no weights computed
+    assert sensitivity["0.5"]["pareto_k"]["SDOF body"] > 0.5
     group = b["studies"]["small B"]["groups"]["P1+P2"]
     assert group["members"] == ["P1", "P2"] and group["ppc_coverage"] >= 0.8
     # B's structure took its priors from its records: each entry says where it came from, and the posterior

@@ -120,6 +120,8 @@ def _document(
                 },
                 "pareto_k": {"PI": None},
                 "change_log_z": {"PI": 0.0},
+                "change_log_z_error": {"PI": 0.0},
+                "method": {"PI": "importance"},
                 "scope": scope,
             }
             for factor, sign, change_pd in (("0.1", 1.0, 0.5), ("10", -1.0, None))

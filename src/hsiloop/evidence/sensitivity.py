@@ -9,9 +9,16 @@ A model's scaled evidence follows from its base evidence and its posterior's dra
 integration: ln Z_scaled - ln Z = ln E_post[pi_scaled / pi], by Pareto-smoothed importance sampling
 (:func:`hsiloop.inference.prior_scaling.evidence_ratio`). That is exact for a uniform box that still holds
 the draws, so the change of a 2 ln K is then the prior's alone, with no Monte Carlo noise of two
-integrations. Where the draws cannot tell (a scaled box that cannot hold them, a widened box whose edge
-they lean on, or a Pareto k above :data:`~hsiloop.inference.prior_scaling.MAX_PARETO_K`: a wider prior on a
-parameter the data barely inform), the change is not given.
+integrations. Where the draws cannot tell (a widened box whose edge they lean on, or a Pareto k above
+:data:`~hsiloop.inference.prior_scaling.MAX_PARETO_K`: a narrower prior that conflicts with the data, or a
+wider one on a parameter the data barely inform), new draws are made: transitional MCMC
+(:func:`~hsiloop.evidence.tmcmc_evidence`) from a reference around the posterior's draws to the scaled
+posterior, and from the same reference, with the same random numbers, to the base posterior; the change is
+the difference of the two ln Z, its error that of both. Measured on the model-selection benchmark's PID
+seed 100 (2026-12-21, 3 runs of 1000): for PI's boxes, where the ratio is exact, the tempered change was
+within 0.09 nats (1.4 reported errors) of it at every factor; for the SDOF body at x0.5 (Pareto k 0.37)
+-12.44 +- 0.11 against the ratio's -12.45 +- 0.04; at x0.1, where the ratio cannot tell (k 13.9),
+-376.7 +- 0.07. Where a scaled box cannot hold the draws (narrower than their range), no change is given.
 """
 
 from __future__ import annotations
@@ -29,8 +36,17 @@ from ..inference.prior_scaling import EvidenceRatio, evidence_ratio, scale_prior
 from ..inference.update import UpdateResult
 from .models import _samples, _target, _vegas
 from .selection import bayes_factor_table
+from .tmcmc_evidence import tmcmc_evidence
 
-__all__ = ["CONTROLLER_PARAMETERS", "SCOPES", "WidthChange", "prior_sensitivity", "width_changes"]
+__all__ = [
+    "CONTROLLER_PARAMETERS",
+    "SCOPES",
+    "TEMPERED_RUNS",
+    "TEMPERED_SAMPLES",
+    "WidthChange",
+    "prior_sensitivity",
+    "width_changes",
+]
 
 logger = logging.getLogger(__name__)
 
@@ -39,6 +55,10 @@ CONTROLLER_PARAMETERS = ("kp", "td", "ti")
 
 #: What a sensitivity scales: every prior of the occupants, or Table 4.3's controller boxes only.
 SCOPES = ("occupants", "controllers")
+
+#: Transitional-MCMC runs and their population where the draws cannot tell a change: errors of 0.07-0.11
+#: nats on the benchmark's PID seed 100 (module text), 25-60 s per factor and model on one core.
+TEMPERED_RUNS, TEMPERED_SAMPLES = 3, 1000
 
 
 @dataclass(frozen=True)
@@ -57,7 +77,14 @@ class WidthChange:
         ln Z_scaled - ln Z by importance sampling over the posterior's draws, with its Pareto k.
     log_z_change : float or None
         The change of the model's ln Z in the reading asked for (the renormalised reading also subtracts the
-        change of the log prior mass); None where the draws cannot tell (see ``reason``).
+        change of the log prior mass); None where neither method can tell it (see ``reason``).
+    error : float
+        The standard error of ``log_z_change`` (0 where exact, nan where None).
+    method : {"importance", "tempered"} or None
+        How it was computed: the importance ratio over the posterior's draws, or new draws by transitional MCMC
+        where those cannot tell; None where neither could.
+    reason : str or None
+        Why ``log_z_change`` is None (None when it is given).
     """
 
     factor: float
@@ -65,11 +92,9 @@ class WidthChange:
     unscaled: tuple[str, ...]
     ratio: EvidenceRatio
     log_z_change: float | None
-
-    @property
-    def reason(self) -> str | None:
-        """Why the draws cannot tell this change (None when they can)."""
-        return None if self.log_z_change is not None else self.ratio.reason
+    error: float
+    method: str | None
+    reason: str | None
 
 
 def _check(factors: Sequence[float], scope: str, normalisation: str, caller: str) -> None:
@@ -97,24 +122,51 @@ def _scaled_parameters(result: UpdateResult, scope: str) -> list[str]:
     return out
 
 
+def _tempered(target, samples: np.ndarray, seed: int, normalisation: str):
+    return tmcmc_evidence(
+        target, samples, seed, n_runs=TEMPERED_RUNS, n_samples=TEMPERED_SAMPLES, normalisation=normalisation
+    )
+
+
 def _changes(
-    result: UpdateResult, samples: np.ndarray, seed: int, factors: Sequence[float], normalisation: str, scope: str
+    result: UpdateResult,
+    samples: np.ndarray,
+    seed: int,
+    factors: Sequence[float],
+    normalisation: str,
+    scope: str,
+    tempered: bool,
 ) -> tuple[WidthChange, ...]:
-    """:func:`width_changes` on given draws; ``seed`` is that of the prior-mass estimates (renormalised)."""
+    """:func:`width_changes` on given draws; ``seed`` is that of the prior-mass estimates and of the tempering."""
     names = _scaled_parameters(result, scope)
     base_mass: float | None = None
+    base_tempered = None
     out = []
     for factor in factors:
         s = scale_prior(result.prior, float(factor), parameters=names, draws=samples)
         ratio = evidence_ratio(result.prior, s, samples)
         delta: float | None = None
+        error, method, reason = float("nan"), None, ratio.reason or None
         if ratio.reliable and s.prior is not None:
-            delta = ratio.log_ratio
+            delta, error, method, reason = ratio.log_ratio, ratio.error, "importance", None
             if normalisation == "renormalised" and (s.prior.has_factors or result.prior.has_factors):
                 if base_mass is None:
                     base_mass = log_prior_mass(result.prior, np.random.default_rng(seed))[0]
                 delta -= log_prior_mass(s.prior, np.random.default_rng(seed))[0] - base_mass
-        out.append(WidthChange(float(factor), tuple(s.scaled), tuple(s.unscaled), ratio, delta))
+        elif tempered and s.prior is not None and getattr(result, "likelihood", None) is not None:
+            # New draws: both paths start from one reference with the same random numbers, so their errors
+            # partly cancel in the difference.
+            try:
+                if base_tempered is None:
+                    base_tempered = _tempered(_target(result), samples, seed, normalisation)
+                scaled = _tempered(_target(result, s.prior), samples, seed, normalisation)
+            except HsiloopError as exc:
+                reason = f"{ratio.reason}; transitional MCMC could not tell either: {exc}"
+            else:
+                delta = scaled.log_evidence - base_tempered.log_evidence
+                error = float(np.hypot(scaled.error, base_tempered.error))
+                method, reason = "tempered", None
+        out.append(WidthChange(float(factor), tuple(s.scaled), tuple(s.unscaled), ratio, delta, error, method, reason))
     return tuple(out)
 
 
@@ -126,6 +178,7 @@ def width_changes(
     normalisation: str = "thesis",
     scope: str = "occupants",
     n_draws: int = 4000,
+    tempered: bool = True,
 ) -> tuple[WidthChange, ...]:
     """How one calibrated model's ln Z moves when its occupants' prior widths are scaled.
 
@@ -143,6 +196,9 @@ def width_changes(
         Every prior of the occupants, or Table 4.3's controller boxes only.
     n_draws : int
         Posterior draws of the importance ratio (all of them where there are fewer).
+    tempered : bool
+        Where the draws cannot tell a change, make new ones by transitional MCMC (:data:`TEMPERED_RUNS` runs of
+        :data:`TEMPERED_SAMPLES`; needs the result's likelihood); False leaves the change None.
 
     Returns
     -------
@@ -154,7 +210,7 @@ def width_changes(
         raise HsiloopError(f"width_changes: n_draws must be an integer >= 100, received {n_draws!r}")
     rng = np.random.default_rng(rng)
     samples = _samples(result, rng, n_draws)
-    return _changes(result, samples, int(rng.integers(2**31)), factors, normalisation, scope)
+    return _changes(result, samples, int(rng.integers(2**31)), factors, normalisation, scope, bool(tempered))
 
 
 def prior_sensitivity(
@@ -166,12 +222,13 @@ def prior_sensitivity(
     neval: int = 20_000,
     scope: str = "occupants",
     base_log_z: Mapping[str, float] | None = None,
+    tempered: bool = True,
 ) -> dict:
     """How each 2 ln K moves when the occupants' prior widths are scaled (see the module's text).
 
     ``scope="controllers"`` scales only Table 4.3's uniform controller boxes, as this function did before
-    2026-12-21. A model whose draws cannot tell at a factor is listed in that factor's ``cut``; its changes
-    are None and the others go on.
+    2026-12-21. A model whose change neither method can tell at a factor is listed in that factor's ``cut``;
+    its changes are None and the others go on.
 
     Parameters
     ----------
@@ -190,14 +247,17 @@ def prior_sensitivity(
     base_log_z : mapping of str to float, optional
         Models' ln Z already estimated in this reading (the evidence stage's): their base, instead of a new
         Vegas run. Models not in it get one.
+    tempered : bool
+        Where a model's draws cannot tell its change, make new ones (see :func:`width_changes`).
 
     Returns
     -------
     dict
         ``{"base": table, factor: {"table", "change", "scaled", "cut", "cut_reasons", "pareto_k", "log_z_change",
-        "scope"}}``: the Bayes-factor tables, the change of every 2 ln K from the base, what was scaled per
-        model (parameters and derived priors by label), the models whose draws could not tell and why, each
-        model's Pareto k and the change of its own ln Z (None where cut).
+        "log_z_change_error", "method", "scope"}}``: the Bayes-factor tables, the change of every 2 ln K from the
+        base, what was scaled per model (parameters and derived priors by label), the models whose change
+        could not be told and why, each model's Pareto k, the change of its own ln Z with its error and how it
+        was computed (None where cut).
     """
     _check(factors, scope, normalisation, "prior_sensitivity")
     given = dict(base_log_z or {})
@@ -211,7 +271,9 @@ def prior_sensitivity(
         else _vegas(_target(r), *draws[name], neval=neval, normalisation=normalisation, label=name).log_evidence
         for name, r in results.items()
     }
-    changes = {name: _changes(r, *draws[name], factors, normalisation, scope) for name, r in results.items()}
+    changes = {
+        name: _changes(r, *draws[name], factors, normalisation, scope, bool(tempered)) for name, r in results.items()
+    }
     base_table = bayes_factor_table(base)
     out: dict = {"base": base_table}
     for i, factor in enumerate(factors):
@@ -220,7 +282,11 @@ def prior_sensitivity(
             if c.unscaled:
                 logger.info("prior_sensitivity: %s's priors of %s have no width to scale", name, ", ".join(c.unscaled))
             if c.log_z_change is None:
-                logger.info("prior_sensitivity: scaling by %g, %s's draws cannot tell: %s", factor, name, c.reason)
+                logger.info("prior_sensitivity: scaling by %g, %s's change cannot be told: %s", factor, name, c.reason)
+            elif c.method == "tempered":
+                logger.info(
+                    "prior_sensitivity: scaling by %g, %s's change by new draws: %s", factor, name, c.ratio.reason
+                )
         values = {name: base[name] + c.log_z_change for name, c in at.items() if c.log_z_change is not None}
         table = bayes_factor_table(values) if len(values) >= 2 else None
         change = {
@@ -242,6 +308,8 @@ def prior_sensitivity(
             "cut_reasons": {name: c.reason for name, c in at.items() if c.log_z_change is None},
             "pareto_k": {name: c.ratio.pareto_k for name, c in at.items()},
             "log_z_change": {name: c.log_z_change for name, c in at.items()},
+            "log_z_change_error": {name: (c.error if c.log_z_change is not None else None) for name, c in at.items()},
+            "method": {name: c.method for name, c in at.items()},
             "scope": scope,
         }
     return out

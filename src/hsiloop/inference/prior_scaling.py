@@ -23,7 +23,7 @@ The evidence under the scaled prior follows from the posterior's draws without a
 Z_scaled / Z = E_post[pi_scaled / pi], an importance-sampling identity (the unnormalised densities: the
 thesis' reading; the renormalised one divides by each prior's mass). It is estimated with Pareto-smoothed
 importance sampling (ArviZ ``psislw``), whose tail index k says whether the draws can tell: k above
-:data:`MAX_PARETO_K` (0.7, ArviZ's threshold) when the scaled posterior lies where the draws are not (a
+:data:`MAX_PARETO_K` (0.5, below ArviZ's 0.7: see there) when the scaled posterior lies where the draws are not (a
 wider prior on a parameter the data barely inform, whose scaled posterior is wider than the draws), and
 no estimate either where a widened box's edge sits at the draws (the new prior mass beyond the old edge
 is not seen by them). The scaling rules are hand-written: they are this tool's definition of a prior's
@@ -53,9 +53,12 @@ from .prior import DerivedPrior, JointPrior
 
 __all__ = ["MAX_PARETO_K", "EvidenceRatio", "ScaledPrior", "evidence_ratio", "scale_prior", "widened"]
 
-#: The largest Pareto tail index of the importance weights at which the draws can tell the scaled prior's evidence
-#: (ArviZ's threshold for PSIS: above it the estimate's error is not controlled).
-MAX_PARETO_K = 0.7
+#: The largest Pareto tail index of the importance weights at which the draws can tell the scaled prior's evidence.
+#: Below 0.5 the weights' variance is finite. ArviZ warns above 0.7, but a ten times wider prior on a
+#: prior-dominated parameter (conjugate normal, 40 seeds, 2026-12-21) gave k = 0.696 once, and an estimate
+#: 2.5 nats (31 reported errors) off the closed form; every other seed was above 0.7. Where the draws cannot
+#: tell, the sensitivity makes new draws (:func:`hsiloop.evidence.width_changes`).
+MAX_PARETO_K = 0.5
 # A widened box's edge "sits at the draws" when a draw is this close to it, in the box's width: the likelihood is
 # then not negligible beyond the old edge, where the draws cannot see the new prior mass.
 _EDGE = 1e-3

@@ -951,6 +951,9 @@ class EvidenceSpec:
     prior_sensitivity_scope : {"occupants", "controllers"}
         Scale every prior of the occupants (bodies, masses and derived priors too), or only Table 4.3's
         controller boxes (the sensitivity as it was before 2026-12-21).
+    prior_sensitivity_tempered : bool
+        Where a model's posterior draws cannot tell its scaled evidence, make new draws by transitional MCMC
+        (:func:`hsiloop.evidence.width_changes`); false leaves it "cannot tell".
     """
 
     methods: Annotated[tuple[EvidenceMethod, ...], Field(min_length=1)] = EVIDENCE_METHODS  # type: ignore[assignment]
@@ -962,6 +965,7 @@ class EvidenceSpec:
     tmcmc_samples: Annotated[int, Field(ge=200, le=1_000_000)] = 2000
     prior_sensitivity: tuple[Annotated[float, Field(gt=0)], ...] = ()
     prior_sensitivity_scope: Literal["occupants", "controllers"] = "occupants"
+    prior_sensitivity_tempered: bool = True
 
     def __post_init__(self) -> None:
         check_settings(self)

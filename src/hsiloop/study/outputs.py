@@ -290,8 +290,8 @@ def _tables(summary: StudySummary, result: StudyResult) -> dict[str, Table]:
         )
         tables[f"prior_sensitivity_{condition}"] = Table(
             f"Change of 2 ln K when {scaled} are scaled, condition {condition} "
-            "(– where a model's posterior draws cannot tell its scaled evidence: a box would cut them, "
-            "or the scaled prior moves its posterior away from them)",
+            "(– where a model's scaled evidence cannot be told: a box too narrow to hold its posterior draws, or "
+            "neither those draws nor new ones could tell; summary.json gives each change's error and method)",
             ["numerator", "denominator", "2 ln K", *(f"change at x{f}" for f in factors)],
             [
                 [

@@ -230,7 +230,7 @@ def stage_fingerprints(prepared: PreparedStudy) -> dict[str, str]:
         return [blocks, derived, [c.label for c in spec.constraints]]
 
     common = [__version__, study.seed, study.error, raw.get("sampler", {})]
-    sensitivity_keys = ("prior_sensitivity", "prior_sensitivity_scope")
+    sensitivity_keys = ("prior_sensitivity", "prior_sensitivity_scope", "prior_sensitivity_tempered")
     evidence = {k: v for k, v in raw.get("evidence", {}).items() if k not in sensitivity_keys}
     out = {
         "structure": _digest(
@@ -547,6 +547,7 @@ def _run_stage(prepared: PreparedStudy, stage: str, inputs: dict[str, Any]) -> t
                 neval=e.neval,
                 scope=e.prior_sensitivity_scope,
                 base_log_z=base,
+                tempered=e.prior_sensitivity_tempered,
             )
         except HsiloopError as exc:
             logger.warning("prior sensitivity on %s failed: %s", name, exc)

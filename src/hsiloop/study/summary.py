@@ -85,7 +85,9 @@ __all__ = [
 #: 9: ``prior_sensitivity`` scales every prior of the occupants (bodies, masses, derived priors), not only the
 #: controllers' boxes; each factor's entry names its ``scope``, each model's importance-weight ``pareto_k`` and
 #: the change of its own ln Z, ``change_log_z``, and why a model's draws cannot tell, ``cut_reasons``.
-SCHEMA_VERSION = 9
+#: 10: each model's ``change_log_z_error`` and ``method`` ("importance", or "tempered": new draws by
+#: transitional MCMC where the posterior's draws cannot tell); ``posterior_cut`` holds only what neither told.
+SCHEMA_VERSION = 10
 
 
 def _hdi(x: NDArray, prob: float = 0.95) -> tuple[float, float]:
@@ -594,6 +596,8 @@ def _selection(result: StudyResult, condition: str, matrix: dict) -> Selection |
                 cut_reasons=entry["cut_reasons"],
                 pareto_k={k: (float(v) if np.isfinite(v) else None) for k, v in entry["pareto_k"].items()},
                 change_log_z=entry["log_z_change"],
+                change_log_z_error=entry["log_z_change_error"],
+                method=entry["method"],
                 scope=entry["scope"],
             )
             for factor, entry in sensitivity.items()

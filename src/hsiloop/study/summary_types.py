@@ -603,20 +603,25 @@ class SensitivityEntry(_Frozen):
     Parameters
     ----------
     change_2lnK : dict of str to dict of str to float or None
-        Change of each row's 2 ln K over each column (None where a model's draws cannot tell its scaled evidence).
+        Change of each row's 2 ln K over each column (None where a model's scaled evidence cannot be told).
     scaled_parameters : dict of str to tuple of str
         Per model, the parameters and derived priors (by label) whose widths were scaled.
     posterior_cut : tuple of str
-        Models whose draws cannot tell the scaled evidence: a scaled box cannot hold them, a widened box's edge is
-        at them, or the importance weights' Pareto k exceeds 0.7
-        (:data:`hsiloop.inference.prior_scaling.MAX_PARETO_K`).
+        Models whose scaled evidence cannot be told: a scaled box cannot hold their draws, or the draws cannot
+        tell (a widened box's edge at them, or the importance weights' Pareto k above 0.7,
+        :data:`hsiloop.inference.prior_scaling.MAX_PARETO_K`) and no new draws were made or they failed.
     cut_reasons : dict of str to str
-        Per model in ``posterior_cut``, why its draws cannot tell.
+        Per model in ``posterior_cut``, why.
     pareto_k : dict of str to float or None
         Per model, the Pareto tail index of the importance weights pi_scaled / pi over its draws; None where the
         weights are all equal (exact: boxes that still hold the draws) or were not computed (``posterior_cut``).
     change_log_z : dict of str to float or None
         Per model, the change of its own ln Z (None where ``posterior_cut``): where a 2 ln K's change comes from.
+    change_log_z_error : dict of str to float or None
+        Per model, the standard error of ``change_log_z`` (0 where exact; None where ``posterior_cut``).
+    method : dict of str to {"importance", "tempered"} or None
+        Per model, how ``change_log_z`` was computed: the importance ratio over the posterior's draws, or new
+        draws by transitional MCMC where those cannot tell (None where ``posterior_cut``).
     scope : {"occupants", "controllers"}
         What was scaled: every prior of the occupants, or Table 4.3's controller boxes only.
     """
@@ -627,6 +632,8 @@ class SensitivityEntry(_Frozen):
     cut_reasons: dict[str, str]
     pareto_k: dict[str, float | None]
     change_log_z: dict[str, float | None]
+    change_log_z_error: dict[str, float | None]
+    method: dict[str, Literal["importance", "tempered"] | None]
     scope: Literal["occupants", "controllers"]
 
 

@@ -57,7 +57,7 @@ class Verdict:
     evidence_best_shortfall, evidence_best_shortfall_se : float or None
         That model's elpd minus the evidence winner's, and its paired standard error [nats].
     widths_untold : tuple of str
-        "model at xfactor" for each of the two evidence leaders whose draws could not tell the prior-width
+        "model at xfactor" for each of the two evidence leaders whose scaled evidence could not be told in the prior-width
         sensitivity at a factor (``posterior_cut``): there the sensitivity does not check the verdict.
     """
 
@@ -165,7 +165,7 @@ class Verdict:
             out.append(
                 "The prior-width sensitivity cannot check this verdict for "
                 + ", ".join(self.widths_untold)
-                + ": those draws cannot tell the scaled evidence (see the sensitivity table)."
+                + ": that scaled evidence cannot be told (see the sensitivity table)."
             )
         if self.provisional:
             out.append("Provisional: " + "; ".join(self.provisional) + ".")
