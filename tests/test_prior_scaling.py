@@ -58,7 +58,7 @@ def test_the_evidence_ratio_of_a_scaled_normal_prior_matches_the_conjugate_close
 
 def test_a_wider_prior_on_a_parameter_the_data_barely_inform_cannot_be_told_from_the_draws():
     # Prior sd 0.01, far below the likelihood's width: the posterior is the prior, and a ten times wider prior's
-    # posterior is ten times wider than every draw. The weights' tail says so (k > 0.7): no estimate.
+    # posterior is ten times wider than every draw. The weights' tail says so (k above MAX_PARETO_K): no estimate.
     rng = np.random.default_rng(8)
     prior, draws, _ = _conjugate(0.01, rng)
     ratio = evidence_ratio(prior, scale_prior(prior, 10.0, parameters=prior.names, draws=draws), draws)

@@ -608,7 +608,7 @@ class SensitivityEntry(_Frozen):
         Per model, the parameters and derived priors (by label) whose widths were scaled.
     posterior_cut : tuple of str
         Models whose scaled evidence cannot be told: a scaled box cannot hold their draws, or the draws cannot
-        tell (a widened box's edge at them, or the importance weights' Pareto k above 0.7,
+        tell (a widened box's edge at them, or the importance weights' Pareto k above 0.5,
         :data:`hsiloop.inference.prior_scaling.MAX_PARETO_K`) and no new draws were made or they failed.
     cut_reasons : dict of str to str
         Per model in ``posterior_cut``, why.
