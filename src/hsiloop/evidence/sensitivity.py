@@ -34,6 +34,7 @@ from ..inference.distributions import Uniform
 from ..inference.prior_mass import log_prior_mass
 from ..inference.prior_scaling import EvidenceRatio, evidence_ratio, scale_prior
 from ..inference.update import UpdateResult
+from .estimate import NORMALISATIONS
 from .models import _samples, _target, _vegas
 from .selection import bayes_factor_table
 from .tmcmc_evidence import tmcmc_evidence
@@ -100,7 +101,7 @@ class WidthChange:
 def _check(factors: Sequence[float], scope: str, normalisation: str, caller: str) -> None:
     if scope not in SCOPES:
         raise HsiloopError(f"{caller}: scope must be 'occupants' or 'controllers', received {scope!r}")
-    if normalisation not in ("thesis", "renormalised"):
+    if normalisation not in NORMALISATIONS:
         raise HsiloopError(f"{caller}: normalisation must be 'thesis' or 'renormalised', received {normalisation!r}")
     for factor in factors:
         if isinstance(factor, bool) or not isinstance(factor, (int, float)) or not np.isfinite(factor) or factor <= 0:
