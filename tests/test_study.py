@@ -152,7 +152,7 @@ def test_unknown_key_names_file_key_line_and_suggestion(tmp_path):
 
 def test_summary_has_the_documented_shape(small_run):
     _, a, b = small_run
-    assert a["schema_version"] == 10 and set(a["software"]) >= {"python", "hsiloop", "numpy"}
+    assert a["schema_version"] == 11 and set(a["software"]) >= {"python", "hsiloop", "numpy"}
     from hsiloop.study import validate_summary
 
     validate_summary(a)  # the shipped JSON Schema

@@ -259,6 +259,42 @@ def test_prediction_rejects_the_evidence_winner_against_every_candidate(runner, 
         assert sentence in v.text()
 
 
+@pytest.mark.parametrize("heldout_rejects", [False, True])
+def test_psis_loo_that_puts_another_model_clearly_ahead_also_says_evidence_and_prediction_disagree(heldout_rejects):
+    """The benchmark's PID persons: the held-out hit does not reject the SDOF body that wins by evidence, PSIS-LOO does."""
+    s = _document()
+    s["model_selection"]["A"]["prediction"]["loo"] = _ranking(
+        "loo", {"PID": 100.0, "PI": 88.0, "PD": 40.0}, _pairs(4.0, 6.0, 6.0)
+    )
+    if heldout_rejects:
+        s["model_selection"]["A"]["prediction"]["heldout_d3"] = _ranking(
+            "heldout_d3", {"PID": 100.0, "PI": 95.0, "PD": 50.0}, _pairs(1.0, 4.0, 4.0)
+        )
+    v = condition_verdict(StudySummary.model_validate(s), "A")
+    assert v.loo_beaten_by == "PID" and (v.loo_shortfall, v.loo_shortfall_se) == (12.0, 4.0)
+    assert v.prediction_rejects_evidence_best
+    assert v.evidence_best_beaten_by == ("PID" if heldout_rejects else None)
+    loo_part = "predicting the calibration points, each left out, better than PID (12.0 ± 4.0 nats behind) (PSIS-LOO)"
+    if heldout_rejects:
+        expected = (
+            "Evidence and prediction disagree: PI's advantage in evidence comes from its prior, not from predicting a "
+            f"new hit better than PID (5.0 ± 1.0 nats behind) or from {loo_part}."
+        )
+    else:
+        expected = (
+            f"Evidence and prediction disagree: PI's advantage in evidence comes from its prior, not from {loo_part}."
+        )
+    assert expected in v.text()
+    written = v.summary().model_dump(mode="json")  # what summary.json holds: absent keys left out
+    assert written["evidence_best_beaten_by_loo"] == "PID" and written["text"] == v.text()
+    assert ("evidence_best_beaten_by" in written) is heldout_rejects
+    # 11 nats at 6 se would not do it: the rule is the held-out one, two paired standard errors.
+    s["model_selection"]["A"]["prediction"]["loo"] = _ranking(
+        "loo", {"PID": 100.0, "PI": 89.0, "PD": 40.0}, _pairs(6.0, 6.0, 6.0)
+    )
+    assert condition_verdict(StudySummary.model_validate(s), "A").loo_beaten_by is None
+
+
 def test_the_thesis_normalisation_still_names_the_winner():
     # issue 13's report bug: with normalisation = "thesis" the verdict lost the best model and its 2 ln K.
     text = condition_verdict(_summary(normalisation="thesis"), "A").text()

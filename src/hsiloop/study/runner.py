@@ -2,7 +2,7 @@
 
 Layout of the folder::
 
-    summary.json             every number, schema_version 10 (README "Outputs"; data/summary.schema.json)
+    summary.json             every number, schema_version 11 (README "Outputs"; data/summary.schema.json)
     report.html              one page; its figures are the files under <study>/figures/ (linked)
     <study>/tables/*.csv|md  the thesis' tables for this study
     <study>/figures/*.png

@@ -57,7 +57,6 @@ from .summary_types import (
     StudySummary,
     TransientHistory,
     ValueWithError,
-    VerdictSummary,
 )
 from .verdict import condition_verdict
 
@@ -87,7 +86,9 @@ __all__ = [
 #: the change of its own ln Z, ``change_log_z``, and why a model's draws cannot tell, ``cut_reasons``.
 #: 10: each model's ``change_log_z_error`` and ``method`` ("importance", or "tempered": new draws by
 #: transitional MCMC where the posterior's draws cannot tell); ``posterior_cut`` holds only what neither told.
-SCHEMA_VERSION = 10
+#: 11: a verdict names ``evidence_best_beaten_by_loo`` when a candidate's PSIS-LOO rejects the evidence winner
+#: (evidence and prediction then disagree, as with the held-out score).
+SCHEMA_VERSION = 11
 
 
 def _hdi(x: NDArray, prob: float = 0.95) -> tuple[float, float]:
@@ -677,17 +678,5 @@ def study_summary(result: StudyResult) -> StudySummary:
     for condition, sel in selection.items():
         verdict = condition_verdict(summary, condition)
         if verdict is not None:
-            verdicts[condition] = sel.model_copy(
-                update={
-                    "verdict": VerdictSummary(
-                        text=verdict.text(),
-                        evidence_best=verdict.evidence_best,
-                        prediction_best=verdict.prediction_best,
-                        evidence_tied=verdict.evidence_tied,
-                        prediction_tied=verdict.prediction_tied,
-                        provisional=verdict.provisional,
-                        evidence_best_beaten_by=verdict.evidence_best_beaten_by,
-                    )
-                }
-            )
+            verdicts[condition] = sel.model_copy(update={"verdict": verdict.summary()})
     return summary.model_copy(update={"model_selection": {**selection, **verdicts}})

@@ -656,7 +656,10 @@ class VerdictSummary(_Frozen):
         Why the verdict is provisional.
     evidence_best_beaten_by : str, optional
         The best candidate whose held-out score beats the evidence winner's by two paired standard errors
-        (left out when none does: evidence and prediction do not disagree).
+        (left out when none does).
+    evidence_best_beaten_by_loo : str, optional
+        The same by PSIS-LOO on the calibration hits (left out when none does). Evidence and prediction
+        disagree when either is given.
     """
 
     text: str = Field(min_length=1)
@@ -666,6 +669,7 @@ class VerdictSummary(_Frozen):
     prediction_tied: bool
     provisional: tuple[str, ...]
     evidence_best_beaten_by: str | None = _optional()
+    evidence_best_beaten_by_loo: str | None = _optional()
 
 
 class Selection(_Frozen):

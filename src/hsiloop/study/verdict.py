@@ -3,9 +3,15 @@
 A Bayes factor says how much better a model's *prior* predicted the data;
 it moves with prior widths and with the reading of the stability
 constraint. The held-out log score says how well the *posterior* predicts
-a new hit. The verdict reports both, says when the leaders cannot be told
+a new hit, PSIS-LOO how well it predicts each calibration point left out.
+The verdict reports both, says when the leaders cannot be told
 apart (|2 ln K| < 2, or held-out scores within two paired standard
-errors), and marks it provisional, with the reasons, when its winner's
+errors), says evidence and prediction disagree when either score puts
+another candidate two paired standard errors ahead of the evidence winner
+(measured on the model-selection benchmark: the held-out score alone let
+the SDOF body stand on four of eight PID persons' records, held-out and
+PSIS-LOO on none, and declined no recovered winner of the other 31
+datasets), and marks it provisional, with the reasons, when its winner's
 chains did not converge, when the two normalisations disagree, when
 scaling the prior widths changes the winner, or when the two evidence
 methods disagree. A Kass–Raftery label ("strong") never stands alone in
@@ -18,7 +24,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 from ..evidence import kass_raftery
-from .summary_types import ScoreRanking, Selection, StudySummary
+from .summary_types import ScoreRanking, Selection, StudySummary, VerdictSummary
 
 __all__ = ["TIE_N_SE", "TIE_TWO_LN_K", "Verdict", "condition_verdict", "prediction_rejection", "width_overturn"]
 
@@ -59,6 +65,11 @@ class Verdict:
     widths_untold : tuple of str
         "model at xfactor" for each of the two evidence leaders whose scaled evidence could not be told in the prior-width
         sensitivity at a factor (``posterior_cut``): there the sensitivity does not check the verdict.
+    loo_beaten_by : str or None
+        The best PSIS-LOO predictor that beats the evidence winner by two paired standard errors or more (None: none
+        does, or no PSIS-LOO ranking).
+    loo_shortfall, loo_shortfall_se : float or None
+        That model's elpd_loo minus the evidence winner's, and its paired standard error [nats].
     """
 
     condition: str
@@ -75,6 +86,9 @@ class Verdict:
     evidence_best_shortfall: float | None = None
     evidence_best_shortfall_se: float | None = None
     widths_untold: tuple[str, ...] = ()
+    loo_beaten_by: str | None = None
+    loo_shortfall: float | None = None
+    loo_shortfall_se: float | None = None
 
     @property
     def evidence_best(self) -> str:
@@ -100,12 +114,12 @@ class Verdict:
 
     @property
     def prediction_rejects_evidence_best(self) -> bool:
-        """Whether some model's held-out score beats the evidence winner's by two paired standard errors.
+        """Whether some model's held-out score, or PSIS-LOO, beats the evidence winner's by two paired standard errors.
 
         Judged on the evidence winner's difference from every other candidate, not only from the prediction
         winner: when the best predictor is uncertain itself, another may still lie clearly ahead.
         """
-        return self.evidence_best_beaten_by is not None
+        return self.evidence_best_beaten_by is not None or self.loo_beaten_by is not None
 
     @property
     def label(self) -> str:
@@ -151,15 +165,7 @@ class Verdict:
             if self.loo_best is not None and self.loo_best != p_best:
                 out.append(f"PSIS-LOO on the calibration hits prefers {self._name(self.loo_best)}.")
             if self.prediction_rejects_evidence_best:
-                shortfall = (
-                    f" ({self.evidence_best_shortfall:.1f} ± {self.evidence_best_shortfall_se:.1f} nats behind)"
-                    if self.evidence_best_shortfall is not None and self.evidence_best_shortfall_se is not None
-                    else ""
-                )
-                out.append(
-                    f"Evidence and prediction disagree: {best}'s advantage in evidence comes from its prior, "
-                    f"not from predicting a new hit better than {self.evidence_best_beaten_by}{shortfall}."
-                )
+                out.append(self._disagreement(best))
         out.append(self._tell())
         if self.widths_untold:
             out.append(
@@ -170,6 +176,29 @@ class Verdict:
         if self.provisional:
             out.append("Provisional: " + "; ".join(self.provisional) + ".")
         return out
+
+    def _disagreement(self, best: str) -> str:
+        """The sentence that says which predictive score rejects the evidence winner, and by how much."""
+
+        def behind(gap: float | None, se: float | None) -> str:
+            return f" ({gap:.1f} ± {se:.1f} nats behind)" if gap is not None and se is not None else ""
+
+        parts = []
+        if self.evidence_best_beaten_by is not None:
+            parts.append(
+                f"predicting a new hit better than {self.evidence_best_beaten_by}"
+                + behind(self.evidence_best_shortfall, self.evidence_best_shortfall_se)
+            )
+        if self.loo_beaten_by is not None:
+            parts.append(
+                f"predicting the calibration points, each left out, better than {self.loo_beaten_by}"
+                + behind(self.loo_shortfall, self.loo_shortfall_se)
+                + " (PSIS-LOO)"
+            )
+        return (
+            f"Evidence and prediction disagree: {best}'s advantage in evidence comes from its prior, "
+            f"not from {' or from '.join(parts)}."
+        )
 
     def _tell(self) -> str:
         best, runner = self.evidence_order[0], self.evidence_order[1]
@@ -186,6 +215,19 @@ class Verdict:
     def text(self) -> str:
         """The sentences as one paragraph, prefixed with the condition."""
         return f"Condition {self.condition}: " + " ".join(self.sentences())
+
+    def summary(self) -> VerdictSummary:
+        """The verdict as ``summary.json`` holds it: the paragraph and its parts."""
+        return VerdictSummary(
+            text=self.text(),
+            evidence_best=self.evidence_best,
+            prediction_best=self.prediction_best,
+            evidence_tied=self.evidence_tied,
+            prediction_tied=self.prediction_tied,
+            provisional=self.provisional,
+            evidence_best_beaten_by=self.evidence_best_beaten_by,
+            evidence_best_beaten_by_loo=self.loo_beaten_by,
+        )
 
 
 def prediction_rejection(
@@ -280,7 +322,9 @@ def condition_verdict(summary: StudySummary, condition: str) -> Verdict | None:
         p_diff, p_se = float(second.difference_from_best), float(second.difference_se)
     rejection = prediction_rejection(prediction, best) if prediction and best in prediction.models else None
     beaten_by, shortfall, shortfall_se = rejection if rejection is not None else (None, None, None)
-    leaders = {best, runner, *p_order[:1], *([beaten_by] if beaten_by else [])}
+    loo_rejection = prediction_rejection(loo, best) if loo and best in loo.models else None
+    loo_by, loo_gap, loo_se = loo_rejection if loo_rejection is not None else (None, None, None)
+    leaders = {best, runner, *p_order[:1], *(m for m in (beaten_by, loo_by) if m)}
     unconverged = tuple(sorted(m for m in leaders if m in calibrated and not calibrated[m].diagnostics.converged))
     reasons = [f"{m}'s chains did not converge" for m in unconverged]
     other = selection.other_normalisation
@@ -315,4 +359,7 @@ def condition_verdict(summary: StudySummary, condition: str) -> Verdict | None:
         shortfall,
         shortfall_se,
         untold,
+        loo_by,
+        loo_gap,
+        loo_se,
     )
