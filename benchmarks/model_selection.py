@@ -22,8 +22,8 @@ scores). Each predictive score is also read with the parsimony of Breiman's one-
 candidate with the fewest parameters among those whose score the best one does not beat by two paired
 standard errors (a 2DOF body whose PSIS-LOO ties the SDOF body's gives the tie to the SDOF body). A last
 criterion reads evidence and prediction together, as the study's verdict does: the evidence winner
-when the held-out score does not reject it, "cannot tell" when it does (a verdict that declines is
-counted apart from a wrong one). A failed fit counts as a rejection of that candidate. Results are cached per dataset (JSON)
+when neither the held-out score nor PSIS-LOO rejects it, "cannot tell" when one does (a verdict that
+declines is counted apart from a wrong one; until 2026-12-21 the held-out score alone). A failed fit counts as a rejection of that candidate. Results are cached per dataset (JSON)
 in ``--out``, and each finished candidate of a dataset under way in ``--out/partial``, so a run can be stopped and
 continued; the matrices are printed from whatever is there.
 
@@ -265,7 +265,7 @@ def selected(data: dict, criterion: str) -> tuple[str, bool]:
 
     ``"evidence and prediction together"`` is the reading of the study's verdict, by its own rule
     (:func:`hsiloop.study.verdict.prediction_rejection`): the evidence winner (the thesis' normalisation)
-    unless some candidate's held-out D3 score beats it by two paired standard errors, then
+    unless some candidate's held-out D3 score, or its PSIS-LOO, beats it by two paired standard errors, then
     :data:`CANNOT_TELL` (evidence and prediction disagree), which is never a recovery.
     """
     ok = {n: c for n, c in data["candidates"].items() if c["status"] == "ok"}
@@ -288,9 +288,10 @@ def selected(data: dict, criterion: str) -> tuple[str, bool]:
         return best, recovered
     if criterion == "evidence and prediction together":
         best, recovered = selected(data, "evidence (thesis)")
-        table = compare_scores({n: _score(c, "heldout") for n, c in ok.items()})
-        if prediction_rejection(ScoreRanking.model_validate(table.as_dict()), best) is not None:
-            return CANNOT_TELL, False
+        for kind in ("heldout", "loo"):
+            table = compare_scores({n: _score(c, kind) for n, c in ok.items()})
+            if prediction_rejection(ScoreRanking.model_validate(table.as_dict()), best) is not None:
+                return CANNOT_TELL, False
         return best, recovered
     if criterion.startswith("evidence"):
         key = "log_z_renormalised" if "renormalised" in criterion else "log_z_thesis"
