@@ -113,6 +113,55 @@ def test_batch_agrees_with_exact_single_path(rng):
     np.testing.assert_array_equal(batch, single)
 
 
+def _hard_polynomials(rng, degree: int, n: int) -> np.ndarray:
+    """Polynomials where rounding decides: roots near the axis, perturbed coefficients, zeros, inf and nan."""
+    rows = []
+    for _ in range(n):
+        kind = rng.integers(6)
+        if kind == 0 or degree == 0:
+            c = rng.standard_normal(degree + 1) * 10 ** rng.uniform(-6, 6, degree + 1)
+        elif kind == 1:  # conjugate pairs (and one real root) a little either side of the imaginary axis
+            half = degree // 2
+            re = -np.abs(rng.standard_normal(half)) * 10 ** rng.uniform(-12, 0, half) * rng.choice([1, 1, 1, -1], half)
+            pairs = re + 1j * rng.standard_normal(half)
+            real = -np.abs(rng.standard_normal(degree - 2 * half))
+            c = np.real(np.poly(np.concatenate([pairs, np.conj(pairs), real])))
+        elif kind == 2:
+            c = rng.integers(-2, 3, degree + 1).astype(float)
+        elif kind == 3:
+            c = np.abs(rng.standard_normal(degree + 1))
+            c[rng.integers(degree + 1)] = rng.choice([0.0, np.nan, np.inf, -np.inf, 1e300, 1e-300])
+        elif kind == 5 and degree >= 2:  # a pair on the axis: a Routh row of zeros, in floats only nearly zero
+            half = degree // 2 - 1
+            pairs = -(10 ** rng.uniform(-1, 1, half)) + 1j * 10 ** rng.uniform(-1, 1, half)
+            axis = [1j * 10 ** rng.uniform(-1, 1)]
+            real = -(10 ** rng.uniform(-1, 1, degree - 2 * half - 2))
+            c = np.real(np.poly(np.concatenate([pairs, np.conj(pairs), axis, np.conj(axis), real])))
+        else:  # stable roots over six decades, one coefficient nudged by a few ulps or more
+            half = degree // 2
+            pairs = -(10 ** rng.uniform(-3, 3, half)) + 1j * 10 ** rng.uniform(-3, 3, half)
+            real = -(10 ** rng.uniform(-3, 3, degree - 2 * half))
+            c = np.real(np.poly(np.concatenate([pairs, np.conj(pairs), real])))
+            c[rng.integers(degree + 1)] *= 1 + rng.choice([0.0, 1e-12, -1e-12, 1e-6])
+        rows.append(c)
+    return np.array(rows)
+
+
+@pytest.mark.parametrize("degree", range(9))
+def test_small_batches_take_the_row_path_with_the_array_paths_verdicts(rng, degree):
+    from hsiloop.stability import SMALL_BATCH
+
+    c = _hard_polynomials(rng, degree, 1500)
+    with np.errstate(all="ignore"):
+        array_path = routh_hurwitz_batch(c)  # more rows than SMALL_BATCH
+    rows = np.concatenate([routh_hurwitz_batch(c[i : i + SMALL_BATCH]) for i in range(0, len(c), SMALL_BATCH)])
+    np.testing.assert_array_equal(rows, array_path)
+    single = routh_hurwitz_batch(c[:1])
+    assert single.shape == (1,) and single.dtype == np.int8
+    # Both verdicts occur, so the comparison cannot pass on one constant answer.
+    assert degree == 0 or {0, 2} <= set(array_path.tolist())
+
+
 _coefficient = st.one_of(
     st.integers(-5, 5).map(float),  # exact zeros and symmetric structures
     st.floats(-100, 100, allow_nan=False, allow_infinity=False, allow_subnormal=False),

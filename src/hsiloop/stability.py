@@ -20,6 +20,7 @@ from __future__ import annotations
 import enum
 import itertools
 import logging
+import math
 from dataclasses import dataclass
 from fractions import Fraction
 
@@ -41,6 +42,9 @@ logger = logging.getLogger(__name__)
 # A first-column entry smaller than this fraction of the products it was
 # computed from is indistinguishable from zero in double precision.
 _CANCELLATION_TOL = 1e-10
+#: Batches of at most this many polynomials take the row-by-row path (:func:`_one_row`): the array path's
+#: fixed cost (about 200 us for a degree-6 table, whatever the batch) dominates a one-point objective's evaluation.
+SMALL_BATCH = 8
 
 
 class Stability(enum.IntEnum):
@@ -253,6 +257,8 @@ def routh_hurwitz_batch(coefficients: ArrayLike) -> NDArray[np.int8]:
             f"routh_hurwitz_batch: expected a 2-D array (n_polynomials, degree + 1), received shape {c.shape}"
         )
     n, width = c.shape
+    if n <= SMALL_BATCH:
+        return np.array([_one_row(row) for row in c.tolist()], dtype=np.int8).reshape(n)
     out = np.full(n, Stability.UNSTABLE, dtype=np.int8)
     finite = np.all(np.isfinite(c), axis=1) & np.any(c != 0, axis=1)
     regular = finite & (c[:, 0] != 0) & (c[:, -1] != 0)
@@ -313,3 +319,62 @@ def _low_degree(c: NDArray, cc: NDArray, regular: NDArray, finite: NDArray, out:
     for row in np.flatnonzero(finite & ~decided):
         out[row] = routh_hurwitz(c[row]).stability
     return out
+
+
+def _one_row(c: list[float]) -> int:
+    """:func:`routh_hurwitz_batch`'s verdict for one row, in Python floats.
+
+    The same operations in the same order as the array path (IEEE arithmetic is
+    the same on Python floats and float64 arrays), so the same verdict; a
+    doubtful table stops at once, since the array path then sends the row to
+    the exact path too, whatever follows.
+    """
+    if not (all(math.isfinite(x) for x in c) and any(x != 0 for x in c)):
+        return int(Stability.UNSTABLE)
+    regular = c[0] != 0 and c[-1] != 0
+    degree = len(c) - 1
+    if degree == 0:
+        return int(Stability.STABLE)
+    if not regular:
+        return _exact(c)
+    sign = -1.0 if c[0] < 0 else 1.0
+    cc = [x * sign for x in c]
+    if degree <= 3:
+        positive = all(x > 0 for x in cc)
+        if degree == 3:
+            a3, a2, a1, a0 = cc
+            margin = a2 * a1 - a3 * a0
+            clear = abs(margin) > _CANCELLATION_TOL * (abs(a2 * a1) + abs(a3 * a0))
+            stable = positive and margin > 0
+        else:
+            clear, stable = True, positive
+        if (positive and clear) or any(x < 0 for x in cc):
+            return int(Stability.STABLE if stable else Stability.UNSTABLE)
+        return _exact(c)
+    half = degree // 2 + 1
+    upper = cc[0::2] + [0.0] * (half - (len(c) + 1) // 2)
+    lower = cc[1::2] + [0.0] * (half - len(c) // 2)
+    changes = 0
+    previous_positive = upper[0] > 0
+    for _ in range(degree):
+        pivot = lower[0]
+        # np.max propagates nan (an overflowed table); Python's max would not.
+        scale = math.nan if any(math.isnan(x) for x in lower) else max(abs(x) for x in lower)
+        if not math.isfinite(pivot) or abs(pivot) <= _CANCELLATION_TOL * scale:
+            return _exact(c)
+        positive = pivot > 0
+        changes += positive != previous_positive
+        previous_positive = positive
+        new = [0.0] * half
+        if half > 1:
+            for j in range(half - 1):
+                new[j] = (pivot * upper[j + 1] - upper[0] * lower[j + 1]) / pivot
+            product = abs(pivot * upper[1]) + abs(upper[0] * lower[1])
+            if abs(new[0]) <= _CANCELLATION_TOL * product / abs(pivot) and new[0] != 0:
+                return _exact(c)
+        upper, lower = lower, new
+    return int(Stability.UNSTABLE if changes > 0 else Stability.STABLE)
+
+
+def _exact(c: list[float]) -> int:
+    return int(routh_hurwitz(np.array(c)).stability)
