@@ -3,7 +3,7 @@
 from .estimate import EvidenceEstimate, agreement
 from .models import model_evidence
 from .selection import KASS_RAFTERY, BayesFactorTable, bayes_factor_table, kass_raftery
-from .sensitivity import CONTROLLER_PARAMETERS, SCOPES, WidthChange, prior_sensitivity, width_changes
+from .sensitivity import CONTROLLER_PARAMETERS, SCOPES, Scope, WidthChange, prior_sensitivity, width_changes
 from .tmcmc_evidence import tmcmc_evidence
 from .vegas_integration import GaussianMap, convergence_study, vegas_evidence
 
@@ -14,6 +14,7 @@ __all__ = [
     "BayesFactorTable",
     "EvidenceEstimate",
     "GaussianMap",
+    "Scope",
     "WidthChange",
     "agreement",
     "bayes_factor_table",

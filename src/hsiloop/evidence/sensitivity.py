@@ -26,6 +26,7 @@ from __future__ import annotations
 import logging
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Literal, get_args
 
 import numpy as np
 
@@ -44,6 +45,7 @@ __all__ = [
     "SCOPES",
     "TEMPERED_RUNS",
     "TEMPERED_SAMPLES",
+    "Scope",
     "WidthChange",
     "prior_sensitivity",
     "width_changes",
@@ -55,7 +57,8 @@ logger = logging.getLogger(__name__)
 CONTROLLER_PARAMETERS = ("kp", "td", "ti")
 
 #: What a sensitivity scales: every prior of the occupants, or Table 4.3's controller boxes only.
-SCOPES = ("occupants", "controllers")
+Scope = Literal["occupants", "controllers"]
+SCOPES: tuple[str, ...] = get_args(Scope)
 
 #: Transitional-MCMC runs and their population where the draws cannot tell a change: errors of 0.07-0.11
 #: nats on the benchmark's PID seed 100 (module text), 25-60 s per factor and model on one core.
@@ -177,7 +180,7 @@ def width_changes(
     *,
     factors: Sequence[float] = (0.1, 10.0),
     normalisation: str = "thesis",
-    scope: str = "occupants",
+    scope: Scope = "occupants",
     n_draws: int = 4000,
     tempered: bool = True,
 ) -> tuple[WidthChange, ...]:
@@ -221,7 +224,7 @@ def prior_sensitivity(
     factors: Sequence[float] = (0.1, 10.0),
     normalisation: str = "thesis",
     neval: int = 20_000,
-    scope: str = "occupants",
+    scope: Scope = "occupants",
     base_log_z: Mapping[str, float] | None = None,
     tempered: bool = True,
 ) -> dict:

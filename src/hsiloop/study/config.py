@@ -37,6 +37,7 @@ from pydantic import Field
 
 from ..errors import HsiloopError, shown
 from ..evidence.estimate import EVIDENCE_METHODS, EvidenceMethod, Normalisation
+from ..evidence.sensitivity import Scope
 from ..identification import Inventory
 from ..inference.likelihood import ErrorForm
 from ..inference.tables import derived_prior, distribution_from_spec, thesis_table_names
@@ -964,7 +965,7 @@ class EvidenceSpec:
     tmcmc_runs: Annotated[int, Field(ge=2, le=1000)] = 5
     tmcmc_samples: Annotated[int, Field(ge=200, le=1_000_000)] = 2000
     prior_sensitivity: tuple[Annotated[float, Field(gt=0)], ...] = ()
-    prior_sensitivity_scope: Literal["occupants", "controllers"] = "occupants"
+    prior_sensitivity_scope: Scope = "occupants"
     prior_sensitivity_tempered: bool = True
 
     def __post_init__(self) -> None:
