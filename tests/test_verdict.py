@@ -295,6 +295,18 @@ def test_psis_loo_that_puts_another_model_clearly_ahead_also_says_evidence_and_p
     assert condition_verdict(StudySummary.model_validate(s), "A").loo_beaten_by is None
 
 
+def test_psis_loo_rejects_the_evidence_winner_where_no_held_out_hit_was_scored():
+    s = _document()
+    s["model_selection"]["A"]["prediction"] = {
+        "loo": _ranking("loo", {"PID": 100.0, "PI": 88.0, "PD": 40.0}, _pairs(4.0, 6.0, 6.0))
+    }
+    v = condition_verdict(StudySummary.model_validate(s), "A")
+    assert v.prediction_order == () and v.loo_beaten_by == "PID"
+    assert "not from predicting the calibration points, each left out, better than PID (12.0 ± 4.0 nats behind)" in (
+        v.text()
+    )
+
+
 def test_the_thesis_normalisation_still_names_the_winner():
     # issue 13's report bug: with normalisation = "thesis" the verdict lost the best model and its 2 ln K.
     text = condition_verdict(_summary(normalisation="thesis"), "A").text()

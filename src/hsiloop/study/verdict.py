@@ -164,8 +164,8 @@ class Verdict:
                 )
             if self.loo_best is not None and self.loo_best != p_best:
                 out.append(f"PSIS-LOO on the calibration hits prefers {self._name(self.loo_best)}.")
-            if self.prediction_rejects_evidence_best:
-                out.append(self._disagreement(best))
+        if self.prediction_rejects_evidence_best:  # PSIS-LOO may reject where no held-out hit was scored
+            out.append(self._disagreement(best))
         out.append(self._tell())
         if self.widths_untold:
             out.append(
