@@ -31,20 +31,11 @@ import numpy as np
 
 import hsiloop.stability
 from hsiloop import SDOF, ClosedLoop
-from hsiloop.inference import calibrate, structure_prior_from
 
 
 def _calibrate(candidate: str, records, empty, seed: int, settings) -> tuple[float, np.ndarray]:
-    kind, prior = ms.CANDIDATES[candidate]
     start = time.perf_counter()
-    result = calibrate(
-        ClosedLoop(SDOF(), [kind()]),
-        structure_prior_from(empty).merged(prior()),
-        *records,
-        rng=seed,
-        settings=settings,
-        label=candidate,
-    )
+    result = ms.calibrate_candidate(candidate, empty, records, seed, settings)
     return time.perf_counter() - start, result.mcmc.samples
 
 

@@ -156,6 +156,19 @@ def _current(name: str, entry: dict) -> bool:
     return entry.get("revision", 1) >= REVISIONS.get(name, 1)
 
 
+def calibrate_candidate(name: str, empty, records, seed: int, settings: UpdateSettings):
+    """One candidate calibrated to one dataset's records, the empty structure's posterior as its prior."""
+    kind, prior = CANDIDATES[name]
+    return calibrate(
+        ClosedLoop(SDOF(), [kind()]),
+        structure_prior_from(empty).merged(prior()),
+        *records,
+        rng=seed,
+        settings=settings,
+        label=name,
+    )
+
+
 def _partial_path(partial: Path, generator: str, seed: int, candidate: str) -> Path:
     """Where one finished candidate of a dataset under way is kept."""
     return partial / f"{generator}_{seed}_{candidate}.json"
@@ -199,7 +212,6 @@ def dataset(
     records = _observations(ClosedLoop(structure, [GENERATORS[generator]]), seed + 10_000)
     out: dict = {"generator": generator, "seed": seed, "candidates": {}}
     for name in candidates:
-        kind, prior = CANDIDATES[name]
         kept = None if partial is None else _partial_path(partial, generator, seed, name)
         earlier = (cached or {}).get("candidates", {}).get(name)
         if kept is not None and kept.exists():
@@ -209,14 +221,7 @@ def dataset(
             continue
         start = time.perf_counter()
         try:
-            r = calibrate(
-                ClosedLoop(SDOF(), [kind()]),
-                structure_prior_from(empty).merged(prior()),
-                *records,
-                rng=seed,
-                settings=settings,
-                label=name,
-            )
+            r = calibrate_candidate(name, empty, records, seed, settings)
             z = model_evidence(r, seed, normalisation="thesis", methods=("vegas",), neval=VEGAS_NEVAL, n_repeats=10)
             z = z["vegas"]
             mode = mode_intervals(r, GENERATORS[generator], seed) if name == generator else None
