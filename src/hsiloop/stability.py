@@ -1,6 +1,6 @@
 """Routh–Hurwitz stability test for real polynomials (thesis Appendix A).
 
-Two paths give the same answer:
+Three paths give the same answer:
 
 * :func:`routh_hurwitz` works on one polynomial in exact rational arithmetic
   (a float is an exact binary fraction), so a zero in the first column or a
@@ -13,6 +13,10 @@ Two paths give the same answer:
   polynomials in floating point and sends only the rows whose table suffers
   cancellation (a first-column entry that is zero to rounding) to the exact
   path. This is the path the prior's stability constraint uses.
+* A batch of at most :data:`SMALL_BATCH` polynomials (a preliminary fit's
+  one-point objective) takes the row-by-row path instead: the array path's
+  operations in the same order on Python floats, so the same verdicts, without
+  the array path's fixed cost per call. A doubtful table goes to the exact path.
 """
 
 from __future__ import annotations
