@@ -222,12 +222,14 @@ def test_gain_and_drift_marginal_is_the_prior_integral(two_hits):
     one = theta[None]
     peak = likelihood.conditional(one, np.array([[0.05, 0.003]]))[0]
 
-    def density(k, t):
-        return np.exp(likelihood.conditional(one, np.array([[t, k]]))[0] - peak) * np.exp(
-            PRIOR.log_pdf(np.array([t]))[0] + DRIFT.log_pdf(np.array([k]))[0]
-        )
+    def density(x):  # vectorised over the cubature's points (n, 2): (gain scatter, frequency drift)
+        rows = np.repeat(one, x.shape[0], axis=0)
+        return np.exp(likelihood.conditional(rows, x) - peak + PRIOR.log_pdf(x[:, 0]) + DRIFT.log_pdf(x[:, 1]))
 
-    value, _ = integrate.dblquad(density, 0.0, 0.5, 0.0, 0.05, epsabs=1e-10, epsrel=1e-6)
+    # Adaptive cubature (Genz-Malik), vectorised: the same integral as dblquad point by point, in 2 s instead of 200.
+    result = integrate.cubature(density, [0.0, 0.0], [0.5, 0.05], rtol=1e-6, atol=1e-12)
+    assert result.status == "converged" and result.error < 1e-5 * result.estimate
+    value = result.estimate
     # 256 scrambled Sobol points of the priors' quantile square against adaptive quadrature of the double integral.
     assert abs(likelihood(one)[0] - (peak + np.log(value))) < 2e-2
 
