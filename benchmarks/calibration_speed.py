@@ -30,7 +30,6 @@ import model_selection as ms
 import numpy as np
 
 import hsiloop.stability
-from hsiloop import SDOF, ClosedLoop
 
 
 def _calibrate(candidate: str, records, empty, seed: int, settings) -> tuple[float, np.ndarray]:
@@ -55,8 +54,7 @@ def main() -> None:
     )
     print(f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, numpy {np.__version__}")
     empty = ms._empty_structure(args.seed, settings)
-    loop = ClosedLoop(SDOF(**ms.CONFIGURATION_A_STRUCTURE), [ms.GENERATORS[args.generator]])
-    records = ms._observations(loop, args.seed + 10_000)
+    records = ms.occupied_records(args.generator, args.seed)
     shipped = hsiloop.stability.SMALL_BATCH
     print(f"{args.generator} records, seed {args.seed}, {args.iterations} iterations per chain")
     print("| candidate | array path for every batch [s] | row path for small batches [s] | ratio | same draws |")
