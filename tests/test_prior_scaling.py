@@ -135,6 +135,8 @@ def test_bad_scaling_input_names_the_field():
     prior = JointPrior(["a"], {"a": Normal(0.0, 1.0)})
     with pytest.raises(HsiloopError, match="scale_prior: factor must be a finite number > 0, received nan"):
         scale_prior(prior, float("nan"), parameters=["a"], draws=np.zeros((3, 1)))
+    with pytest.raises(HsiloopError, match="scale_prior: factor must be a finite number > 0, received True"):
+        scale_prior(prior, True, parameters=["a"], draws=np.zeros((3, 1)))  # a bool is not a width's scaling
     with pytest.raises(HsiloopError, match=r"parameters must be among the prior's \(a\), received \['b'\]"):
         scale_prior(prior, 2.0, parameters=["b"], draws=np.zeros((3, 1)))
     with pytest.raises(HsiloopError, match=r"draws must be \(n, 1\) with n > 0.*received shape \(3, 2\)"):
@@ -194,7 +196,9 @@ def test_bad_sensitivity_input_names_the_field():
         width_changes(result, 1, scope="all")
     with pytest.raises(HsiloopError, match="width_changes: n_draws must be an integer >= 100, received 5"):
         width_changes(result, 1, n_draws=5)
-    with pytest.raises(HsiloopError, match="prior_sensitivity: factors must be finite numbers > 0, received -1"):
+    with pytest.raises(
+        HsiloopError, match="prior_sensitivity: each of factors must be a finite number > 0, received -1"
+    ):
         prior_sensitivity({"PI": result}, 1, factors=(-1,))
     with pytest.raises(HsiloopError, match="prior_sensitivity: base_log_z must hold finite numbers"):
         prior_sensitivity({"PI": result}, 1, base_log_z={"PI": float("nan")})

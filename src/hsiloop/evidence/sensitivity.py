@@ -33,7 +33,7 @@ import numpy as np
 from ..errors import HsiloopError
 from ..inference.distributions import Uniform
 from ..inference.prior_mass import log_prior_mass
-from ..inference.prior_scaling import EvidenceRatio, evidence_ratio, scale_prior
+from ..inference.prior_scaling import EvidenceRatio, check_width_factor, evidence_ratio, scale_prior
 from ..inference.update import UpdateResult
 from .estimate import NORMALISATIONS
 from .models import _samples, _target, _vegas
@@ -107,8 +107,7 @@ def _check(factors: Sequence[float], scope: str, normalisation: str, caller: str
     if normalisation not in NORMALISATIONS:
         raise HsiloopError(f"{caller}: normalisation must be 'thesis' or 'renormalised', received {normalisation!r}")
     for factor in factors:
-        if isinstance(factor, bool) or not isinstance(factor, (int, float)) or not np.isfinite(factor) or factor <= 0:
-            raise HsiloopError(f"{caller}: factors must be finite numbers > 0, received {factor!r}")
+        check_width_factor(factor, caller=caller, field="each of factors")
 
 
 def _scaled_parameters(result: UpdateResult, scope: str) -> list[str]:

@@ -51,7 +51,15 @@ from .distributions import (
 )
 from .prior import DerivedPrior, JointPrior
 
-__all__ = ["MAX_PARETO_K", "EvidenceRatio", "ScaledPrior", "evidence_ratio", "scale_prior", "widened"]
+__all__ = [
+    "MAX_PARETO_K",
+    "EvidenceRatio",
+    "ScaledPrior",
+    "check_width_factor",
+    "evidence_ratio",
+    "scale_prior",
+    "widened",
+]
 
 #: The largest Pareto tail index of the importance weights at which the draws can tell the scaled prior's evidence.
 #: Below 0.5 the weights' variance is finite. ArviZ warns above 0.7, but a ten times wider prior on a
@@ -116,6 +124,27 @@ class EvidenceRatio:
     reason: str = ""
 
 
+def check_width_factor(factor: object, *, caller: str, field: str = "factor") -> float:
+    """``factor`` as a float if it is a finite number > 0 (a bool is not), else :class:`HsiloopError`.
+
+    Parameters
+    ----------
+    factor : object
+        A prior width's scaling as received.
+    caller : str
+        The entry point named in the message.
+    field : str
+        The field named in the message.
+
+    Returns
+    -------
+    float
+    """
+    if isinstance(factor, bool) or not isinstance(factor, (int, float)) or not np.isfinite(factor) or factor <= 0:
+        raise HsiloopError(f"{caller}: {field} must be a finite number > 0, received {factor!r}")
+    return float(factor)
+
+
 def _box(dist: Uniform, factor: float, values: NDArray) -> Uniform | None:
     """The box ``factor`` times as wide, centred where it was unless the draws or the sign of the parameter forbid."""
     width = (dist.upper - dist.lower) * factor
@@ -157,8 +186,7 @@ def widened(dist: Distribution, factor: float, values: NDArray) -> Distribution 
         The scaled distribution; None for a form with no width defined here, or a box that cannot hold the draws
         (:func:`scale_prior` tells the two apart).
     """
-    if not isinstance(factor, (int, float)) or not np.isfinite(factor) or not factor > 0:
-        raise HsiloopError(f"widened: factor must be a finite number > 0, received {factor!r}")
+    check_width_factor(factor, caller="widened")
     values = np.asarray(values, dtype=float)
     if isinstance(dist, Uniform):
         return _box(dist, factor, values.reshape(-1))
@@ -215,8 +243,7 @@ def scale_prior(prior: JointPrior, factor: float, *, parameters: Sequence[str], 
         When ``factor`` is not a finite number > 0, a parameter is not among the prior's, or the draws do not have
         one column per parameter.
     """
-    if not isinstance(factor, (int, float)) or not np.isfinite(factor) or not factor > 0:
-        raise HsiloopError(f"scale_prior: factor must be a finite number > 0, received {factor!r}")
+    check_width_factor(factor, caller="scale_prior")
     wanted = set(parameters)
     unknown = sorted(wanted - set(prior.names))
     if unknown:
