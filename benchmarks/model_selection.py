@@ -78,17 +78,8 @@ CANDIDATES = {
 #: Simpler models nested in a generating one (PI and PD: a PID with td = 0 or 1/ti = 0; a mass: a rigid body).
 NESTED = {"PID": ("PI", "PD"), "body2": ("body", "mass"), "body": ("mass",)}
 # noise_floor: the records are cut while ringing (measured-like), see UpdateSettings and FRFLikelihood.
-# body_coordinates: every stored entry sampled the bodies' and the mass's parameters as they are; the log
-# coordinates (the library's default since 2026-12-21, measured by body_coordinates.py) need every body, 2DOF body
-# and mass entry refitted (about 15 minutes of one core per dataset), not done yet.
 SETTINGS = UpdateSettings(
-    n_tmcmc=1000,
-    n_chains=16,
-    n_iterations=3000,
-    burn_in=1500,
-    max_iterations=12_000,
-    noise_floor=1e-3,
-    body_coordinates="natural",
+    n_tmcmc=1000, n_chains=16, n_iterations=3000, burn_in=1500, max_iterations=12_000, noise_floor=1e-3
 )
 #: Vegas' evaluations per iteration. 10,000 until 2026-12-20 (PI seed 100: errors 0.0006-0.019 nats, Vegas about a
 #: third of a candidate's time); a quarter of that doubles the errors, still far below the 1-nat ties that decide.

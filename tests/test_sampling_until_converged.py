@@ -12,17 +12,7 @@ import scipy.stats as st
 from hsiloop import PD, PI, SDOF, ClosedLoop
 from hsiloop.configurations import configuration_a
 from hsiloop.errors import HsiloopError
-from hsiloop.inference import (
-    Gamma,
-    JointPrior,
-    Normal,
-    Target,
-    Uniform,
-    UpdateSettings,
-    calibrate,
-    metropolis,
-    thesis_priors,
-)
+from hsiloop.inference import JointPrior, Normal, Target, Uniform, UpdateSettings, calibrate, metropolis, thesis_priors
 from hsiloop.inference.target import Reparameterised
 from hsiloop.measurements import estimate_frf, simulate_hits
 
@@ -41,44 +31,6 @@ def test_reciprocal_coordinates_keep_the_distribution():
     assert st.kstest(thinned[:, 1], st.norm().cdf).pvalue > 0.01
     # Without the Jacobian the density in u would be flat in 1/a: the mean of a would be ~1.0, not 1.25.
     assert abs(np.mean(theta[:, 0]) - 1.25) < 0.03
-
-
-def test_log_coordinates_keep_the_distribution():
-    """Gamma(3, scale 2) x Normal(0, 1) x Uniform(0.5, 2) sampled as (ln a, b, 1 / c): the same distribution back."""
-    prior = JointPrior(["a", "b", "c"], {"a": Gamma(3.0, 0.5), "b": Normal(0.0, 1.0), "c": Uniform(0.5, 2.0)})
-    target = Target(prior, lambda theta: np.zeros(theta.shape[0]))
-    sampler = Reparameterised(target, [2], log_columns=[0])
-    start = np.column_stack([np.linspace(2.0, 12.0, 16), np.linspace(-1.5, 1.5, 16), np.linspace(0.6, 1.9, 16)])
-    np.testing.assert_allclose(sampler.to_theta(sampler.to_u(start)), start, rtol=1e-14)
-    chains = metropolis(sampler, sampler.to_u(start), 1, n_iterations=6000, burn_in=1000)
-    theta = sampler.to_theta(chains.flat())
-    thinned = theta[::50]  # ~1,600 nearly independent draws, as above
-    assert st.kstest(thinned[:, 0], st.gamma(3.0, scale=2.0).cdf).pvalue > 0.01
-    assert st.kstest(thinned[:, 1], st.norm().cdf).pvalue > 0.01
-    assert st.kstest(thinned[:, 2], st.uniform(0.5, 1.5).cdf).pvalue > 0.01
-    # Without the Jacobian exp(u) the density in ln a would be the Gamma's in a: draws of a would follow
-    # Gamma(2, scale 2), mean 4 instead of 6 (the draws' standard error here is about 0.1).
-    assert abs(np.mean(theta[:, 0]) - 6.0) < 0.4
-
-
-def test_a_column_cannot_be_both_a_log_and_a_reciprocal():
-    prior = JointPrior(["a", "b"], {"a": Uniform(0.5, 2.0), "b": Normal(0.0, 1.0)})
-    with pytest.raises(HsiloopError, match="log_columns must not repeat a reciprocal column, received both for a"):
-        Reparameterised(Target(prior, lambda theta: np.zeros(theta.shape[0])), [0], log_columns=[0])
-
-
-def test_bodies_and_masses_are_sampled_in_logs_controllers_and_structures_are_not():
-    from hsiloop import Mass, SDOFBody, TwoDOFBody
-    from hsiloop.inference.update import _log_names
-
-    assert _log_names(ClosedLoop(SDOF(), [TwoDOFBody()])) == {f"occupant1.{p}{i}" for p in "mck" for i in (1, 2)}
-    assert _log_names(ClosedLoop(SDOF(), [PI(), SDOFBody(), Mass()])) == {
-        "occupant2.m",
-        "occupant2.c",
-        "occupant2.k",
-        "occupant3.m",
-    }
-    assert _log_names(ClosedLoop(SDOF(), [PD()])) == set() and _log_names(ClosedLoop(SDOF())) == set()
 
 
 def test_lost_chains_restart_from_good_ones():

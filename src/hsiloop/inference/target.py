@@ -60,7 +60,7 @@ class Target:
 
 
 class Reparameterised:
-    """A target seen in coordinates u where some columns are reciprocals, u_j = 1 / theta_j, and some logs.
+    """A target seen in coordinates u where some columns are reciprocals, u_j = 1 / theta_j.
 
     A PID or PI controller's integral time ti enters the apparent mass as
     kp / (i omega ti): the FRF fixes kp td omega - kp / (omega ti), so the
@@ -70,33 +70,16 @@ class Reparameterised:
     curved one (R-hat 1.1 after 96,000 iterations on configuration A). The
     density in u carries the Jacobian |d theta / du| = 1 / u**2 per column.
 
-    A body's masses, dampings and stiffnesses (positive by definition) are
-    sampled as logs, u_j = ln theta_j: the FRF fixes ratios (k / m, c / m) and
-    an overall scale, so their posterior spreads in proportion to their size
-    along a ray, which a fixed Gaussian proposal fits in logs only (the
-    2DOF body's fits converged in none of 47 benchmark datasets in theta). The
-    Jacobian is theta_j = exp(u_j) per column.
-
     Parameters
     ----------
     target : Target
     columns : sequence of int
         The columns sampled as reciprocals (an empty sequence is the identity).
-    log_columns : sequence of int
-        The columns sampled as natural logs (keyword-only; none by default).
-        A column cannot be both.
     """
 
-    def __init__(self, target: Target, columns=(), *, log_columns=()) -> None:
+    def __init__(self, target: Target, columns=()) -> None:
         self.target = target
         self.columns = np.asarray(sorted({int(c) for c in columns}), dtype=int)
-        self.log_columns = np.asarray(sorted({int(c) for c in log_columns}), dtype=int)
-        both = set(self.columns.tolist()) & set(self.log_columns.tolist())
-        if both:
-            raise HsiloopError(
-                f"Reparameterised: log_columns must not repeat a reciprocal column, received both for "
-                f"{', '.join(target.names[i] for i in sorted(both))}"
-            )
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -113,38 +96,24 @@ class Reparameterised:
         """Draws evaluated so far."""
         return self.target.n_evaluations
 
-    @property
-    def identity(self) -> bool:
-        """True where u is theta (no column transformed)."""
-        return not (self.columns.size or self.log_columns.size)
-
     def to_u(self, theta: NDArray) -> NDArray:
         """Theta -> u."""
         u = np.array(theta, dtype=float, copy=True)
-        with np.errstate(divide="ignore", invalid="ignore"):
+        with np.errstate(divide="ignore"):
             u[..., self.columns] = 1.0 / u[..., self.columns]
-            u[..., self.log_columns] = np.log(u[..., self.log_columns])
         return u
 
-    def to_theta(self, u: NDArray) -> NDArray:
-        """U -> theta."""
-        theta = np.array(u, dtype=float, copy=True)
-        with np.errstate(divide="ignore", over="ignore"):
-            theta[..., self.columns] = 1.0 / theta[..., self.columns]
-            theta[..., self.log_columns] = np.exp(theta[..., self.log_columns])
-        return theta
+    to_theta = to_u  # the reciprocal is its own inverse
 
     def log_jacobian(self, u: NDArray) -> NDArray:
         """Log |d theta / du| per draw."""
-        u = np.atleast_2d(u)
         with np.errstate(divide="ignore"):
-            reciprocal = -2.0 * np.sum(np.log(np.abs(u[:, self.columns])), axis=1)
-        return reciprocal + np.sum(u[:, self.log_columns], axis=1)
+            return -2.0 * np.sum(np.log(np.abs(np.atleast_2d(u)[:, self.columns])), axis=1)
 
     def evaluate(self, u: NDArray) -> tuple[NDArray, NDArray]:
         """(log prior density in u, log likelihood) per draw."""
         u = np.atleast_2d(u)
         log_prior, log_like = self.target.evaluate(self.to_theta(u))
-        if not self.identity:
+        if self.columns.size:
             log_prior = np.where(np.isfinite(log_prior), log_prior + self.log_jacobian(u), log_prior)
         return log_prior, log_like

@@ -126,11 +126,6 @@ class UpdateSettings:
         Cap on the iterations per chain (above).
     max_kept : int
         Most draws kept per chain (above).
-    body_coordinates : {"log", "natural"}
-        How the chains move in the occupants' positive parameters (a body's or a mass's m, c, k): as their
-        logs (default since 2026-12-21; see :class:`~hsiloop.inference.target.Reparameterised`), or as they are
-        (``"natural"``, every earlier calibration, for reproducing one). The posterior is the same; the
-        chains' mixing is not.
     """
 
     n_tmcmc: _Count = 2000
@@ -151,7 +146,6 @@ class UpdateSettings:
     noise_floor: Annotated[float, Field(ge=0, le=0.1)] = 1e-10
     max_iterations: Annotated[int | None, Field(ge=1)] = None
     max_kept: Annotated[int, Field(ge=200)] = 2000  # the diagnostics need 200 draws per chain
-    body_coordinates: Literal["log", "natural"] = "log"
 
     @property
     def iteration_cap(self) -> int:
@@ -540,7 +534,6 @@ def calibrate(
         "stability_constraint": int(stability),
         "prior_group": prior_note,
         "between_hits": settings.between_hits,
-        "body_coordinates": settings.body_coordinates,
         "calibration_hits": len(l2.observations),
     }
     return UpdateResult(
@@ -750,14 +743,8 @@ def _chains(
     """The first Metropolis run: chains started at pilot draws, the proposal scaled from the pilot's covariance."""
     picks = rng.choice(pilot.samples.shape[0], settings.n_chains, replace=pilot.samples.shape[0] < settings.n_chains)
     dim = len(joint.names)
-    # Integral times are sampled as 1 / ti, where a PID's ridge is straight, and a body's positive
-    # parameters as logs, where its posterior's spread does not grow along it (see Reparameterised).
-    logs = _log_names(model) if settings.body_coordinates == "log" else set()
-    sampler = Reparameterised(
-        target,
-        [i for i, n in enumerate(joint.names) if n in _reciprocal_names(model)],
-        log_columns=[i for i, n in enumerate(joint.names) if n in logs],
-    )
+    # Integral times are sampled as 1 / ti, where a PID's ridge is straight (see Reparameterised).
+    sampler = Reparameterised(target, [i for i, n in enumerate(joint.names) if n in _reciprocal_names(model)])
     pilot_u = sampler.to_u(pilot.samples)
     cov = np.cov(pilot_u, rowvar=False).reshape(dim, dim) * 2.38**2 / dim
     chains = metropolis(
@@ -955,20 +942,9 @@ def _reciprocal_names(model: TransferModel) -> set[str]:
     return {n for n in model.parameter_names if n.rsplit(".", 1)[-1] == "ti"}
 
 
-def _log_names(model: TransferModel) -> set[str]:
-    """Composed names of the occupants' positive parameters (a body's or a mass's m, c, k), sampled as logs.
-
-    The structure's stay in theta: their prior (the empty structure's posterior) is narrow and Gaussian there.
-    """
-    if not isinstance(model, ClosedLoop):
-        return set()
-    occupants = model.parameters[model.parameter_slices[0].stop :]
-    return {p.name for p in occupants if p.constraint in ("positive", "nonnegative")}
-
-
 def _in_theta(sampler: Reparameterised, chains: MCMCResult) -> MCMCResult:
     """Chains run in the sampler's coordinates, as draws of theta (log prior without the Jacobian)."""
-    if sampler.identity:
+    if not sampler.columns.size:
         return chains
     flat = chains.flat()
     jac = sampler.log_jacobian(flat).reshape(chains.log_prior.shape)
