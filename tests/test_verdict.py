@@ -70,6 +70,7 @@ def _document(
     normalisation: str = "renormalised",
     scope: str = "occupants",
     cut: tuple[str, ...] = (),
+    evidence: dict[str, dict[str, float]] | None = None,
 ) -> dict:
     """A complete study summary (summary.json's layout) with three candidates on condition A."""
     models = {
@@ -79,7 +80,18 @@ def _document(
             "occupant_name": "P1",
             "condition": "A",
             "status": "ok",
-            "log_evidence": {},
+            "log_evidence": {
+                method: {
+                    "value": value,
+                    "error": 0.01,
+                    "normalisation": normalisation,
+                    "n_evaluations": 1000,
+                    **dict.fromkeys(
+                        ("log_prior_mass", "log_prior_mass_error", "value_thesis_normalisation", "value_renormalised")
+                    ),
+                }
+                for method, value in (evidence or {}).get(m, {}).items()
+            },
             "evidence_methods_agree": agree or m != "PI",
             "occupied_modes": [{"frequency_hz": _moment(5.0), "damping_ratio": _moment(0.04)}],
             "occupant_modes": [],
@@ -197,6 +209,18 @@ def test_a_prior_width_that_changes_the_winner_makes_it_provisional(scope):
 def test_evidence_methods_that_disagree_make_it_provisional():
     text = condition_verdict(_summary(agree=False), "A").text()
     assert "the two evidence methods disagree on PI's ln Z" in text and "(strong, provisional)" in text
+
+
+def test_evidence_methods_apart_by_less_than_could_change_the_winner_leave_it_standing():
+    # The demo's configuration A (2026-12-21): PI by Vegas 376.01 +- 0.002, by TMCMC 376.15 +- 0.035, four
+    # combined errors apart, against a 14-nat lead over PID: at their least favourable 2 ln K is still 28.3.
+    apart = {"PI": {"vegas": 376.01, "tmcmc": 376.15}, "PID": {"vegas": 361.60, "tmcmc": 361.86}}
+    text = condition_verdict(_summary(agree=False, two_ln_k=28.8, evidence=apart), "A").text()
+    assert "evidence methods disagree" not in text and "Provisional" not in text
+    # A gap that could tie them: 2 ln K = 3.0 by Vegas, 2 (376.01 - 375.30) = 1.4 < 2 at the least favourable.
+    close = {"PI": {"vegas": 376.01, "tmcmc": 376.15}, "PID": {"vegas": 374.51, "tmcmc": 375.30}}
+    text = condition_verdict(_summary(agree=False, two_ln_k=3.0, evidence=close), "A").text()
+    assert "Provisional: the two evidence methods disagree on PI's ln Z." in text and "(positive, provisional)" in text
 
 
 def test_tied_predictions_say_the_data_cannot_tell():

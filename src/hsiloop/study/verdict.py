@@ -14,7 +14,7 @@ PSIS-LOO on none, and declined no recovered winner of the other 31
 datasets), and marks it provisional, with the reasons, when its winner's
 chains did not converge, when the two normalisations disagree, when
 scaling the prior widths changes the winner, or when the two evidence
-methods disagree. A Kass–Raftery label ("strong") never stands alone in
+methods disagree by enough to tie or reverse the leaders. A Kass–Raftery label ("strong") never stands alone in
 those cases.
 """
 
@@ -292,6 +292,20 @@ def _sensitivity_reasons(selection: Selection, best: str, matrix: dict) -> list[
     return out
 
 
+def _methods_could_reorder(calibrated: dict, best: str, runner: str) -> bool:
+    """Whether the evidence methods' values, taken at their least favourable, tie or reverse best and runner.
+
+    Two estimates a few of their reported errors apart (a transitional-MCMC error that is too small, say)
+    make a verdict provisional only where the gap could change it: 2 ln K from the lowest of the best
+    model's values and the highest of the runner's below :data:`TIE_TWO_LN_K`. Without the values of
+    both models it could, as far as the summary shows.
+    """
+    values = {m: [e.value for e in calibrated[m].log_evidence.values()] for m in (best, runner) if m in calibrated}
+    if len(values) < 2 or not all(values.values()):
+        return True
+    return 2.0 * (min(values[best]) - max(values[runner])) < TIE_TWO_LN_K
+
+
 def condition_verdict(summary: StudySummary, condition: str) -> Verdict | None:
     """The verdict of one condition of a study summary; None with fewer than two models.
 
@@ -341,9 +355,9 @@ def condition_verdict(summary: StudySummary, condition: str) -> Verdict | None:
         for m in (best, runner)
         if m in entry.posterior_cut
     )
-    for m in (best, runner):
-        if m in calibrated and calibrated[m].evidence_methods_agree is False:
-            reasons.append(f"the two evidence methods disagree on {m}'s ln Z")
+    split = [m for m in (best, runner) if m in calibrated and calibrated[m].evidence_methods_agree is False]
+    if split and _methods_could_reorder(calibrated, best, runner):
+        reasons += [f"the two evidence methods disagree on {m}'s ln Z" for m in split]
     return Verdict(
         condition,
         order,
