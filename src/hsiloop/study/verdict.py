@@ -14,8 +14,8 @@ PSIS-LOO on none, and declined no recovered winner of the other 31
 datasets), and marks it provisional, with the reasons, when its winner's
 chains did not converge, when the two normalisations disagree, when
 scaling the prior widths changes the winner, or when the two evidence
-methods disagree by enough to tie or reverse the leaders. A Kass–Raftery label ("strong") never stands alone in
-those cases.
+methods disagree by enough to tie or reverse the leaders. A Kass–Raftery
+label ("strong") never stands alone in those cases.
 """
 
 from __future__ import annotations
