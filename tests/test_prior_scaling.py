@@ -131,6 +131,19 @@ def test_an_occupants_priors_and_its_derived_priors_are_scaled_and_the_structure
     assert scale_prior(tied, 2.0, parameters=["k"], draws=two).scaled == ("k",)
 
 
+def test_a_numpy_scalar_factor_scales_as_its_float():
+    # Factors read from an array are numpy scalars: np.int64 is no Python int, and was refused before numbers.Real.
+    prior = JointPrior(["a"], {"a": Uniform(-1.0, 1.0)})
+    draws = np.zeros((3, 1))
+    as_int = scale_prior(prior, np.int64(2), parameters=["a"], draws=draws)
+    as_float = scale_prior(prior, 2.0, parameters=["a"], draws=draws)
+    for scaled in (as_int, as_float):
+        box = scaled.prior.blocks["a"]
+        assert (box.lower, box.upper) == (-2.0, 2.0)
+    with pytest.raises(HsiloopError, match=r"received (np\.)?True"):
+        scale_prior(prior, np.bool_(True), parameters=["a"], draws=draws)
+
+
 def test_bad_scaling_input_names_the_field():
     prior = JointPrior(["a"], {"a": Normal(0.0, 1.0)})
     with pytest.raises(HsiloopError, match="scale_prior: factor must be a finite number > 0, received nan"):

@@ -34,6 +34,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from numbers import Real
 
 import numpy as np
 from numpy.typing import NDArray
@@ -140,7 +141,8 @@ def check_width_factor(factor: object, *, caller: str, field: str = "factor") ->
     -------
     float
     """
-    if isinstance(factor, bool) or not isinstance(factor, (int, float)) or not np.isfinite(factor) or factor <= 0:
+    # numbers.Real holds numpy's scalars as well; bool is an int, and refused as a width.
+    if isinstance(factor, (bool, np.bool_)) or not isinstance(factor, Real) or not np.isfinite(factor) or factor <= 0:
         raise HsiloopError(f"{caller}: {field} must be a finite number > 0, received {factor!r}")
     return float(factor)
 
@@ -186,7 +188,7 @@ def widened(dist: Distribution, factor: float, values: NDArray) -> Distribution 
         The scaled distribution; None for a form with no width defined here, or a box that cannot hold the draws
         (:func:`scale_prior` tells the two apart).
     """
-    check_width_factor(factor, caller="widened")
+    factor = check_width_factor(factor, caller="widened")
     values = np.asarray(values, dtype=float)
     if isinstance(dist, Uniform):
         return _box(dist, factor, values.reshape(-1))
@@ -243,7 +245,7 @@ def scale_prior(prior: JointPrior, factor: float, *, parameters: Sequence[str], 
         When ``factor`` is not a finite number > 0, a parameter is not among the prior's, or the draws do not have
         one column per parameter.
     """
-    check_width_factor(factor, caller="scale_prior")
+    factor = check_width_factor(factor, caller="scale_prior")
     wanted = set(parameters)
     unknown = sorted(wanted - set(prior.names))
     if unknown:
