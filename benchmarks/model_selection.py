@@ -36,6 +36,7 @@ import argparse
 import functools
 import json
 import os
+import subprocess
 import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import replace
@@ -47,6 +48,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import arviz as az
 import numpy as np
 
+import hsiloop
 from hsiloop import PD, PI, PID, SDOF, ClosedLoop, Mass, SDOFBody, TwoDOFBody
 from hsiloop.configurations import CONFIGURATION_A_STRUCTURE
 from hsiloop.errors import HsiloopError
@@ -169,6 +171,24 @@ def calibrate_candidate(name: str, empty, records, seed: int, settings: UpdateSe
     )
 
 
+@functools.lru_cache(maxsize=1)
+def code_version() -> dict:
+    """The commit of the hsiloop being run and whether its source or this script differ from it.
+
+    Stored with every candidate's entry since 2026-12-21: the 2DOF body's entry of body2 seed 100 (R-hat 1.0188,
+    ESS 695) is reproduced by none of the commits around its run (ffacd74, aced110, 10117cb all give R-hat 1.0436,
+    ESS 99, bit-identical), so it came from a working tree between commits. None outside a git checkout.
+    """
+    root = Path(hsiloop.__file__).resolve().parents[2]  # src/hsiloop/__init__.py -> the checkout
+    try:
+        git = functools.partial(subprocess.run, cwd=root, capture_output=True, text=True, check=True, timeout=30)
+        commit = git(["git", "rev-parse", "HEAD"]).stdout.strip()
+        changed = git(["git", "status", "--porcelain", "--", "src", "benchmarks/model_selection.py"]).stdout
+    except (OSError, subprocess.SubprocessError):
+        return {"commit": None, "dirty": None, "version": hsiloop.__version__}
+    return {"commit": commit, "dirty": bool(changed.strip()), "version": hsiloop.__version__}
+
+
 def _partial_path(partial: Path, generator: str, seed: int, candidate: str) -> Path:
     """Where one finished candidate of a dataset under way is kept."""
     return partial / f"{generator}_{seed}_{candidate}.json"
@@ -250,6 +270,7 @@ def dataset(
                 "mode_covered": covered,
                 "seconds": time.perf_counter() - start,
                 "revision": REVISIONS.get(name, 1),
+                "code": code_version(),
             }
         except HsiloopError as exc:
             out["candidates"][name] = {
@@ -257,6 +278,7 @@ def dataset(
                 "reason": str(exc),
                 "seconds": time.perf_counter() - start,
                 "revision": REVISIONS.get(name, 1),
+                "code": code_version(),
             }
         if kept is not None:
             kept.parent.mkdir(parents=True, exist_ok=True)

@@ -13,6 +13,7 @@ rejected. A run takes about 30 minutes on two cores. A last test pins a known de
 from __future__ import annotations
 
 import importlib.util
+import subprocess
 from dataclasses import replace
 from pathlib import Path
 
@@ -41,6 +42,23 @@ def test_the_benchmark_fits_again_only_candidates_whose_calibration_changed():
     assert bench._current("PI", old) and bench._current("PI", {"revision": 1})  # unchanged since the first run
     assert not bench._all_current({"candidates": {"PI": old, "body2": old}})
     assert bench._all_current({"candidates": {"PI": old, "body2": new}})
+
+
+def test_each_entry_names_the_code_that_made_it(monkeypatch, tmp_path):
+    bench = _benchmark()
+    bench.code_version.cache_clear()
+    made = bench.code_version()
+    checkout = Path(bench.hsiloop.__file__).resolve().parents[2]
+    head = subprocess.run(["git", "rev-parse", "HEAD"], check=False, cwd=checkout, capture_output=True, text=True)
+    if head.returncode == 0:  # a git checkout (CI clones one): the commit is HEAD's, dirty a bool
+        assert made["commit"] == head.stdout.strip() and isinstance(made["dirty"], bool)
+    # Outside a checkout (an installed wheel), no commit is claimed.
+    fake = tmp_path / "site" / "hsiloop" / "__init__.py"
+    fake.parent.mkdir(parents=True)
+    monkeypatch.setattr(bench.hsiloop, "__file__", str(fake))
+    bench.code_version.cache_clear()
+    assert bench.code_version() == {"commit": None, "dirty": None, "version": bench.hsiloop.__version__}
+    bench.code_version.cache_clear()
 
 
 @pytest.mark.slow
