@@ -142,9 +142,10 @@ def check_width_factor(factor: object, *, caller: str, field: str = "factor") ->
     float
     """
     # numbers.Real holds numpy's scalars as well; bool is an int, and refused as a width.
-    if isinstance(factor, (bool, np.bool_)) or not isinstance(factor, Real) or not np.isfinite(factor) or factor <= 0:
+    value = float(factor) if isinstance(factor, Real) and not isinstance(factor, (bool, np.bool_)) else np.nan
+    if not (np.isfinite(value) and value > 0):
         raise HsiloopError(f"{caller}: {field} must be a finite number > 0, received {factor!r}")
-    return float(factor)
+    return value
 
 
 def _box(dist: Uniform, factor: float, values: NDArray) -> Uniform | None:
