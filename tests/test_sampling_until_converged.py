@@ -137,3 +137,57 @@ def test_a_collapsed_or_lost_pilot_is_refused_and_a_good_one_kept():
     assert far is not None and "lost the mode" in far
     # Within the margin (10 nats plus one per parameter) below the fit: kept.
     assert _pilot_lost(pilot(good, np.full(500, 386.0 - 11.5)), at_fit=386.0) is None
+
+
+def _gaussian_target(cov):
+    """A correlated Gaussian inside wide boxes: the exact posterior is known."""
+    dim = cov.shape[0]
+    names = [f"x{i}" for i in range(dim)]
+    prec = np.linalg.inv(cov)
+    prior = JointPrior(names, {n: Uniform(-1e4, 1e4) for n in names})
+    return Reparameterised(Target(prior, lambda theta: -0.5 * np.einsum("ni,ij,nj->n", theta, prec, theta)))
+
+
+def test_pooled_extensions_use_every_kept_draw_and_keep_the_distribution():
+    from hsiloop.inference.update import _extension_proposal, _tuned_ratio, _until_converged
+
+    sd = np.array([1.0, 10.0, 100.0])
+    cov = 0.8 * np.outer(sd, sd) + 0.2 * np.diag(sd**2)  # correlation 0.8
+    target = _gaussian_target(cov)
+    rng = np.random.default_rng(5)
+    # A first run whose proposal is a tenth of the optimal scale in every direction, started in a corner.
+    start = rng.multivariate_normal(np.zeros(3), 0.01 * cov, size=16)
+    first = metropolis(
+        target, start, rng, n_iterations=400, burn_in=200, adapt=False, proposal_covariance=0.01 * cov * 2.38**2 / 3
+    )
+    ratio = _tuned_ratio(first)
+    within = np.mean([np.cov(chain, rowvar=False) for chain in first.samples], axis=0)
+    optimal = within * 2.38**2 / 3
+    assert ratio == pytest.approx(np.trace(np.linalg.solve(optimal, first.proposal_covariance)) / 3)
+    assert np.allclose(_extension_proposal(first, ratio), optimal * ratio)
+    assert _extension_proposal(first, None) is first.proposal_covariance  # "fixed": the first run's, as before
+    settings = UpdateSettings(
+        n_chains=16, n_iterations=400, burn_in=200, max_iterations=20_000, extension_proposal="pooled"
+    )
+    chains, (_, convergence, _), _ = _until_converged(target, first, rng, settings, "gaussian", None, rng)
+    assert convergence.converged, convergence.reasons
+    draws = chains.flat()
+    # Means within 4 Monte Carlo errors (ESS from the verdict), covariance within 10 % of each entry's scale.
+    error = sd / np.sqrt(convergence.min_ess)
+    assert np.all(np.abs(draws.mean(axis=0)) < 4 * error)
+    assert np.allclose(np.cov(draws, rowvar=False), cov, atol=0.1 * np.outer(sd, sd))
+
+
+def test_chains_in_separate_modes_do_not_widen_a_pooled_proposal():
+    from hsiloop.inference.metropolis import MCMCResult
+    from hsiloop.inference.update import _extension_proposal, _tuned_ratio
+
+    rng = np.random.default_rng(0)
+    # Two chains 100 sd apart, each with unit spread: the pooled draws' covariance would be ~2500.
+    samples = rng.standard_normal((2, 4000, 1)) + np.array([-50.0, 50.0])[:, None, None]
+    flat = np.zeros(samples.shape[:2])
+    chains = MCMCResult(("x",), samples, flat, flat, np.full(2, 0.3), 4000, 0, 1, 8000, 0.0, np.array([[2.38**2]]))
+    ratio = _tuned_ratio(chains)
+    assert ratio == pytest.approx(1.0, rel=0.05)  # the proposal is the optimal one for unit spread
+    assert _extension_proposal(chains, ratio)[0, 0] == pytest.approx(2.38**2, rel=0.05)
+    assert np.cov(chains.flat(), rowvar=False) > 2000.0  # what pooling every draw together would have used

@@ -126,6 +126,14 @@ class UpdateSettings:
         Cap on the iterations per chain (above).
     max_kept : int
         Most draws kept per chain (above).
+    extension_proposal : {"pooled", "fixed"}
+        The random-walk proposal of each extension: the within-chain covariance of every draw kept so far
+        (averaged over the chains, so chains in separate modes do not widen it), scaled as the first run's
+        acceptance-tuned proposal is to that run's own within-chain covariance ("pooled"), or the
+        first run's proposal throughout ("fixed", the default: every stored result was made so; see
+        benchmarks/README, "Extensions from every kept draw"). Burn-in adapts from windows of
+        100 iterations, far shorter than a slowly mixing posterior's autocorrelation; each extension is still a
+        fixed kernel, adapted only between extensions.
     """
 
     n_tmcmc: _Count = 2000
@@ -146,6 +154,7 @@ class UpdateSettings:
     noise_floor: Annotated[float, Field(ge=0, le=0.1)] = 1e-10
     max_iterations: Annotated[int | None, Field(ge=1)] = None
     max_kept: Annotated[int, Field(ge=200)] = 2000  # the diagnostics need 200 draws per chain
+    extension_proposal: Literal["pooled", "fixed"] = "fixed"
 
     @property
     def iteration_cap(self) -> int:
@@ -988,6 +997,7 @@ def _until_converged(
     """
     cap = settings.iteration_cap
     effects = scatter.effects if scatter is not None else ()
+    ratio = _tuned_ratio(chains) if settings.extension_proposal == "pooled" else None
     chains, _ = _thinned(chains, settings.max_kept)
     tau = _scale_draws(chains, scatter, scatter_rng, target)
     verdict = _verdict(chains, tau, effects, target)
@@ -1008,7 +1018,7 @@ def _until_converged(
             n_iterations=extra,
             burn_in=0,
             thin=chains.thin,
-            proposal_covariance=chains.proposal_covariance,
+            proposal_covariance=_extension_proposal(chains, ratio),
             adapt=False,
             progress=settings.progress,
         )
@@ -1022,6 +1032,35 @@ def _until_converged(
             if trimmed_verdict[1].converged:
                 chains, verdict, tau = trimmed, trimmed_verdict, trimmed_tau
     return chains, verdict, tau
+
+
+def _within_chains(chains: MCMCResult) -> NDArray:
+    """The chains' own covariances, averaged: chains in separate modes do not widen it as the pooled one would."""
+    samples = chains.samples
+    centred = samples - samples.mean(axis=1, keepdims=True)
+    return np.einsum("cni,cnj->ij", centred, centred) / (samples.shape[0] * (samples.shape[1] - 1))
+
+
+def _tuned_ratio(chains: MCMCResult) -> float | None:
+    """How the first run's tuned proposal compares with 2.38**2 / d times its chains' covariance (None: cannot tell)."""
+    dim = chains.samples.shape[-1]
+    optimal = _within_chains(chains) * 2.38**2 / dim
+    try:
+        ratio = float(np.trace(np.linalg.solve(optimal, chains.proposal_covariance)) / dim)
+    except np.linalg.LinAlgError:
+        return None
+    return ratio if np.isfinite(ratio) and ratio > 0 else None
+
+
+def _extension_proposal(chains: MCMCResult, ratio: float | None) -> NDArray:
+    """The next extension's proposal: from every kept draw if ``ratio`` is given (``"pooled"``), else the first run's."""
+    if ratio is None:
+        return chains.proposal_covariance
+    dim = chains.samples.shape[-1]
+    pooled = _within_chains(chains) * 2.38**2 / dim * ratio
+    if not (np.all(np.isfinite(pooled)) and np.all(np.diag(pooled) > 0)):
+        return chains.proposal_covariance
+    return pooled
 
 
 def structure_prior_from(result: UpdateResult, *, correlated: bool = True) -> PriorSpec:
