@@ -176,7 +176,7 @@ def code_version() -> dict:
     """The commit of the hsiloop being run and whether its source or this script differ from it.
 
     Stored with every candidate's entry since 2026-12-21: the 2DOF body's entry of body2 seed 100 (R-hat 1.0188,
-    ESS 695) is reproduced by none of the commits around its run (ffacd74, aced110, 10117cb all give R-hat 1.0436,
+    ESS 695) is reproduced by none of the commits around its run (ffacd74, aced110 and ad7400d all give R-hat 1.0436,
     ESS 99, bit-identical), so it came from a working tree between commits. None outside a git checkout.
     """
     root = Path(hsiloop.__file__).resolve().parents[2]  # src/hsiloop/__init__.py -> the checkout

@@ -155,7 +155,7 @@ def test_pooled_extensions_use_every_kept_draw_and_keep_the_distribution():
     cov = 0.8 * np.outer(sd, sd) + 0.2 * np.diag(sd**2)  # correlation 0.8
     target = _gaussian_target(cov)
     rng = np.random.default_rng(5)
-    # A first run whose proposal is a tenth of the optimal scale in every direction, started in a corner.
+    # A first run whose proposal is a tenth of the optimal scale in every direction, started within a tenth of the spread.
     start = rng.multivariate_normal(np.zeros(3), 0.01 * cov, size=16)
     first = metropolis(
         target, start, rng, n_iterations=400, burn_in=200, adapt=False, proposal_covariance=0.01 * cov * 2.38**2 / 3
