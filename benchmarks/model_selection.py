@@ -59,6 +59,7 @@ from hsiloop.inference.scores import PredictiveScore, compare_scores, score_diff
 from hsiloop.inference.tables import PriorSpec
 from hsiloop.measurements import estimate_frf, measured_like, simulate_hits
 from hsiloop.models import track_modes
+from hsiloop.study.summary import software_versions
 from hsiloop.study.summary_types import ScoreRanking
 from hsiloop.study.verdict import TIE_N_SE, TIE_TWO_LN_K, prediction_rejection, width_overturn
 
@@ -173,7 +174,9 @@ def calibrate_candidate(name: str, empty, records, seed: int, settings: UpdateSe
 
 @functools.lru_cache(maxsize=1)
 def code_version() -> dict:
-    """The commit of the hsiloop being run and whether its source or this script differ from it.
+    """The commit of the hsiloop being run, whether its source or this script differ from it, and the versions.
+
+    The versions are the study summary's (:func:`hsiloop.study.summary.software_versions`).
 
     Stored with every candidate's entry since 2026-12-21: the 2DOF body's entry of body2 seed 100 (R-hat 1.0188,
     ESS 695) is reproduced by none of the commits around its run (ffacd74, aced110 and ad7400d all give R-hat 1.0436,
@@ -185,8 +188,8 @@ def code_version() -> dict:
         commit = git(["git", "rev-parse", "HEAD"]).stdout.strip()
         changed = git(["git", "status", "--porcelain", "--", "src", "benchmarks/model_selection.py"]).stdout
     except (OSError, subprocess.SubprocessError):
-        return {"commit": None, "dirty": None, "version": hsiloop.__version__}
-    return {"commit": commit, "dirty": bool(changed.strip()), "version": hsiloop.__version__}
+        return {"commit": None, "dirty": None, "versions": software_versions()}
+    return {"commit": commit, "dirty": bool(changed.strip()), "versions": software_versions()}
 
 
 def _partial_path(partial: Path, generator: str, seed: int, candidate: str) -> Path:

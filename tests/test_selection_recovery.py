@@ -57,7 +57,8 @@ def test_each_entry_names_the_code_that_made_it(monkeypatch, tmp_path):
     fake.parent.mkdir(parents=True)
     monkeypatch.setattr(bench.hsiloop, "__file__", str(fake))
     bench.code_version.cache_clear()
-    assert bench.code_version() == {"commit": None, "dirty": None, "version": bench.hsiloop.__version__}
+    assert bench.code_version() == {"commit": None, "dirty": None, "versions": bench.software_versions()}
+    assert bench.code_version()["versions"]["hsiloop"] == bench.hsiloop.__version__
     bench.code_version.cache_clear()
 
 
