@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -202,12 +203,90 @@ def test_bad_evidence_input():
     with pytest.raises(HsiloopError, match="neval must be > 0"):
         vegas_evidence(target, samples, rng=1, neval=0)
     half_space_target, half_samples, _ = half_space(3, rng)
-    with pytest.raises(HsiloopError, match="not finite at the posterior samples' mean"):
+    with pytest.raises(HsiloopError, match="not finite at any of the posterior samples"):
         vegas_evidence(half_space_target, half_samples * np.array([-1.0, 1.0, 1.0]), rng=1)
     with pytest.raises(HsiloopError, match="at least two models"):
         bayes_factor_table({"PI": -3.0})
     with pytest.raises(HsiloopError, match="log evidence of 'PD' must be finite"):
         bayes_factor_table({"PI": -3.0, "PD": -np.inf})
+
+
+def two_modes_around_a_cut(d, rng):
+    """Two Gaussian modes at t0 = +-2.5 (sd 0.2) in a uniform box, the prior cut by |t0| > 1: the mean is cut out.
+
+    Each mode lies 7.5 sd from the cut, so the likelihood (normalised) has mass 1 inside: log Z = -d ln(2W)
+    (the thesis' reading); the cut leaves 8 / 10 of t0's box, so the renormalised log Z is that minus ln 0.8.
+    """
+    width, centre, sd = 5.0, 2.5, 0.2
+    widths = np.linspace(0.2, 0.5, d)
+    widths[0] = sd
+    names = [f"t{i}" for i in range(d)]
+    prior = JointPrior(
+        names,
+        {nm: Uniform(-width, width) for nm in names},
+        constraints=[Constraint("|t0| > 1", ("t0",), lambda p: np.abs(p["t0"]) > 1)],
+    )
+
+    def log_like(theta):
+        first = np.logaddexp(
+            st.norm.logpdf(theta[:, 0], -centre, sd), st.norm.logpdf(theta[:, 0], centre, sd)
+        ) - np.log(2.0)
+        return first + np.sum(st.norm.logpdf(theta[:, 1:], 0.0, widths[1:]), axis=1)
+
+    draws = rng.normal(0.0, widths, size=(4000, d))
+    draws[:, 0] += np.where(rng.uniform(size=4000) < 0.5, -centre, centre)
+    return Target(prior, log_like), draws, -d * np.log(2 * width)
+
+
+@pytest.mark.parametrize("d", (2, 4))
+def test_vegas_integrates_a_posterior_whose_mean_is_cut_out(d):
+    # Until 2026-12-21 a centre outside the support was refused outright: a PID on a mass's records (the
+    # model-selection benchmark's mass seed 110, ti at both ends of its box) had no evidence. The map still covers
+    # both modes, and Vegas' grid (separable here) adapts to them.
+    rng = np.random.default_rng(d)
+    target, samples, true = two_modes_around_a_cut(d, rng)
+    assert not np.isfinite(target.prior.log_density(samples.mean(axis=0)[None, :])[0])
+    thesis = vegas_evidence(target, samples, rng=1, neval=20_000, normalisation="thesis")
+    renormalised = vegas_evidence(target, samples, rng=1, neval=20_000)
+    assert thesis.details["centre_in_support"] is False
+    # Within four reported errors (seeds 1-3 in 2, 4 and 6 dimensions: at most 2.3), and a floor of 0.002
+    # nats for the thesis' reading, whose error is a few 1e-4.
+    assert abs(thesis.log_evidence - true) < 4 * thesis.error + 0.002
+    assert abs(renormalised.log_prior_mass - np.log(0.8)) < 4 * renormalised.error
+    assert abs(renormalised.log_evidence - (true - np.log(0.8))) < 4 * renormalised.error
+
+
+def test_an_off_centre_vegas_run_is_checked_against_a_second(monkeypatch):
+    # The control flow of the check, with Vegas replaced by runs whose scatter (1 nat, errors of 0.1) falls to
+    # agreement at four times the evaluations: two runs per level, the evaluations doubled between levels.
+    from hsiloop.evidence import models
+    from hsiloop.evidence.estimate import EvidenceEstimate
+
+    calls = []
+
+    def fake(target, samples, seed, *, neval, agree_from, **_):
+        calls.append(neval)
+        off = 0.0 if neval >= agree_from else (1.0 if len(calls) % 2 else -1.0)
+        return EvidenceEstimate("vegas", 10.0 + off, 0.1, "thesis", details={"centre_in_support": False})
+
+    monkeypatch.setattr(models, "vegas_evidence", lambda *a, **k: fake(*a, agree_from=4000, **k))
+    estimate = models._vegas(None, None, 1, neval=1000, normalisation="thesis", label="test")
+    assert calls == [1000, 1000, 2000, 2000, 4000, 4000]
+    assert estimate.log_evidence == 10.0 and estimate.error == 0.1 and estimate.details["replicates_agree"]
+    calls.clear()
+    monkeypatch.setattr(models, "vegas_evidence", lambda *a, **k: fake(*a, agree_from=np.inf, **k))
+    estimate = models._vegas(None, None, 1, neval=1000, normalisation="thesis", label="test")
+    assert calls == [1000, 1000, 2000, 2000, 4000, 4000, 8000, 8000]
+    assert estimate.error == pytest.approx(2.0) and not estimate.details["replicates_agree"]
+    # A centred map is trusted as before: one run.
+    calls.clear()
+    monkeypatch.setattr(
+        models,
+        "vegas_evidence",
+        lambda *a, **k: replace(fake(*a, agree_from=0, **k), details={"centre_in_support": True}),
+    )
+    assert models._vegas(None, None, 1, neval=1000, normalisation="thesis", label="test").log_evidence == 10.0
+    assert calls == [1000]
 
 
 @pytest.mark.parametrize("d", DIMENSIONS)

@@ -40,7 +40,6 @@ class EvidenceEstimate:
     log_prior_mass : float
         log of the prior's mass inside that region (0 when unconstrained);
         "renormalised" subtracts it.
-    log_prior_mass_error : float
     n_evaluations : int
         Likelihood evaluations spent.
     details : dict

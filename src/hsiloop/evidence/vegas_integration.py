@@ -182,7 +182,7 @@ def vegas_evidence(
     ------
     HsiloopError
         On zero evaluations, an improper prior block, a non-finite integrand
-        at the posterior's centre, or a chi-square Q below ``min_q``.
+        at every posterior sample, or a chi-square Q below ``min_q``.
     """
     import vegas
 
@@ -200,15 +200,15 @@ def vegas_evidence(
             )
     rng = np.random.default_rng(rng)
     mapping = GaussianMap.from_samples(posterior_samples, inflate=inflate, dof=dof)
-    log_prior, log_like = target.evaluate(mapping.mean[None, :])
-    if not np.isfinite(log_prior[0] + log_like[0]):
-        raise HsiloopError(
-            "vegas_evidence: the likelihood or prior is not finite at the posterior samples' mean; "
-            "check the samples (a multimodal posterior?) and the model"
-        )
+    centre_in_support = _check_support(target, mapping, posterior_samples)
     theta, log_q = mapping(rng.uniform(size=(4000, mapping.dim)))
     lp, ll = target.evaluate(theta)
     values = lp + ll - log_q
+    if not np.any(np.isfinite(values)):
+        raise HsiloopError(
+            "vegas_evidence: none of 4000 points of the map fitted to the posterior samples lies where the "
+            "likelihood and prior are finite; check the samples and the model"
+        )
     shift = [float(np.max(values[np.isfinite(values)]))]
     evaluations0 = target.n_evaluations
     peak = [-np.inf]
@@ -254,9 +254,41 @@ def vegas_evidence(
             "n_repeats": int(n_repeats),
             "n_adapt": int(n_adapt),
             "log_scale": shift[0],
+            "centre_in_support": centre_in_support,
         },
         prior_mass=prior_mass,
     )
+
+
+def _check_support(target: Target, mapping: GaussianMap, posterior_samples: NDArray) -> bool:
+    """Whether the map's centre is inside the support; refuse samples at none of which the integrand is finite.
+
+    The map's centre is the samples' mean. A posterior split into two modes, or curved around an
+    excluded region, has its mean where the prior is zero: a PID calibrated on a mass's records has no
+    integral action, 1 / ti near 0, so its ti lies near both ends of its box (model-selection benchmark,
+    mass seed 110: ti from -1e4 to 1e4, the mean outside the support). The heavy-tailed map still covers the samples
+    and Vegas adapts to them; the chi-square and frozen-grid checks below, and the study's second
+    method, judge the result. Until 2026-12-21 such a centre was refused, and that PID had no evidence.
+    The estimate's details say so (``centre_in_support``), and a warning is logged.
+    """
+    log_prior, log_like = target.evaluate(mapping.mean[None, :])
+    if np.isfinite(log_prior[0] + log_like[0]):
+        return True
+    samples = np.atleast_2d(posterior_samples)
+    lp, ll = target.evaluate(samples)
+    inside = np.isfinite(lp + ll)
+    if not np.any(inside):
+        raise HsiloopError(
+            "vegas_evidence: the likelihood or prior is not finite at any of the posterior samples (nor at "
+            "their mean); check the samples and the model"
+        )
+    logger.warning(
+        "vegas: the posterior samples' mean lies outside the support (%d of %d samples inside): a posterior in "
+        "several modes or curved; the map still covers the samples, but compare the other method's ln Z",
+        int(inside.sum()),
+        inside.size,
+    )
+    return False
 
 
 def _generator(rng: np.random.Generator):
