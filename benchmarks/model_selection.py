@@ -12,8 +12,9 @@ measured-like records (8 % gain scatter, frequency and damping drift, 3 ms delay
 cleaned zeros; D1 one hit, D2 three, D3 one, exponential window of 1 s), the empty structure
 calibrated once (Table 3.1), then every candidate (PD, PI, PID: Table 4.3's boxes; SDOF and 2DOF
 body: the literature priors; mass: a lognormal adult mass) with the structure's posterior as prior,
-its evidence by Vegas (the renormalised value and the thesis' reading from the same run), its
-held-out log score of D3 and PSIS-LOO on D1 + D2.
+its evidence by Vegas (the renormalised value and the thesis' reading from the same run; by transitional
+MCMC where Vegas' map is centred outside the prior's support, since 2026-12-21), its held-out log score of
+D3 and PSIS-LOO on D1 + D2.
 
 Each criterion selects the candidate with the highest value; a replicate counts as recovered when
 the generating model is selected, or when the selected model is a simpler one nested in it and tied
@@ -251,6 +252,10 @@ def dataset(
             r = calibrate_candidate(name, empty, records, seed, settings)
             z = model_evidence(r, seed, normalisation="thesis", methods=("vegas",), neval=VEGAS_NEVAL, n_repeats=10)
             z = z["vegas"]
+            if not z.details.get("centre_in_support", True):
+                # Vegas' map off-centre (a posterior in several modes) converges slowly and its error does not
+                # hold the miss (PID on mass seed 110: 2,500 evaluations 2-5 nats off TMCMC): TMCMC instead.
+                z = model_evidence(r, seed, normalisation="thesis", methods=("tmcmc",))["tmcmc"]
             mode = mode_intervals(r, GENERATORS[generator], seed) if name == generator else None
             covered = None if mode is None else [mode["frequency"], mode["damping"]]
             out["candidates"][name] = {
@@ -264,6 +269,7 @@ def dataset(
                 "log_z_renormalised": z.log_evidence - z.log_prior_mass,
                 "log_prior_mass": z.log_prior_mass,
                 "log_z_error": z.error,
+                "evidence_method": z.method,
                 # E_post[ln L] - ln Z is KL(posterior || prior): the Occam factor the evidence charges.
                 "mean_log_likelihood": float(np.mean(r.mcmc.log_likelihood)),
                 "heldout": r.heldout.pointwise.tolist(),

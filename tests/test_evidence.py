@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import itertools
-from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -254,39 +253,6 @@ def test_vegas_integrates_a_posterior_whose_mean_is_cut_out(d):
     assert abs(thesis.log_evidence - true) < 4 * thesis.error + 0.002
     assert abs(renormalised.log_prior_mass - np.log(0.8)) < 4 * renormalised.error
     assert abs(renormalised.log_evidence - (true - np.log(0.8))) < 4 * renormalised.error
-
-
-def test_an_off_centre_vegas_run_is_checked_against_a_second(monkeypatch):
-    # The control flow of the check, with Vegas replaced by runs whose scatter (1 nat, errors of 0.1) falls to
-    # agreement at four times the evaluations: two runs per level, the evaluations doubled between levels.
-    from hsiloop.evidence import models
-    from hsiloop.evidence.estimate import EvidenceEstimate
-
-    calls = []
-
-    def fake(target, samples, seed, *, neval, agree_from, **_):
-        calls.append(neval)
-        off = 0.0 if neval >= agree_from else (1.0 if len(calls) % 2 else -1.0)
-        return EvidenceEstimate("vegas", 10.0 + off, 0.1, "thesis", details={"centre_in_support": False})
-
-    monkeypatch.setattr(models, "vegas_evidence", lambda *a, **k: fake(*a, agree_from=4000, **k))
-    estimate = models._vegas(None, None, 1, neval=1000, normalisation="thesis", label="test")
-    assert calls == [1000, 1000, 2000, 2000, 4000, 4000]
-    assert estimate.log_evidence == 10.0 and estimate.error == 0.1 and estimate.details["replicates_agree"]
-    calls.clear()
-    monkeypatch.setattr(models, "vegas_evidence", lambda *a, **k: fake(*a, agree_from=np.inf, **k))
-    estimate = models._vegas(None, None, 1, neval=1000, normalisation="thesis", label="test")
-    assert calls == [1000, 1000, 2000, 2000, 4000, 4000, 8000, 8000]
-    assert estimate.error == pytest.approx(2.0) and not estimate.details["replicates_agree"]
-    # A centred map is trusted as before: one run.
-    calls.clear()
-    monkeypatch.setattr(
-        models,
-        "vegas_evidence",
-        lambda *a, **k: replace(fake(*a, agree_from=0, **k), details={"centre_in_support": True}),
-    )
-    assert models._vegas(None, None, 1, neval=1000, normalisation="thesis", label="test").log_evidence == 10.0
-    assert calls == [1000]
 
 
 @pytest.mark.parametrize("d", DIMENSIONS)

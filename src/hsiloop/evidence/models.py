@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Sequence
-from dataclasses import replace
 
 import numpy as np
 
@@ -20,9 +19,6 @@ from .vegas_integration import vegas_evidence
 __all__ = ["model_evidence"]
 
 logger = logging.getLogger(__name__)
-
-# Doublings of Vegas' evaluations, when its map is off-centre, until two runs agree (see _vegas).
-_OFF_CENTRE_DOUBLINGS = 3
 
 
 def _target(result: UpdateResult, prior: JointPrior | None = None) -> Target:
@@ -47,64 +43,34 @@ def _vegas(
     n_repeats: int = 20,
     prior_mass: tuple[float, float] | None = None,
 ) -> EvidenceEstimate:
-    """Vegas, retried when its chi-square test fails, and checked against a second run when its map is off-centre.
+    """Vegas, retried with twice the evaluations (and new random numbers) when its chi-square test fails.
 
-    Q < 0.05 also happens to 5 % of sound runs: the run is repeated with twice the evaluations (and new
-    random numbers); three failures in a row are an error. When the map's centre lies outside the support
-    (``centre_in_support``: a posterior in several modes), the grid adapts slowly to the modes and the
-    frozen-grid error can understate the miss: a second run with new random numbers must agree within three
-    combined errors, else both are made again with twice the evaluations, up to :data:`_OFF_CENTRE_DOUBLINGS`
-    times. Measured on the model-selection benchmark's PID on mass seed 110 (TMCMC: 1157.56 +- 0.17): at 2,500
-    evaluations two runs gave 1155.46 +- 0.20 and 1152.92 +- 0.18; at 20,000, 1157.39 +- 0.30 and 1157.47 +-
-    0.18. Runs that still disagree give the second, its error raised to their difference
-    (``replicates_agree`` False in the details).
+    Q < 0.05 also happens to 5 % of sound runs; three failures in a row are an error.
     """
-
-    def once(seed_: int, neval_: int) -> EvidenceEstimate:
-        return vegas_evidence(
-            target,
-            samples,
-            seed_,
-            neval=neval_,
-            n_repeats=n_repeats,
-            normalisation=normalisation,
-            prior_mass=prior_mass,
-        )
-
-    def run(seed_: int, neval_: int) -> EvidenceEstimate:
-        for attempt in range(2):
-            try:
-                return once(seed_ + attempt, neval_ * 2**attempt)
-            except HsiloopError as exc:
-                if "chi-square" not in str(exc):
-                    raise
-                logger.info(
-                    "%s: %s; retrying with %d evaluations per iteration", label, exc, neval_ * 2 ** (attempt + 1)
-                )
-        return once(seed_ + 2, neval_ * 4)
-
-    first = run(seed, neval)
-    if first.details.get("centre_in_support", True):
-        return first
-    for doubling in range(_OFF_CENTRE_DOUBLINGS + 1):
-        second = run(seed + 1000 + 10 * doubling, neval * 2**doubling)
-        ok, z = agreement(first, second)
-        if ok:
-            first.details["replicates_agree"] = True
-            return first
-        logger.warning(
-            "%s: two Vegas runs of %d evaluations per iteration disagree by %.1f combined errors (%.3f, %.3f); %s",
-            label,
-            neval * 2**doubling,
-            z,
-            first.log_evidence,
-            second.log_evidence,
-            "doubling" if doubling < _OFF_CENTRE_DOUBLINGS else "the error is raised to their difference",
-        )
-        if doubling < _OFF_CENTRE_DOUBLINGS:
-            first = run(seed + 2000 + 10 * doubling, neval * 2 ** (doubling + 1))
-    second.details["replicates_agree"] = False
-    return replace(second, error=max(second.error, abs(second.log_evidence - first.log_evidence)))
+    for attempt in range(2):
+        try:
+            return vegas_evidence(
+                target,
+                samples,
+                seed + attempt,
+                neval=neval * 2**attempt,
+                n_repeats=n_repeats,
+                normalisation=normalisation,
+                prior_mass=prior_mass,
+            )
+        except HsiloopError as exc:
+            if "chi-square" not in str(exc):
+                raise
+            logger.info("%s: %s; retrying with %d evaluations per iteration", label, exc, neval * 2 ** (attempt + 1))
+    return vegas_evidence(
+        target,
+        samples,
+        seed + 2,
+        neval=neval * 4,
+        n_repeats=n_repeats,
+        normalisation=normalisation,
+        prior_mass=prior_mass,
+    )
 
 
 def model_evidence(
