@@ -470,6 +470,11 @@ def _all_current(data: dict) -> bool:
     return all(_current(name, entry) for name, entry in data["candidates"].items())
 
 
+def _to_fit(data: dict) -> bool:
+    """Whether a stored dataset has a candidate to fit: one of an earlier calibration, or one missing (removed)."""
+    return not _all_current(data) or not set(CANDIDATES) <= set(data["candidates"])
+
+
 def _run(job: tuple[str, int, str, dict]) -> str:
     generator, seed, path, overrides = job
     TEST_OVERRIDES.update(overrides["test"])  # worker processes do not inherit main()'s assignments under spawn
@@ -518,8 +523,8 @@ def main() -> None:
         for r in range(args.replicates)
         for g in args.generators
     ]
-    # Missing datasets, and cached ones with a candidate to fit again (REVISIONS), in the same order.
-    todo = [j for j in jobs if not Path(j[2]).exists() or not _all_current(json.loads(Path(j[2]).read_text()))]
+    # Missing datasets, and cached ones with a candidate to fit (again: REVISIONS), in the same order.
+    todo = [j for j in jobs if not Path(j[2]).exists() or _to_fit(json.loads(Path(j[2]).read_text()))]
     if todo and not args.report_only:
         with ProcessPoolExecutor(max_workers=args.jobs) as pool:
             for line in pool.map(_run, todo):

@@ -42,6 +42,11 @@ def test_the_benchmark_fits_again_only_candidates_whose_calibration_changed():
     assert bench._current("PI", old) and bench._current("PI", {"revision": 1})  # unchanged since the first run
     assert not bench._all_current({"candidates": {"PI": old, "body2": old}})
     assert bench._all_current({"candidates": {"PI": old, "body2": new}})
+    # A candidate removed from a stored dataset (to be fitted again) makes the dataset one to run.
+    every = {name: new if name == "body2" else old for name in bench.CANDIDATES}
+    assert not bench._to_fit({"candidates": every})
+    assert bench._to_fit({"candidates": {k: v for k, v in every.items() if k != "PID"}})
+    assert bench._to_fit({"candidates": {**every, "body2": old}})
 
 
 def test_each_entry_names_the_code_that_made_it(monkeypatch, tmp_path):
