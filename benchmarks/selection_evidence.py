@@ -1,0 +1,92 @@
+"""The model-selection benchmark's evidence (Vegas, 2,500 evaluations per iteration) against the study's two methods.
+
+``model_selection.py`` reads ln Z from one Vegas run of 2,500 evaluations per iteration and 10 frozen-grid
+iterations, a tenth of the study's default, to keep a dataset within minutes. This checks that economy on
+stored cases: each case's candidate is calibrated again as the benchmark did (the same seed, the same
+posterior), its stored ln Z is computed again with the benchmark's call, and then with the study's defaults,
+Vegas at 20,000 evaluations and 20 iterations and transitional MCMC (5 runs of 2,000). Prints, per case,
+the thesis' reading by each, and the benchmark's value's distance from the others in combined errors.
+
+    python benchmarks/selection_evidence.py [--cases PID:100:PID PID:100:body PI:100:PI PI:100:PID]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import time
+from dataclasses import replace
+from pathlib import Path
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import model_selection as ms
+import numpy as np
+
+from hsiloop.evidence import model_evidence
+
+RESULTS = Path(__file__).parent / "results" / "model_selection"
+
+
+def run_case(generator: str, seed: int, candidate: str) -> dict:
+    """One stored candidate calibrated again; its ln Z (the thesis' reading) by the benchmark's call and the study's."""
+    settings = replace(ms.SETTINGS, between_hits="gain_and_drift")
+    empty = ms._empty_structure(seed, settings)
+    start = time.perf_counter()
+    result = ms.calibrate_candidate(candidate, empty, ms.occupied_records(generator, seed), seed, settings)
+    calibration_s = time.perf_counter() - start
+    bench = model_evidence(
+        result, seed, normalisation="thesis", methods=("vegas",), neval=ms.VEGAS_NEVAL, n_repeats=10
+    )["vegas"]
+    start = time.perf_counter()
+    study = model_evidence(result, seed, normalisation="thesis")
+    stored_path = RESULTS / f"{generator}_{seed}.json"
+    stored = json.loads(stored_path.read_text())["candidates"].get(candidate) if stored_path.exists() else None
+    return {
+        "stored": None if stored is None or stored.get("status") != "ok" else stored["log_z_thesis"],
+        "bench": (bench.log_evidence, bench.error),
+        "vegas": (study["vegas"].log_evidence, study["vegas"].error),
+        "tmcmc": (study["tmcmc"].log_evidence, study["tmcmc"].error),
+        "converged": bool(result.convergence.converged),
+        "calibration_s": calibration_s,
+        "evidence_s": time.perf_counter() - start,
+    }
+
+
+def _apart(a: tuple[float, float], b: tuple[float, float]) -> float:
+    """|a - b| in combined standard errors."""
+    return abs(a[0] - b[0]) / float(np.hypot(a[1], b[1]))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument(
+        "--cases",
+        nargs="+",
+        default=["PID:100:PID", "PID:100:body", "PI:100:PI", "PI:100:PID"],
+        metavar="GENERATOR:SEED:CANDIDATE",
+    )
+    args = parser.parse_args()
+    print(f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}")
+    print(
+        "| candidate on records | converged | stored | benchmark's call now | Vegas 20,000 | TMCMC | "
+        "benchmark - Vegas [se] | benchmark - TMCMC [se] | calibration, evidence [s] |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|")
+    for case in args.cases:
+        generator, seed, candidate = case.split(":")
+        r = run_case(generator, int(seed), candidate)
+        stored = "failed or absent" if r["stored"] is None else f"{r['stored']:.2f}"
+        print(
+            f"| {candidate} on {generator} {seed} | {'yes' if r['converged'] else 'no'} | {stored} | "
+            + " | ".join(f"{v:.2f} ± {e:.2f}" for v, e in (r["bench"], r["vegas"], r["tmcmc"]))
+            + f" | {_apart(r['bench'], r['vegas']):.1f} | {_apart(r['bench'], r['tmcmc']):.1f} | "
+            f"{r['calibration_s']:.0f}, {r['evidence_s']:.0f} |",
+            flush=True,
+        )
+
+
+if __name__ == "__main__":
+    main()
