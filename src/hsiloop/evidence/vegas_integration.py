@@ -266,10 +266,12 @@ def _check_support(target: Target, mapping: GaussianMap, posterior_samples: NDAr
     The map's centre is the samples' mean. A posterior split into two modes, or curved around an
     excluded region, has its mean where the prior is zero: a PID calibrated on a mass's records has no
     integral action, 1 / ti near 0, so its ti lies near both ends of its box (model-selection benchmark,
-    mass seed 110: ti from -1e4 to 1e4, the mean outside the support). The heavy-tailed map still covers the samples
-    and Vegas adapts to them; the chi-square and frozen-grid checks below, and the study's second
-    method, judge the result. Until 2026-12-21 such a centre was refused, and that PID had no evidence.
-    The estimate's details say so (``centre_in_support``), and a warning is logged.
+    mass seed 110: ti from -1e4 to 1e4, the mean outside the support). The heavy-tailed map still covers
+    the samples and Vegas adapts to them, slowly: on that PID, runs of 2,500 evaluations per iteration
+    were 2-5 nats below TMCMC's 1157.56 +- 0.17 with errors of 0.2, of 20,000 within 0.2 of it, of
+    80,000 within 0.01. The frozen grid's error does not hold such a miss, so the estimate says so
+    (``centre_in_support`` false in its details), a warning is logged, and the study's second method is
+    the check. Until 2026-12-21 such a centre was refused, and that PID had no evidence.
     """
     log_prior, log_like = target.evaluate(mapping.mean[None, :])
     if np.isfinite(log_prior[0] + log_like[0]):
