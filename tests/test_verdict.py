@@ -406,3 +406,27 @@ def test_width_overturn_names_the_first_candidate_whose_scaled_2lnk_turns_negati
     # A change the draws cannot tell checks nothing.
     assert width_overturn(two_ln_k, {"PI": 0.0, "PID": None, "PD": -13.0}, "PI") == "PD"
     assert width_overturn(two_ln_k, {"PI": None, "PID": None, "PD": None}, "PI") is None
+
+
+def test_a_vegas_map_centred_outside_the_support_is_doubted_with_the_other_methods_value():
+    from hsiloop.evidence.estimate import EvidenceEstimate
+    from hsiloop.study.doubts import _evidence_doubts
+
+    def estimate(method, value, error, **details):
+        return EvidenceEstimate(method, value, error, "thesis", details=details)
+
+    off = estimate("vegas", 1155.46, 0.20, centre_in_support=False, agree=False)
+    doubts = _evidence_doubts(
+        {
+            "PID": {"vegas": off, "tmcmc": estimate("tmcmc", 1157.56, 0.17, agree=False)},
+            "PI": {"vegas": estimate("vegas", 1180.0, 0.01, centre_in_support=True)},
+            "PD": {"tmcmc": estimate("tmcmc", 1150.0, 0.1)},
+        }
+    )
+    expected = (
+        "PID: the mean of its posterior draws lies outside the prior's support (draws in several modes, or curved "
+        "around an excluded region), where Vegas converges slowly and its error may not hold the miss; TMCMC's "
+        "ln Z disagrees (1157.56 +- 0.17 against 1155.46 +- 0.20)"
+    )
+    assert doubts == [expected]
+    assert "was not computed" in _evidence_doubts({"PID": {"vegas": off}})[0]

@@ -205,8 +205,36 @@ def _bound_doubts(name: str, result) -> list[str]:
     return out
 
 
-def result_doubts(structure, models: Mapping, groups: Mapping, failures: Mapping[str, str]) -> tuple[str, ...]:
-    """Doubts the results raise: not converged, poor predictive coverage, posteriors against bounds.
+def _evidence_doubts(evidence: Mapping[str, Mapping]) -> list[str]:
+    """Models whose Vegas map is centred outside the prior's support (see ``vegas_evidence``)."""
+    out = []
+    for name, by_method in evidence.items():
+        vegas = by_method.get("vegas")
+        if vegas is None or vegas.details.get("centre_in_support", True):
+            continue
+        check = by_method.get("tmcmc")
+        compared = (
+            "TMCMC's ln Z was not computed to check it"
+            if check is None
+            else f"TMCMC's ln Z {'agrees' if vegas.details.get('agree') else 'disagrees'} ({check.log_evidence:.2f} "
+            f"+- {check.error:.2f} against {vegas.log_evidence:.2f} +- {vegas.error:.2f})"
+        )
+        out.append(
+            f"{name}: the mean of its posterior draws lies outside the prior's support (draws in several modes, or "
+            f"curved around an excluded region), where Vegas converges slowly and its error may not hold the miss; "
+            f"{compared}"
+        )
+    return out
+
+
+def result_doubts(
+    structure,
+    models: Mapping,
+    groups: Mapping,
+    failures: Mapping[str, str],
+    evidence: Mapping[str, Mapping] | None = None,
+) -> tuple[str, ...]:
+    """Doubts the results raise: not converged, poor predictive coverage, posteriors against bounds, Vegas off-centre.
 
     Parameters
     ----------
@@ -218,6 +246,8 @@ def result_doubts(structure, models: Mapping, groups: Mapping, failures: Mapping
         Each group's prediction by name.
     failures : mapping of str to str
         Stages that failed, with the reason.
+    evidence : mapping, optional
+        Each model's evidence estimates by method.
 
     Returns
     -------
@@ -244,6 +274,7 @@ def result_doubts(structure, models: Mapping, groups: Mapping, failures: Mapping
             out.append(
                 f"group {name}: only {100 * g.check.coverage:.0f} % of its records' points inside the predicted band"
             )
+    out += _evidence_doubts(evidence or {})
     for stage, reason in failures.items():
         if not reason.startswith("needs "):  # a stage that needs a failed model: the model's own line says why
             out.append(f"{stage}: failed: {reason}")

@@ -669,7 +669,7 @@ def study_summary(result: StudyResult) -> StudySummary:
         between_hits=between_hits_note(study.sampler.between_hits),
         warnings=(
             *result.prepared.warnings,
-            *result_doubts(result.structure, result.models, result.groups, result.failures),
+            *result_doubts(result.structure, result.models, result.groups, result.failures, result.evidence),
             *nesting_doubts(models, selection),
         ),
         run_times_s={k: float(v) for k, v in result.seconds.items()},
