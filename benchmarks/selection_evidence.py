@@ -89,7 +89,11 @@ def main() -> None:
     for case in args.cases:
         generator, seed, candidate = case.split(":")
         r = run_case(generator, int(seed), candidate, study_methods=not args.stored_only)
-        stored = "failed or absent" if r["stored"] is None else f"{r['stored']:.2f} ({(r['code'] or 'not kept')[:7]})"
+        stored = (
+            "failed or absent"
+            if r["stored"] is None
+            else f"{r['stored']:.2f} ({r['code'][:7] if r['code'] else 'commit not kept'})"
+        )
         print(
             f"| {candidate} on {generator} {seed} | {'yes' if r['converged'] else 'no'} | {stored} | "
             + " | ".join(
