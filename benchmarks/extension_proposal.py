@@ -12,9 +12,7 @@ the smallest ESS and the time; side by side in one process, so the times compare
 
 from __future__ import annotations
 
-import argparse
 import os
-import platform
 import time
 from dataclasses import replace
 
@@ -41,21 +39,15 @@ def run_case(generator: str, seed: int, candidate: str, arm: str) -> dict:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument(
-        "--cases",
-        nargs="+",
-        default=["body2:100:body2", "body2:103:body2", "PID:110:PI", "PI:100:body2"],
-        metavar="GENERATOR:SEED:CANDIDATE",
+    parser = ms.case_parser(
+        __doc__.splitlines()[0], ["body2:100:body2", "body2:103:body2", "PID:110:PI", "PI:100:body2"]
     )
-    args = parser.parse_args()
-    print(f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}")
+    todo = ms.cases(parser.parse_args())
     print("| candidate on records | arm | converged | iterations | max R-hat | min ESS | time [s] |")
     print("|---|---|---|---|---|---|---|")
-    for case in args.cases:
-        generator, seed, candidate = case.split(":")
+    for generator, seed, candidate in todo:
         for arm in ARMS:
-            r = run_case(generator, int(seed), candidate, arm)
+            r = run_case(generator, seed, candidate, arm)
             print(
                 f"| {candidate} on {generator} {seed} | {arm} | {'yes' if r['converged'] else 'no'} | "
                 f"{r['iterations']} | {r['max_rhat']:.4f} | {r['min_ess']:.0f} | {r['seconds']:.0f} |",

@@ -37,6 +37,7 @@ import argparse
 import functools
 import json
 import os
+import platform
 import subprocess
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -191,6 +192,19 @@ def code_version() -> dict:
     except (OSError, subprocess.SubprocessError):
         return {"commit": None, "dirty": None, "versions": software_versions()}
     return {"commit": commit, "dirty": bool(changed.strip()), "versions": software_versions()}
+
+
+def case_parser(description: str, default_cases: list[str]) -> argparse.ArgumentParser:
+    """The command line of a script that runs some of this benchmark's cases, ``GENERATOR:SEED:CANDIDATE`` each."""
+    parser = argparse.ArgumentParser(description=description)
+    parser.add_argument("--cases", nargs="+", default=default_cases, metavar="GENERATOR:SEED:CANDIDATE")
+    return parser
+
+
+def cases(args: argparse.Namespace) -> list[tuple[str, int, str]]:
+    """The parsed ``--cases``, and the machine they run on printed first (times compare only on one machine)."""
+    print(f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}")
+    return [(g, int(seed), c) for g, seed, c in (case.split(":") for case in args.cases)]
 
 
 def _partial_path(partial: Path, generator: str, seed: int, candidate: str) -> Path:

@@ -14,10 +14,8 @@ skips the study's methods.
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
-import platform
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -69,26 +67,19 @@ def _apart(a: tuple[float, float], b: tuple[float, float]) -> float:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument(
-        "--cases",
-        nargs="+",
-        default=["PID:100:PID", "PID:100:body", "PI:100:PI", "PI:100:PID"],
-        metavar="GENERATOR:SEED:CANDIDATE",
-    )
+    parser = ms.case_parser(__doc__.splitlines()[0], ["PID:100:PID", "PID:100:body", "PI:100:PI", "PI:100:PID"])
     parser.add_argument(
         "--stored-only", action="store_true", help="compare the stored value with today's benchmark call only"
     )
     args = parser.parse_args()
-    print(f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}")
+    todo = ms.cases(args)
     print(
         "| candidate on records | converged | stored (its commit) | benchmark's call now | Vegas 20,000 | TMCMC | "
         "benchmark - Vegas [se] | benchmark - TMCMC [se] | calibration, evidence [s] |"
     )
     print("|---|---|---|---|---|---|---|---|---|")
-    for case in args.cases:
-        generator, seed, candidate = case.split(":")
-        r = run_case(generator, int(seed), candidate, study_methods=not args.stored_only)
+    for generator, seed, candidate in todo:
+        r = run_case(generator, seed, candidate, study_methods=not args.stored_only)
         stored = (
             "failed or absent"
             if r["stored"] is None
