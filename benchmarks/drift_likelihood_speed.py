@@ -1,6 +1,8 @@
 """The gain-and-drift likelihood's cost: drifts linearised at zero against recentred, and a decay drift that
 scales every root's decay rate (evaluated from the roots) against one that shifts them all (H(s + Delta)),
-side by side in one run.
+side by side in one run; then the default form's cost with the draws evaluated in cache-sized blocks
+(``FRFLikelihood._NODE_BLOCK`` and ``_DRAW_BLOCK``, 64 since 2026-12-22) against the former blocks (1024 draws at
+the quadrature nodes, all at once from the roots), for the sampler's 16 draws, TMCMC's 1000 and a scatter draw's 16000.
 
 A PI-occupied configuration A, four measured-like hits (D1 + D2 of the model-selection benchmark's first
 replicate), 2000 draws near the truth; the median of five evaluations of each form.
@@ -63,6 +65,33 @@ def main() -> None:
         ratio = times["recentred", form] / times["first_order", form]
         print(f"ratio recentred / first order ({form}): {ratio:.2f}")
     print(f"ratio scale / shift (recentred): {times['recentred', 'scale'] / times['recentred', 'shift']:.2f}")
+    blocks(observations, priors, decay["scale"])
+
+
+def blocks(observations, priors, decay_drift) -> None:
+    """The default likelihood at 16, 1000 and 16000 draws, the former blocks against the current, interleaved."""
+    likelihood = FRFLikelihood(ClosedLoop(SDOF(), [PI()]), observations, "magnitude", decay_drift=decay_drift, **priors)
+    current = (FRFLikelihood._NODE_BLOCK, FRFLikelihood._DRAW_BLOCK)
+    settings = {"former (1024, all)": (1024, 10**9), f"current {current}": current}
+    rng = np.random.default_rng(1)
+    print("\n| draws | " + " | ".join(settings) + " | ratio |")
+    print("|---|---|---|---|")
+    for n, repeats in ((16, 50), (1000, 5), (16_000, 2)):
+        theta = np.array([350.8, 28.9, 383e3, 33.7, 0.036, 1e-5]) * (1 + 1e-3 * rng.standard_normal((n, 6)))
+        runs: dict[str, list[float]] = {label: [] for label in settings}
+        values = {}
+        for _ in range(repeats):  # interleaved, so that other load on the machine falls on both alike
+            for label, (node_block, draw_block) in settings.items():
+                FRFLikelihood._NODE_BLOCK, FRFLikelihood._DRAW_BLOCK = node_block, draw_block
+                start = time.perf_counter()
+                values[label] = likelihood(theta)
+                runs[label].append(time.perf_counter() - start)
+        FRFLikelihood._NODE_BLOCK, FRFLikelihood._DRAW_BLOCK = current
+        first, second = values.values()
+        if not np.array_equal(first, second):
+            raise SystemExit("the blocks changed the log-likelihood: they must be element by element the same")
+        former, now = (float(np.median(r)) for r in runs.values())
+        print(f"| {n} | {1e3 * former:.1f} ms | {1e3 * now:.1f} ms | {former / now:.2f} |")
 
 
 if __name__ == "__main__":

@@ -284,6 +284,28 @@ def test_gain_frequency_and_decay_drift_likelihood_is_the_dense_gaussian(two_hit
     assert draws.shape == (3, 3) and np.all(draws >= 0)
 
 
+@pytest.mark.parametrize("error", ["magnitude", "complex"])
+def test_draws_evaluated_in_blocks_are_the_draws_evaluated_at_once(two_hits, error):
+    # The blocks of draws (cache-sized, _NODE_BLOCK and _DRAW_BLOCK) must leave every draw's arithmetic as it is:
+    # any block size gives bit for bit the same values, where a coupling between draws would show at once.
+    likelihood = FRFLikelihood(
+        configuration_a(None), two_hits, error, gain_scatter=PRIOR, frequency_drift=DRIFT, decay_drift=DECAY
+    )
+    rng = np.random.default_rng(3)
+    theta = np.array([350.8, 28.9, 383e3, 2e-4]) * np.exp(0.02 * rng.standard_normal((150, 4)))
+    theta[7, 2] = -1.0  # an invalid draw among them
+    defaults = FRFLikelihood._NODE_BLOCK, FRFLikelihood._DRAW_BLOCK
+    values = {}
+    for node_block, draw_block in ((10**6, 10**6), (7, 5), defaults):
+        likelihood._NODE_BLOCK, likelihood._DRAW_BLOCK = node_block, draw_block  # on this instance only
+        values[node_block, draw_block] = (likelihood(theta), likelihood.scatter_mean(theta))
+    reference = values[10**6, 10**6]
+    assert np.isneginf(reference[0][7]) and np.isfinite(np.delete(reference[0], 7)).all()
+    for total, mean in values.values():
+        np.testing.assert_array_equal(total, reference[0])
+        np.testing.assert_array_equal(mean, reference[1])
+
+
 def test_the_peak_drift_doubt_separates_drifting_hits_from_noise():
     from hsiloop.study.doubts import PEAK_DRIFT_LIMIT, peak_drift
 

@@ -432,8 +432,16 @@ class FRFLikelihood:
         lead, zeros, poles = self._roots(theta_model)
         x = s / (1.0 + delta)  # (P,) or (n, P)
         factor = 1.0 + decay
-        with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
-            value = lead[:, None] * self._root_product(x, zeros, factor) / self._root_product(x, poles, factor)
+        value = np.empty((theta_model.shape[0], s.size), dtype=np.complex128)
+        # In blocks of draws, so that the products' temporaries stay in a core's cache; element by element the
+        # same arithmetic (benchmarks/drift_likelihood_speed.py: with _NODE_BLOCK, 1.7 times faster at 1000 draws).
+        for start in range(0, value.shape[0], self._DRAW_BLOCK):
+            rows = slice(start, start + self._DRAW_BLOCK)
+            xb, fb = (a if a.ndim == 1 else a[rows] for a in (x, factor))
+            with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
+                value[rows] = (
+                    lead[rows, None] * self._root_product(xb, zeros[rows], fb) / self._root_product(xb, poles[rows], fb)
+                )
         return value
 
     @staticmethod
@@ -934,8 +942,11 @@ class FRFLikelihood:
     #: Gauss-Newton steps that find each hit's likely effects when drifts are recentred (see :meth:`_recentred`).
     _RECENTRING_STEPS = 4
 
-    #: Draws per block when the quadrature nodes are evaluated (bounds the (n, G, H) temporaries).
-    _NODE_BLOCK = 1024
+    #: Draws per block when the quadrature nodes are evaluated: the (n, H, G) temporaries (256 nodes, four hits) of
+    #: 64 draws, 0.5 MB each, stay in a core's cache, where 1024 draws' (8 MB) spill to memory.
+    _NODE_BLOCK = 64
+    #: Draws per block when the model is evaluated from its roots (:meth:`_drifted`), for the same reason.
+    _DRAW_BLOCK = 64
 
     def _on_nodes(self, p: NDArray, g: NDArray) -> NDArray:
         """The effects' terms at every quadrature node, (n, G)."""
