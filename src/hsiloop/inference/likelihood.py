@@ -24,6 +24,8 @@ ErrorForm = Literal["magnitude", "log_magnitude", "complex"]
 DriftExpansion = Literal["recentred", "first_order"]
 #: What a hit's decay drift moves (see :class:`FRFLikelihood`, ``decay_form``).
 DecayForm = Literal["scale", "shift"]
+#: Per draw the ratio of the leading coefficients, the zeros and the poles (nan-padded): see ``FRFLikelihood._roots``.
+Roots = tuple[NDArray, NDArray, NDArray]
 
 _LOG_2PI = np.log(2.0 * np.pi)
 
@@ -405,22 +407,27 @@ class FRFLikelihood:
         """The central differences' step in the decay drift: 1e-5 (a fraction), or 1e-5 of the smallest |s| [rad/s]."""
         return 1e-5 if self.decay_form == "scale" else 1e-5 * float(np.min(np.abs(self._s)))
 
-    def _at(self, theta_model: NDArray, drifts: list[tuple[NDArray, NDArray]]) -> list[NDArray]:
+    def _at(
+        self, theta_model: NDArray, drifts: list[tuple[NDArray, NDArray]], roots: Roots | None = None
+    ) -> list[NDArray]:
         """The transformed model at the observation points under several (delta, decay drift) pairs, one per point each.
 
-        One evaluation for all (one composition, or one set of roots, per draw).
+        One evaluation for all (one composition, or one set of roots, per draw); ``roots`` as in :meth:`_drifted`.
         """
         delta = np.concatenate([d for d, _ in drifts])
         decay = np.concatenate([b for _, b in drifts])
         s = np.tile(self._s, len(drifts))
-        values = self._drifted(theta_model, s, delta, decay)
+        values = self._drifted(theta_model, s, delta, decay, roots)
         return [self._transform(v) for v in np.split(values, len(drifts), axis=1)]
 
-    def _drifted(self, theta_model: NDArray, s: NDArray, delta: NDArray, decay: NDArray) -> NDArray:
+    def _drifted(
+        self, theta_model: NDArray, s: NDArray, delta: NDArray, decay: NDArray, roots: Roots | None = None
+    ) -> NDArray:
         """The model at points ``s`` under frequency drifts ``delta`` and decay drifts ``decay``, (n, n_points) complex.
 
         ``s`` is (n_points,); ``delta`` and ``decay`` are (n_points,) (shared by
-        the draws) or (n, n_points) (each draw's own).
+        the draws) or (n, n_points) (each draw's own). ``roots``: :meth:`_roots` of ``theta_model``, where the
+        caller has them already (one likelihood evaluation needs them twice).
         """
         delta, decay = np.asarray(delta, dtype=float), np.asarray(decay, dtype=float)
         shared = delta.ndim == 1 and decay.ndim == 1
@@ -429,7 +436,7 @@ class FRFLikelihood:
             if shared:
                 return self.model.evaluate(points, theta_model, check=False)
             return self.model.evaluate_rows(np.broadcast_to(points, (theta_model.shape[0], s.size)), theta_model)
-        lead, zeros, poles = self._roots(theta_model)
+        lead, zeros, poles = roots if roots is not None else self._roots(theta_model)
         x = s / (1.0 + delta)  # (P,) or (n, P)
         factor = 1.0 + decay
         value = np.empty((theta_model.shape[0], s.size), dtype=np.complex128)
@@ -453,17 +460,19 @@ class FRFLikelihood:
         """
         n = roots.shape[0]
         out = np.ones(np.broadcast_shapes((n, 1), np.shape(x), np.shape(factor)), dtype=np.complex128)
+        missing = np.isnan(roots)
         for r in range(roots.shape[1]):
             root = roots[:, r : r + 1]
-            term = x - (root.real * factor + 1j * root.imag)
-            missing = np.isnan(root[:, 0])
-            if np.any(missing):
+            # x - (Re r factor + i Im r) as two subtractions in place: the same numbers, one temporary fewer.
+            term = x - root.real * factor
+            term.imag -= root.imag
+            if missing[:, r].any():
                 term = np.array(np.broadcast_to(term, out.shape))
-                term[missing] = 1.0
+                term[missing[:, r]] = 1.0
             out *= term
         return out
 
-    def _roots(self, theta_model: NDArray) -> tuple[NDArray, NDArray, NDArray]:
+    def _roots(self, theta_model: NDArray) -> Roots:
         """Per draw the ratio of the leading coefficients, the zeros and the poles (nan-padded), after common s cancels."""
         r = self.model.rational(theta_model, check=False).cancel_common_s()
         n = theta_model.shape[0]
@@ -479,7 +488,7 @@ class FRFLikelihood:
             lead = leading(num) / leading(den)
         return lead, poly_roots(num), poly_roots(den)
 
-    def _drift_terms(self, theta_model: NDArray, predicted: NDArray) -> dict[str, NDArray]:
+    def _drift_terms(self, theta_model: NDArray, predicted: NDArray, roots: Roots | None = None) -> dict[str, NDArray]:
         """The transformed model's first and second derivatives in the drifts modelled, (n, n_points) each.
 
         Keys ``"f"`` and ``"ff"`` for the frequency drift delta (H(s / (1 + delta))),
@@ -499,7 +508,7 @@ class FRFLikelihood:
             points += [(zero, zero + b), (zero, zero - b)]
         if frequency and decay:
             points += [(zero + a, zero + b), (zero - a, zero - b)]
-        values = iter(self._at(theta_model, points))
+        values = iter(self._at(theta_model, points, roots))
         if frequency:
             up, down = next(values), next(values)
             out["f"], out["ff"] = (up - down) / (2 * a), (up + down - 2 * predicted) / a**2
@@ -545,7 +554,9 @@ class FRFLikelihood:
         columns["gain_scatter"] = t
         return (1.0 + gamma) * t, [columns[name] for name in self.effects]
 
-    def _exact_at(self, theta_model: NDArray, effects: list[NDArray]) -> tuple[NDArray, list[NDArray]]:
+    def _exact_at(
+        self, theta_model: NDArray, effects: list[NDArray], roots: Roots | None = None
+    ) -> tuple[NDArray, list[NDArray]]:
         """The transformed model with each hit's effects applied exactly, and its derivatives in them (as :meth:`_expanded`).
 
         Each draw and hit is evaluated under its own drifts (:meth:`_drifted`); the drift derivatives
@@ -568,6 +579,7 @@ class FRFLikelihood:
             np.tile(self._s, len(sets)),
             np.concatenate([d for d, _ in sets], axis=1),
             np.concatenate([b for _, b in sets], axis=1),
+            roots,
         )
         t = iter(self._transform(v) for v in np.split(values, len(sets), axis=1))
         base = next(t)
@@ -769,7 +781,9 @@ class FRFLikelihood:
             predicted = self._observed - residuals
             recentring = self._drifts and self.drift_expansion == "recentred" and np.any(ok)
             # The drifts' derivatives once: their first-order columns are the recentring's first terms.
-            terms = self._drift_terms(theta_model[ok], predicted[ok]) if recentring else {}
+            # The roots once too, where the model is evaluated from them: the recentring's exact step needs them again.
+            roots = self._roots(theta_model[ok]) if recentring and self.decay_form == "scale" else None
+            terms = self._drift_terms(theta_model[ok], predicted[ok], roots) if recentring else {}
             raw = []
             for name in self.effects:
                 columns = np.full_like(residuals, np.nan)
@@ -780,7 +794,9 @@ class FRFLikelihood:
             if not self.correlated:  # hits as contiguous blocks, as the whitened layout has them
                 w = self._layout(w)
             if recentring:
-                w, columns_of = self._recentred(theta_model, sigma, ok, residuals, predicted, w, columns_of, terms)
+                w, columns_of = self._recentred(
+                    theta_model, sigma, ok, residuals, predicted, w, columns_of, terms, roots
+                )
         return w, columns_of, logdet, sigma
 
     def _whitened_layout(self, r: NDArray) -> NDArray:
@@ -797,6 +813,7 @@ class FRFLikelihood:
         w: NDArray,
         columns_of: list[NDArray],
         terms: dict[str, NDArray],
+        roots: Roots | None = None,
     ) -> tuple[NDArray, list[NDArray]]:
         """Residuals and columns of the model linearised at each hit's likely effects, not at zero.
 
@@ -823,7 +840,7 @@ class FRFLikelihood:
             effects = [self._per_point(x0[:, :, e]) for e in range(k)]
         # Then the model itself at that point, not its expansion (whose third-order error still shows at a
         # virtual laboratory's precision): the linearisation's error is that of the effects' posterior spread.
-        value, jacobian = self._exact_at(theta_model[ok], effects)
+        value, jacobian = self._exact_at(theta_model[ok], effects, roots)
         shifted = self._observed - value + sum(j * x for j, x in zip(jacobian, effects))
         w_ok = self._whitened_layout(shifted)
         v_ok = [self._whitened_layout(j) for j in jacobian]
