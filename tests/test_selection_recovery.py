@@ -6,13 +6,15 @@ generating occupants, with the benchmark's own records, settings and reading of 
 module is loaded from its file, so the two cannot drift apart). They assert what the issue asks of every
 replicate: the generating model is selected by the evidence (the thesis' reading, the default) and by
 evidence and prediction together, and PD, the model the default once picked for a PI person's records, is
-rejected. A run takes about 30 minutes on two cores. A last test pins a known defect (strict xfail): the
+rejected. A run takes about 30 minutes on two cores. One refits a stored entry of the benchmark, so that
+entries made at different commits stay comparable. A last test pins a known defect (strict xfail): the
 2DOF body's preliminary fit misses its basin on the benchmark's records.
 """
 
 from __future__ import annotations
 
 import importlib.util
+import json
 import subprocess
 from dataclasses import replace
 from pathlib import Path
@@ -88,6 +90,41 @@ def test_the_generating_model_is_selected_on_measured_like_records(generator, ca
     if pd["status"] == "ok":  # a PD that cannot follow the records is a failed fit, which rejects it too
         two_ln_k = 2.0 * (fitted[generator]["log_z_thesis"] - pd["log_z_thesis"])
         assert two_ln_k > 10.0, f"PD not rejected: 2 ln K = {two_ln_k:.1f}"
+
+
+@pytest.mark.slow
+def test_a_stored_entry_is_what_todays_code_computes():
+    """PD on PI seed 116, stored at e5cba2a, fitted again: the benchmark's datasets add up only if it agrees.
+
+    A stored entry made by a working tree between commits, or a calibration changed without a revision
+    (:data:`REVISIONS`), makes entries of different commits incomparable: one in six of the entries drawn at
+    random from those without a commit was 1.41 nats off (benchmarks/README.md). On this machine the refit is
+    bit for bit the entry; the tolerances allow another BLAS whose last bits change the chains' path, so
+    that the draws differ as two runs of the sampler do: ln Z by a few of its errors, the held-out and LOO
+    sums by a few hundredths of a nat.
+    """
+    bench = _benchmark()
+    stored = _stored(bench, "PI", 116)["candidates"]["PD"]
+    assert stored["code"]["commit"].startswith("e5cba2a") and stored["status"] == "ok"
+    settings = replace(bench.SETTINGS, between_hits="gain_and_drift")
+    fitted = bench.dataset("PI", 116, settings, candidates=("PD",))["candidates"]["PD"]
+    assert fitted["status"] == "ok", fitted
+    tolerance = max(5.0 * np.hypot(stored["log_z_error"], fitted["log_z_error"]), 0.05)
+    assert fitted["log_z_thesis"] == pytest.approx(stored["log_z_thesis"], abs=tolerance)
+    assert fitted["log_prior_mass"] == pytest.approx(stored["log_prior_mass"], abs=tolerance)
+    for kind in ("heldout", "loo"):
+        assert len(fitted[kind]) == len(stored[kind])
+        assert sum(fitted[kind]) == pytest.approx(sum(stored[kind]), abs=0.05), kind
+    assert fitted["mean_log_likelihood"] == pytest.approx(stored["mean_log_likelihood"], abs=0.1)
+    assert fitted["max_rhat"] == pytest.approx(stored["max_rhat"], abs=0.005)
+    assert fitted["width_sensitivity"].keys() == stored["width_sensitivity"].keys()
+    for factor, change in stored["width_sensitivity"].items():
+        assert fitted["width_sensitivity"][factor] == pytest.approx(change, abs=tolerance), factor
+
+
+def _stored(bench, generator: str, seed: int) -> dict:
+    path = BENCHMARK.parent / "results" / "model_selection" / f"{generator}_{seed}.json"
+    return json.loads(path.read_text())
 
 
 class _Stop(Exception):
