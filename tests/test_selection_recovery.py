@@ -104,7 +104,7 @@ def test_a_stored_entry_is_what_todays_code_computes():
     sums by a few hundredths of a nat.
     """
     bench = _benchmark()
-    stored = _stored(bench, "PI", 116)["candidates"]["PD"]
+    stored = _stored("PI", 116)["candidates"]["PD"]
     assert stored["code"]["commit"].startswith("e5cba2a") and stored["status"] == "ok"
     settings = replace(bench.SETTINGS, between_hits="gain_and_drift")
     fitted = bench.dataset("PI", 116, settings, candidates=("PD",))["candidates"]["PD"]
@@ -122,7 +122,8 @@ def test_a_stored_entry_is_what_todays_code_computes():
         assert fitted["width_sensitivity"][factor] == pytest.approx(change, abs=tolerance), factor
 
 
-def _stored(bench, generator: str, seed: int) -> dict:
+def _stored(generator: str, seed: int) -> dict:
+    """A dataset of the benchmark as stored in the repository."""
     path = BENCHMARK.parent / "results" / "model_selection" / f"{generator}_{seed}.json"
     return json.loads(path.read_text())
 
