@@ -123,6 +123,14 @@ def width_sensitivity(result, seed: int) -> dict[str, float | None]:
 
 #: Overrides of the measured-like test (``--test frequency_drift=0``).
 TEST_OVERRIDES: dict[str, float] = {}
+#: Where the datasets are kept in the repository (``--out``'s default, run from the checkout's root).
+RESULTS = Path(__file__).resolve().parent / "results" / "model_selection"
+
+
+def stored(generator: str, seed: int, results: Path = RESULTS) -> dict | None:
+    """Replicate ``seed`` of ``generator`` as stored in ``results`` (None if it has not been run)."""
+    path = results / f"{generator}_{seed}.json"
+    return json.loads(path.read_text()) if path.exists() else None
 
 
 def _observations(model, seed: int):

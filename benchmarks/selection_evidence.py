@@ -14,11 +14,9 @@ skips the study's methods.
 
 from __future__ import annotations
 
-import json
 import os
 import time
 from dataclasses import replace
-from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
@@ -26,8 +24,6 @@ import model_selection as ms
 import numpy as np
 
 from hsiloop.evidence import model_evidence
-
-RESULTS = Path(__file__).parent / "results" / "model_selection"
 
 
 def run_case(generator: str, seed: int, candidate: str, *, study_methods: bool = True) -> dict:
@@ -47,8 +43,8 @@ def run_case(generator: str, seed: int, candidate: str, *, study_methods: bool =
     start = time.perf_counter()
     study = model_evidence(result, seed, normalisation="thesis") if study_methods else {}
     missing = (float("nan"), float("nan"))
-    stored_path = RESULTS / f"{generator}_{seed}.json"
-    stored = json.loads(stored_path.read_text())["candidates"].get(candidate) if stored_path.exists() else None
+    dataset = ms.stored(generator, seed)
+    stored = None if dataset is None else dataset["candidates"].get(candidate)
     return {
         "stored": None if stored is None or stored.get("status") != "ok" else stored["log_z_thesis"],
         "bench": (bench.log_evidence, bench.error),

@@ -14,7 +14,6 @@ entries made at different commits stay comparable. A last test pins a known defe
 from __future__ import annotations
 
 import importlib.util
-import json
 import subprocess
 from dataclasses import replace
 from pathlib import Path
@@ -104,7 +103,7 @@ def test_a_stored_entry_is_what_todays_code_computes():
     sums by a few hundredths of a nat.
     """
     bench = _benchmark()
-    stored = _stored("PI", 116)["candidates"]["PD"]
+    stored = bench.stored("PI", 116)["candidates"]["PD"]
     assert stored["code"]["commit"].startswith("e5cba2a") and stored["status"] == "ok"
     settings = replace(bench.SETTINGS, between_hits="gain_and_drift")
     fitted = bench.dataset("PI", 116, settings, candidates=("PD",))["candidates"]["PD"]
@@ -120,12 +119,6 @@ def test_a_stored_entry_is_what_todays_code_computes():
     assert fitted["width_sensitivity"].keys() == stored["width_sensitivity"].keys()
     for factor, change in stored["width_sensitivity"].items():
         assert fitted["width_sensitivity"][factor] == pytest.approx(change, abs=tolerance), factor
-
-
-def _stored(generator: str, seed: int) -> dict:
-    """A dataset of the benchmark as stored in the repository."""
-    path = BENCHMARK.parent / "results" / "model_selection" / f"{generator}_{seed}.json"
-    return json.loads(path.read_text())
 
 
 class _Stop(Exception):
